@@ -1,0 +1,149 @@
+"""Compiled (numba) scalar algebra shared by the per-step kernels.
+
+The public, broadcasting algebra lives in :mod:`pf_gym.quat` and
+:mod:`pf_gym.dq`; the kernels of the simulator and of the controllers need the
+same operations on one body at a time without allocating, so they use these
+tuple-valued versions (``tests/test_kernels.py`` checks them against the public
+ones). Quaternions are 4-tuples ``(w, x, y, z)``, vectors 3-tuples; a dual
+quaternion is a pair ``(r, d)`` of 4-tuples; a dual *vector* ``[0, a | 0, b]``
+is a pair ``(a, b)`` of 3-tuples.
+
+Every kernel is compiled lazily on first use and cached on disk
+(``cache=True``), so ``import pf_gym`` stays light.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+
+NJIT = dict(cache=True, nogil=True, error_model="numpy")
+
+
+@nb.njit(inline="always")
+def vadd(a, b):
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+
+
+@nb.njit(inline="always")
+def vsub(a, b):
+    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
+
+
+@nb.njit(inline="always")
+def vscale(s, a):
+    return (s * a[0], s * a[1], s * a[2])
+
+
+@nb.njit(inline="always")
+def vdot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+@nb.njit(inline="always")
+def vcross(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+@nb.njit(inline="always")
+def vnorm(a):
+    return math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+
+
+@nb.njit(inline="always")
+def matvec(m, v):
+    """``m @ v`` for a 3×3 array ``m``."""
+    return (
+        m[0, 0] * v[0] + m[0, 1] * v[1] + m[0, 2] * v[2],
+        m[1, 0] * v[0] + m[1, 1] * v[1] + m[1, 2] * v[2],
+        m[2, 0] * v[0] + m[2, 1] * v[1] + m[2, 2] * v[2],
+    )
+
+
+@nb.njit(inline="always")
+def qmul(a, b):
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    )
+
+
+@nb.njit(inline="always")
+def qconj(q):
+    return (q[0], -q[1], -q[2], -q[3])
+
+
+@nb.njit(inline="always")
+def qrot(q, v):
+    """``R(q) v`` for unit ``q``."""
+    u = (q[1], q[2], q[3])
+    t = vscale(2.0, vcross(u, v))
+    return vadd(vadd(v, vscale(q[0], t)), vcross(u, t))
+
+
+@nb.njit(inline="always")
+def qrot_inv(q, v):
+    """``R(q)ᵀ v`` for unit ``q``."""
+    return qrot(qconj(q), v)
+
+
+@nb.njit(inline="always")
+def qlog(q):
+    """Vector part ``½ φ n`` of the log of unit ``q`` (as :func:`pf_gym.quat.log`)."""
+    s = math.sqrt(q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    if s < 1e-8:
+        ratio = 1.0 / q[0] if q[0] != 0.0 else 0.0
+    else:
+        ratio = math.atan2(s, q[0]) / s
+    return (ratio * q[1], ratio * q[2], ratio * q[3])
+
+
+@nb.njit(inline="always")
+def qpure_mul(v, q):
+    """``[0, v] ∘ q``."""
+    return qmul((0.0, v[0], v[1], v[2]), q)
+
+
+@nb.njit(inline="always")
+def dq_from_pose(p, q):
+    """``q + ε ½ [0, p] ∘ q`` (eq. 13a)."""
+    d = qpure_mul(p, q)
+    return q, (0.5 * d[0], 0.5 * d[1], 0.5 * d[2], 0.5 * d[3])
+
+
+@nb.njit(inline="always")
+def dq_mul(ar, ad, br, bd):
+    r = qmul(ar, br)
+    d1 = qmul(ar, bd)
+    d2 = qmul(ad, br)
+    return r, (d1[0] + d2[0], d1[1] + d2[1], d1[2] + d2[2], d1[3] + d2[3])
+
+
+@nb.njit(inline="always")
+def dq_translation(r, d):
+    """``p = 2 vec(d ∘ r*)``."""
+    t = qmul(d, qconj(r))
+    return (2.0 * t[1], 2.0 * t[2], 2.0 * t[3])
+
+
+@nb.njit(inline="always")
+def dv_Ad(r, d, a, b):
+    """Adjoint of a unit dual quaternion ``(r, d)`` on the dual vector ``(a, b)``.
+
+    ``q̂ ∘ [0,a | 0,b] ∘ q̂* = [0, R a | 0, R b + p × R a]`` with ``p`` the
+    translation of ``q̂`` and ``R = R(r)``.
+    """
+    ra = qrot(r, a)
+    p = dq_translation(r, d)
+    return ra, vadd(qrot(r, b), vcross(p, ra))
+
+
+@nb.njit(inline="always")
+def dv_cross(a1, b1, a2, b2):
+    """Dual cross product ``(a1, b1) × (a2, b2) = (a1×a2, a1×b2 + b1×a2)``."""
+    return vcross(a1, a2), vadd(vcross(a1, b2), vcross(b1, a2))

@@ -1,0 +1,290 @@
+"""Typed disturbance specifications and their seeded sampling.
+
+Each spec is a frozen dataclass validated at construction; a plain dict with a
+``"type"`` key is accepted too (:func:`parse`), and an unknown type or field is
+a ``ValueError`` naming it. Every random draw uses the env's ``np_random``.
+
+===================  ===============================================================
+``type``             effect
+===================  ===============================================================
+``pulse``            :class:`WrenchPulse` -- force/torque while θ or t is in a window
+``wind``             :class:`Wind` -- constant world-frame force
+``wrench_noise``     :class:`WrenchNoise` -- Gaussian force (world) / torque (body) each step
+``observation_noise`` :class:`ObservationNoise` -- Gaussian noise on the observed state
+``mass_randomization`` :class:`MassRandomization` -- per-reset scaling of m and J
+``random_pulse``     :class:`RandomPulse` -- a pulse with random window, direction, size per reset
+===================  ===============================================================
+
+Frames: ``"world"``; ``"body"`` (rotated by the body attitude ``q``);
+``"path"`` (the reference's moving frame ``(e1, e2, e3)`` at the current θ).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+
+FRAMES = {"world": 0, "body": 1, "path": 2}
+WINDOWS = {"always": 0, "theta": 1, "time": 2}
+
+
+def _vec3(value, name: str) -> tuple:
+    a = np.asarray(value, dtype=np.float64)
+    if a.shape != (3,) or not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be 3 finite numbers, got {value!r}")
+    return tuple(float(v) for v in a)
+
+
+def _std3(value, name: str) -> tuple:
+    a = np.broadcast_to(np.asarray(value, dtype=np.float64), (3,))
+    if not np.all(np.isfinite(a)) or np.any(a < 0):
+        raise ValueError(f"{name} must be a non-negative number or 3 non-negative numbers, got {value!r}")
+    return tuple(float(v) for v in a)
+
+
+def _interval(value, name: str, positive: bool = False) -> tuple:
+    a = np.asarray(value, dtype=np.float64)
+    if a.shape != (2,) or not np.all(np.isfinite(a)) or a[1] < a[0]:
+        raise ValueError(f"{name} must be an interval (lo, hi) with lo <= hi, got {value!r}")
+    if positive and a[0] < 0:
+        raise ValueError(f"{name} must be non-negative, got {value!r}")
+    return float(a[0]), float(a[1])
+
+
+def _frame(value, name: str) -> str:
+    if value not in FRAMES:
+        raise ValueError(f"{name} must be one of {sorted(FRAMES)}, got {value!r}")
+    return value
+
+
+@dataclass(frozen=True)
+class WrenchPulse:
+    """A force and a torque applied while ``θ`` (or ``t``) lies in a window.
+
+    ``theta_window=(lo, hi)`` is active for ``lo < θ < hi`` (open interval, as in
+    study 1); ``time_window=(lo, hi)`` for ``lo ≤ t < hi``. Give exactly one.
+    ``force`` (N) and ``torque`` (N·m) are expressed in ``force_frame`` /
+    ``torque_frame`` (``world``, ``body`` or ``path``).
+    """
+
+    force: Sequence[float] = (0.0, 0.0, 0.0)
+    torque: Sequence[float] = (0.0, 0.0, 0.0)
+    force_frame: str = "world"
+    torque_frame: str = "world"
+    theta_window: Sequence[float] | None = None
+    time_window: Sequence[float] | None = None
+
+    def __post_init__(self):
+        object.__setattr__(self, "force", _vec3(self.force, "pulse.force"))
+        object.__setattr__(self, "torque", _vec3(self.torque, "pulse.torque"))
+        _frame(self.force_frame, "pulse.force_frame")
+        _frame(self.torque_frame, "pulse.torque_frame")
+        if (self.theta_window is None) == (self.time_window is None):
+            raise ValueError("pulse needs exactly one of theta_window or time_window")
+        if self.theta_window is not None:
+            object.__setattr__(self, "theta_window", _interval(self.theta_window, "pulse.theta_window"))
+        else:
+            object.__setattr__(self, "time_window", _interval(self.time_window, "pulse.time_window"))
+
+    def row(self) -> np.ndarray:
+        kind, win = (1, self.theta_window) if self.theta_window is not None else (2, self.time_window)
+        return np.array(
+            [kind, win[0], win[1], *self.force, FRAMES[self.force_frame], *self.torque, FRAMES[self.torque_frame], 1.0]
+        )
+
+
+@dataclass(frozen=True)
+class Wind:
+    """A constant force (N) in the world frame, for the whole episode."""
+
+    force: Sequence[float] = (0.0, 0.0, 0.0)
+
+    def __post_init__(self):
+        object.__setattr__(self, "force", _vec3(self.force, "wind.force"))
+
+    def row(self) -> np.ndarray:
+        return np.array([0, 0.0, 0.0, *self.force, 0, 0.0, 0.0, 0.0, 0, 1.0])
+
+
+@dataclass(frozen=True)
+class WrenchNoise:
+    """Zero-mean Gaussian force (world, N) and torque (body, N·m), drawn each control period."""
+
+    force_std: Any = 0.0
+    torque_std: Any = 0.0
+
+    def __post_init__(self):
+        object.__setattr__(self, "force_std", _std3(self.force_std, "wrench_noise.force_std"))
+        object.__setattr__(self, "torque_std", _std3(self.torque_std, "wrench_noise.torque_std"))
+
+    def std(self) -> np.ndarray:
+        return np.array(self.force_std + self.torque_std)
+
+
+@dataclass(frozen=True)
+class ObservationNoise:
+    """Zero-mean Gaussian noise on the *observed* state (the dynamics use the true one).
+
+    ``attitude_std`` (rad) is the std of a small rotation vector applied on the
+    left of ``q``; the error part of the observation is computed from the noisy state.
+    """
+
+    position_std: Any = 0.0
+    velocity_std: Any = 0.0
+    attitude_std: Any = 0.0
+    angular_velocity_std: Any = 0.0
+
+    def __post_init__(self):
+        for f in ("position_std", "velocity_std", "attitude_std", "angular_velocity_std"):
+            object.__setattr__(self, f, _std3(getattr(self, f), f"observation_noise.{f}"))
+
+    def std(self) -> np.ndarray:
+        return np.array(self.position_std + self.velocity_std + self.attitude_std + self.angular_velocity_std)
+
+
+@dataclass(frozen=True)
+class MassRandomization:
+    """At each reset, ``m ← m·U(mass_range)`` and ``J ← J·U(inertia_range)`` (relative ranges)."""
+
+    mass_range: Sequence[float] = (1.0, 1.0)
+    inertia_range: Sequence[float] = (1.0, 1.0)
+
+    def __post_init__(self):
+        for f in ("mass_range", "inertia_range"):
+            lo, hi = _interval(getattr(self, f), f"mass_randomization.{f}")
+            if lo <= 0:
+                raise ValueError(f"mass_randomization.{f} must be positive, got {getattr(self, f)!r}")
+            object.__setattr__(self, f, (lo, hi))
+
+
+@dataclass(frozen=True)
+class RandomPulse:
+    """A :class:`WrenchPulse` drawn anew at each reset (for training robust policies).
+
+    Window start ~ ``U(start)``, length ~ ``U(duration)`` (in θ if
+    ``window="theta"``, seconds if ``"time"``); force and torque magnitudes ~
+    ``U(force_magnitude)``, ``U(torque_magnitude)`` along directions uniform on the
+    sphere (or, with ``planar=True``, uniform in the world xy-plane for the force
+    and along ±z for the torque); world frame.
+    """
+
+    start: Sequence[float] = (0.2, 0.8)
+    duration: Sequence[float] = (0.02, 0.08)
+    force_magnitude: Sequence[float] = (0.0, 4.0)
+    torque_magnitude: Sequence[float] = (0.0, 0.01)
+    window: str = "theta"
+    planar: bool = False
+
+    def __post_init__(self):
+        for f in ("start", "duration", "force_magnitude", "torque_magnitude"):
+            object.__setattr__(self, f, _interval(getattr(self, f), f"random_pulse.{f}", positive=f != "start"))
+        if self.window not in ("theta", "time"):
+            raise ValueError(f"random_pulse.window must be 'theta' or 'time', got {self.window!r}")
+
+    def sample(self, rng: np.random.Generator) -> WrenchPulse:
+        s = rng.uniform(*self.start)
+        d = rng.uniform(*self.duration)
+        fm = rng.uniform(*self.force_magnitude)
+        tm = rng.uniform(*self.torque_magnitude)
+        if self.planar:
+            a = rng.uniform(0, 2 * np.pi)
+            fdir = np.array([np.cos(a), np.sin(a), 0.0])
+            tdir = np.array([0.0, 0.0, rng.choice([-1.0, 1.0])])
+        else:
+            fdir = rng.normal(size=3)
+            fdir /= np.linalg.norm(fdir)
+            tdir = rng.normal(size=3)
+            tdir /= np.linalg.norm(tdir)
+        win = {"theta_window": (s, s + d)} if self.window == "theta" else {"time_window": (s, s + d)}
+        return WrenchPulse(force=fm * fdir, torque=tm * tdir, **win)
+
+
+SPECS = {
+    "pulse": WrenchPulse,
+    "wind": Wind,
+    "wrench_noise": WrenchNoise,
+    "observation_noise": ObservationNoise,
+    "mass_randomization": MassRandomization,
+    "random_pulse": RandomPulse,
+}
+
+
+def parse(spec) -> Any:
+    """A spec object from a dataclass instance or a dict with a ``"type"`` key."""
+    if dataclasses.is_dataclass(spec) and type(spec) in SPECS.values():
+        return spec
+    if not isinstance(spec, dict):
+        raise ValueError(f"a disturbance must be a spec object or a dict with a 'type' key, got {spec!r}")
+    spec = dict(spec)
+    kind = spec.pop("type", None)
+    if kind not in SPECS:
+        raise ValueError(f"unknown disturbance type {kind!r}; expected one of {sorted(SPECS)}")
+    cls = SPECS[kind]
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(spec) - names)
+    if unknown:
+        raise ValueError(f"unknown field(s) {unknown} for disturbance type {kind!r}; expected some of {sorted(names)}")
+    return cls(**spec)
+
+
+def parse_all(specs) -> tuple:
+    if specs is None:
+        return ()
+    if isinstance(specs, dict) or dataclasses.is_dataclass(specs):
+        specs = [specs]
+    return tuple(parse(s) for s in specs)
+
+
+def study1_disturbance() -> WrenchPulse:
+    """Study 1's disturbance (paper IV-B): 4 N along (e1+e2)/√2 of the path frame and
+    0.01 N·m about world z while θ ∈ (0.38, 0.43)."""
+    s = 1.0 / np.sqrt(2.0)
+    return WrenchPulse(
+        force=(4.0 * s, 4.0 * s, 0.0), force_frame="path", torque=(0.0, 0.0, 0.01), torque_frame="world", theta_window=(0.38, 0.43)
+    )
+
+
+@dataclass
+class Compiled:
+    """Per-episode arrays the kernel consumes (see :mod:`pf_gym.envs.kernel`)."""
+
+    pulses: np.ndarray = field(default_factory=lambda: np.zeros((0, 12)))
+    wrench_std: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    obs_std: np.ndarray = field(default_factory=lambda: np.zeros(12))
+    mass_scale: float = 1.0
+    inertia_scale: float = 1.0
+
+    @property
+    def has_wrench_noise(self) -> bool:
+        return bool(np.any(self.wrench_std > 0))
+
+    @property
+    def has_obs_noise(self) -> bool:
+        return bool(np.any(self.obs_std > 0))
+
+
+def compile_episode(specs, rng: np.random.Generator) -> Compiled:
+    """Draw this episode's random parts and flatten the specs for the kernel."""
+    rows = []
+    c = Compiled()
+    ws = np.zeros(6)
+    os_ = np.zeros(12)
+    for s in specs:
+        if isinstance(s, (WrenchPulse, Wind)):
+            rows.append(s.row())
+        elif isinstance(s, RandomPulse):
+            rows.append(s.sample(rng).row())
+        elif isinstance(s, WrenchNoise):
+            ws = np.sqrt(ws**2 + s.std() ** 2)
+        elif isinstance(s, ObservationNoise):
+            os_ = np.sqrt(os_**2 + s.std() ** 2)
+        elif isinstance(s, MassRandomization):
+            c.mass_scale *= rng.uniform(*s.mass_range)
+            c.inertia_scale *= rng.uniform(*s.inertia_range)
+    c.pulses = np.array(rows).reshape(-1, 12) if rows else np.zeros((0, 12))
+    c.wrench_std = ws
+    c.obs_std = os_
+    return c

@@ -1,0 +1,195 @@
+"""Augmented rigid-body dynamics (paper eq. 4), its state layout and integrator.
+
+State ``x_Γ = [p, ṗ, q, ω, θ, θ̇]`` (15 floats) and input
+``u_Γ = [f, τ, θ̈]`` (7 floats), with the public conventions of pf_gym:
+
+* ``p``, ``ṗ`` -- position and velocity in the **world** frame (m, m/s);
+* ``q`` -- unit quaternion ``[w, x, y, z]`` rotating **body → world**;
+* ``ω`` -- angular velocity in the **body** frame (rad/s);
+* ``f`` -- force in the **world** frame (N); ``τ`` -- torque in the **body** frame (N·m);
+* ``θ``, ``θ̇``, ``θ̈`` -- the pose parameter and its derivatives (the virtual states/input).
+
+Equations (eq. 1, 4; no gravity)::
+
+    ṗ = v,   v̇ = f / m,   q̇ = ½ q ∘ [0, ω],   ω̇ = J⁻¹ (τ − ω × J ω),   θ̇ = θ̇,   θ̈ = u_θ
+
+for any mass and any symmetric positive-definite ``J`` (not only ``J ∝ I``).
+Integration: classical RK4 with the input held over the step (zero-order hold),
+``q`` renormalised after every step. One compiled routine (:func:`rk4_body`)
+serves a single body and a batch.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+from ._numba import NJIT, matvec, qmul, vadd, vcross, vscale, vsub
+
+# --- state layout ------------------------------------------------------------
+NX = 15  #: length of the state vector
+NU = 7  #: length of the input vector
+P = slice(0, 3)  #: position (world)
+V = slice(3, 6)  #: velocity (world)
+Q = slice(6, 10)  #: attitude, wxyz, body → world
+W = slice(10, 13)  #: angular velocity (body)
+THETA = 13  #: pose parameter θ
+THETA_DOT = 14  #: θ̇
+F = slice(0, 3)  #: action: force (world)
+TAU = slice(3, 6)  #: action: torque (body)
+THETA_DDOT = 6  #: action: θ̈
+
+STATE_FIELDS = ("p", "v", "q", "w", "theta", "theta_dot")
+
+
+def make_state(p=(0, 0, 0), v=(0, 0, 0), q=(1, 0, 0, 0), w=(0, 0, 0), theta=0.0, theta_dot=0.0) -> np.ndarray:
+    """Assemble a state vector (or a batch, broadcasting) from named parts."""
+    parts = [np.asarray(a, dtype=np.float64) for a in (p, v, q, w)]
+    th = np.asarray(theta, dtype=np.float64)[..., None]
+    thd = np.asarray(theta_dot, dtype=np.float64)[..., None]
+    shape = np.broadcast_shapes(*(a.shape[:-1] for a in parts), th.shape[:-1], thd.shape[:-1])
+    parts = [np.broadcast_to(a, shape + a.shape[-1:]) for a in parts + [th, thd]]
+    return np.concatenate(parts, axis=-1)
+
+
+def split_state(x) -> dict:
+    """Named views ``p, v, q, w, theta, theta_dot`` of a state (batch)."""
+    x = np.asarray(x)
+    return {"p": x[..., P], "v": x[..., V], "q": x[..., Q], "w": x[..., W], "theta": x[..., THETA], "theta_dot": x[..., THETA_DOT]}
+
+
+def inertia_matrix(inertia, name: str = "inertia") -> np.ndarray:
+    """Validate ``inertia`` (3 diagonal values or a 3×3 SPD matrix) and return it as 3×3."""
+    j = np.asarray(inertia, dtype=np.float64)
+    if j.shape == (3,):
+        j = np.diag(j)
+    if j.shape != (3, 3):
+        raise ValueError(f"{name} must be 3 diagonal values or a 3x3 matrix, got shape {j.shape}")
+    if not np.all(np.isfinite(j)):
+        raise ValueError(f"{name} must be finite, got {j.tolist()}")
+    if not np.allclose(j, j.T, rtol=1e-12, atol=1e-15):
+        raise ValueError(f"{name} must be symmetric, got {j.tolist()}")
+    ev = np.linalg.eigvalsh(j)
+    if ev[0] <= 0.0:
+        raise ValueError(f"{name} must be positive definite, got eigenvalues {ev.tolist()}")
+    return j
+
+
+# --- compiled core -----------------------------------------------------------
+@nb.njit(inline="always")
+def _rhs(v, q, w, thd, f, tau, thdd, minv, J, Jinv):
+    dp = v
+    dv = vscale(minv, f)
+    t = qmul(q, (0.0, w[0], w[1], w[2]))
+    dq = (0.5 * t[0], 0.5 * t[1], 0.5 * t[2], 0.5 * t[3])
+    dw = matvec(Jinv, vsub(tau, vcross(w, matvec(J, w))))
+    return dp, dv, dq, dw, thd, thdd
+
+
+@nb.njit(inline="always")
+def _q_axpy(q, s, d):
+    return (q[0] + s * d[0], q[1] + s * d[1], q[2] + s * d[2], q[3] + s * d[3])
+
+
+@nb.njit(**NJIT)
+def rk4_body(x, f, tau, thdd, mass, J, Jinv, dt, substeps):
+    """Advance one state row ``x`` (15,) in place by ``dt`` with ``substeps`` RK4 steps."""
+    p = (x[0], x[1], x[2])
+    v = (x[3], x[4], x[5])
+    q = (x[6], x[7], x[8], x[9])
+    w = (x[10], x[11], x[12])
+    th = x[13]
+    thd = x[14]
+    minv = 1.0 / mass
+    h = dt / substeps
+    for _ in range(substeps):
+        k1 = _rhs(v, q, w, thd, f, tau, thdd, minv, J, Jinv)
+        v2 = vadd(v, vscale(0.5 * h, k1[1]))
+        q2 = _q_axpy(q, 0.5 * h, k1[2])
+        w2 = vadd(w, vscale(0.5 * h, k1[3]))
+        k2 = _rhs(v2, q2, w2, thd + 0.5 * h * k1[5], f, tau, thdd, minv, J, Jinv)
+        v3 = vadd(v, vscale(0.5 * h, k2[1]))
+        q3 = _q_axpy(q, 0.5 * h, k2[2])
+        w3 = vadd(w, vscale(0.5 * h, k2[3]))
+        k3 = _rhs(v3, q3, w3, thd + 0.5 * h * k2[5], f, tau, thdd, minv, J, Jinv)
+        v4 = vadd(v, vscale(h, k3[1]))
+        q4 = _q_axpy(q, h, k3[2])
+        w4 = vadd(w, vscale(h, k3[3]))
+        k4 = _rhs(v4, q4, w4, thd + h * k3[5], f, tau, thdd, minv, J, Jinv)
+        s = h / 6.0
+        p = (
+            p[0] + s * (k1[0][0] + 2 * k2[0][0] + 2 * k3[0][0] + k4[0][0]),
+            p[1] + s * (k1[0][1] + 2 * k2[0][1] + 2 * k3[0][1] + k4[0][1]),
+            p[2] + s * (k1[0][2] + 2 * k2[0][2] + 2 * k3[0][2] + k4[0][2]),
+        )
+        v = (
+            v[0] + s * (k1[1][0] + 2 * k2[1][0] + 2 * k3[1][0] + k4[1][0]),
+            v[1] + s * (k1[1][1] + 2 * k2[1][1] + 2 * k3[1][1] + k4[1][1]),
+            v[2] + s * (k1[1][2] + 2 * k2[1][2] + 2 * k3[1][2] + k4[1][2]),
+        )
+        qn = (
+            q[0] + s * (k1[2][0] + 2 * k2[2][0] + 2 * k3[2][0] + k4[2][0]),
+            q[1] + s * (k1[2][1] + 2 * k2[2][1] + 2 * k3[2][1] + k4[2][1]),
+            q[2] + s * (k1[2][2] + 2 * k2[2][2] + 2 * k3[2][2] + k4[2][2]),
+            q[3] + s * (k1[2][3] + 2 * k2[2][3] + 2 * k3[2][3] + k4[2][3]),
+        )
+        nq = np.sqrt(qn[0] ** 2 + qn[1] ** 2 + qn[2] ** 2 + qn[3] ** 2)
+        q = (qn[0] / nq, qn[1] / nq, qn[2] / nq, qn[3] / nq)
+        w = (
+            w[0] + s * (k1[3][0] + 2 * k2[3][0] + 2 * k3[3][0] + k4[3][0]),
+            w[1] + s * (k1[3][1] + 2 * k2[3][1] + 2 * k3[3][1] + k4[3][1]),
+            w[2] + s * (k1[3][2] + 2 * k2[3][2] + 2 * k3[3][2] + k4[3][2]),
+        )
+        th = th + s * (k1[4] + 2 * k2[4] + 2 * k3[4] + k4[4])
+        thd = thd + s * (k1[5] + 2 * k2[5] + 2 * k3[5] + k4[5])
+    x[0], x[1], x[2] = p
+    x[3], x[4], x[5] = v
+    x[6], x[7], x[8], x[9] = q
+    x[10], x[11], x[12] = w
+    x[13] = th
+    x[14] = thd
+
+
+@nb.njit(**NJIT)
+def rk4_batch(x, u, mass, J, Jinv, dt, substeps):
+    """:func:`rk4_body` over rows of ``x`` (N, 15) with inputs ``u`` (N, 7), per-body ``mass`` (N,), ``J``, ``Jinv`` (N, 3, 3)."""
+    for i in range(x.shape[0]):
+        f = (u[i, 0], u[i, 1], u[i, 2])
+        tau = (u[i, 3], u[i, 4], u[i, 5])
+        rk4_body(x[i], f, tau, u[i, 6], mass[i], J[i], Jinv[i], dt, substeps)
+
+
+# --- Python API --------------------------------------------------------------
+def integrate(x, u, dt: float, mass: float = 1.0, inertia=(0.01, 0.01, 0.01), substeps: int = 1) -> np.ndarray:
+    """Return the state(s) ``x`` advanced by ``dt`` under the held input(s) ``u``.
+
+    ``x`` has shape ``(..., 15)`` and ``u`` ``(..., 7)`` (broadcasting); ``dt``
+    may be negative (integrates backwards). Same compiled RK4 as the envs.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    u = np.asarray(u, dtype=np.float64)
+    if x.shape[-1:] != (NX,):
+        raise ValueError(f"x must have shape (..., {NX}), got {x.shape}")
+    if u.shape[-1:] != (NU,):
+        raise ValueError(f"u must have shape (..., {NU}), got {u.shape}")
+    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(u))):
+        raise ValueError("x and u must be finite")
+    if not float(mass) > 0.0 or not np.isfinite(mass):
+        raise ValueError(f"mass must be a positive finite number, got {mass}")
+    if int(substeps) < 1:
+        raise ValueError(f"substeps must be >= 1, got {substeps}")
+    j = inertia_matrix(inertia)
+    shape = np.broadcast_shapes(x.shape[:-1], u.shape[:-1])
+    xb = np.ascontiguousarray(np.broadcast_to(x, shape + (NX,)).reshape(-1, NX)).copy()
+    ub = np.ascontiguousarray(np.broadcast_to(u, shape + (NU,)).reshape(-1, NU))
+    n = xb.shape[0]
+    rk4_batch(
+        xb,
+        ub,
+        np.full(n, float(mass)),
+        np.ascontiguousarray(np.broadcast_to(j, (n, 3, 3))),
+        np.ascontiguousarray(np.broadcast_to(np.linalg.inv(j), (n, 3, 3))),
+        float(dt),
+        int(substeps),
+    )
+    return xb.reshape(shape + (NX,))

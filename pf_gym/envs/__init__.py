@@ -1,0 +1,1 @@
+"""Environments: the pose-following task (single and vectorized)."""

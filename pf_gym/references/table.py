@@ -1,0 +1,142 @@
+"""Dense interpolation table of a reference, evaluated inside compiled kernels.
+
+Any :class:`~pf_gym.references.Reference` (analytic, spline, user callables) is
+compiled into one uniform-grid table so that the simulator and the controllers
+need a single compiled evaluation routine, whatever the reference.
+
+Layout
+------
+``data`` has shape ``(M, 2 * NCH)``: ``data[i, :NCH]`` are the channel values
+at node ``θ_i = θ0 + i h`` and ``data[i, NCH:]`` their θ-derivatives. Channels:
+
+======  =========  =====================================  ===========================
+slice   symbol     meaning (world frame)                  θ-derivative stored
+======  =========  =====================================  ===========================
+0:3     p_d        position                               p_d′ (exact)
+3:6     p_d′       tangent                                p_d″ (exact)
+6:9     p_d″       curvature vector                       p_d‴ (exact)
+9:13    q_d        attitude, wxyz                         ½ [0, ω_d] ∘ q_d (eq. 14a)
+13:16   ω_d        angular velocity per unit θ            ω_d′ (exact)
+16:19   ω_d′       its θ-derivative                       4th-order differences on the grid
+19      s          arc length                             ‖p_d′‖
+======  =========  =====================================  ===========================
+
+Evaluation is cubic Hermite interpolation per channel (``q_d`` renormalised),
+so the error is ``O(h⁴)`` -- with the default ``M = 4097`` nodes it is below
+``1e-9`` on the built-in references (``tests/test_table.py`` measures it).
+Where the source is only piecewise smooth (a cubic spline's ``p‴`` and hence
+``ω_d′`` jump at its knots) the jump is smeared over one grid interval.
+θ outside ``[θ0, θf]`` is clamped to the nearest end.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+from .._numba import NJIT
+
+NCH = 20
+P, DP, DDP, Q, W, DW, S = 0, 3, 6, 9, 13, 16, 19
+DEFAULT_NODES = 4097
+
+
+@nb.njit(**NJIT)
+def eval_into(data, theta0, h, theta, out):
+    """Interpolate all channels at ``theta`` (clamped to the domain) into ``out[:NCH]``."""
+    m = data.shape[0]
+    u = (theta - theta0) / h
+    if u <= 0.0:
+        u = 0.0
+    elif u >= m - 1:
+        u = m - 1.0
+    i = int(u)
+    if i > m - 2:
+        i = m - 2
+    t = u - i
+    t2 = t * t
+    t3 = t2 * t
+    h00 = 2.0 * t3 - 3.0 * t2 + 1.0
+    h10 = (t3 - 2.0 * t2 + t) * h
+    h01 = -2.0 * t3 + 3.0 * t2
+    h11 = (t3 - t2) * h
+    a = data[i]
+    b = data[i + 1]
+    for c in range(NCH):
+        out[c] = h00 * a[c] + h10 * a[NCH + c] + h01 * b[c] + h11 * b[NCH + c]
+    n = np.sqrt(out[Q] ** 2 + out[Q + 1] ** 2 + out[Q + 2] ** 2 + out[Q + 3] ** 2)
+    for c in range(4):
+        out[Q + c] /= n
+
+
+@nb.njit(**NJIT)
+def eval_many(data, theta0, h, thetas, out):
+    """:func:`eval_into` for each entry of the 1-D array ``thetas`` into ``out[k, :NCH]``."""
+    for k in range(thetas.shape[0]):
+        eval_into(data, theta0, h, thetas[k], out[k])
+
+
+def _grid_derivative(values: np.ndarray, h: float) -> np.ndarray:
+    """4th-order finite differences along axis 0 (one-sided 4th order at the ends)."""
+    d = np.empty_like(values)
+    v = values
+    d[2:-2] = (v[:-4] - 8 * v[1:-3] + 8 * v[3:-1] - v[4:]) / (12 * h)
+    d[0] = (-25 * v[0] + 48 * v[1] - 36 * v[2] + 16 * v[3] - 3 * v[4]) / (12 * h)
+    d[1] = (-3 * v[0] - 10 * v[1] + 18 * v[2] - 6 * v[3] + v[4]) / (12 * h)
+    d[-1] = (25 * v[-1] - 48 * v[-2] + 36 * v[-3] - 16 * v[-4] + 3 * v[-5]) / (12 * h)
+    d[-2] = (3 * v[-1] + 10 * v[-2] - 18 * v[-3] + 6 * v[-4] - v[-5]) / (12 * h)
+    return d
+
+
+class ReferenceTable:
+    """Uniform-grid cubic-Hermite table of a reference (see the module docstring).
+
+    Attributes ``data`` (C-contiguous ``(M, 40)``), ``theta0``, ``thetaf`` and
+    ``h`` are what the compiled kernels take.
+    """
+
+    def __init__(self, data: np.ndarray, theta0: float, thetaf: float):
+        self.data = np.ascontiguousarray(data, dtype=np.float64)
+        self.theta0 = float(theta0)
+        self.thetaf = float(thetaf)
+        self.h = (self.thetaf - self.theta0) / (self.data.shape[0] - 1)
+
+    @classmethod
+    def from_reference(cls, ref, n: int | None = None) -> "ReferenceTable":
+        n = DEFAULT_NODES if n is None else int(n)
+        if n < 8:
+            raise ValueError(f"n (table nodes) must be >= 8, got {n}")
+        th = np.linspace(ref.theta0, ref.thetaf, n)
+        h = th[1] - th[0]
+        data = np.empty((n, 2 * NCH))
+        val, der = data[:, :NCH], data[:, NCH:]
+        p, dp, ddp, dddp = ref.position(th), ref.d_position(th), ref.dd_position(th), ref.ddd_position(th)
+        q, w, dw = ref.attitude(th), ref.omega(th), ref.d_omega(th)
+        val[:, P:P + 3], der[:, P:P + 3] = p, dp
+        val[:, DP:DP + 3], der[:, DP:DP + 3] = dp, ddp
+        val[:, DDP:DDP + 3], der[:, DDP:DDP + 3] = ddp, dddp
+        val[:, Q:Q + 4] = q
+        from .. import quat
+
+        wq = np.concatenate([np.zeros((n, 1)), w], axis=1)
+        der[:, Q:Q + 4] = 0.5 * quat.mul(wq, q)
+        val[:, W:W + 3], der[:, W:W + 3] = w, dw
+        val[:, DW:DW + 3], der[:, DW:DW + 3] = dw, _grid_derivative(dw, h)
+        val[:, S] = ref.arc_length(th)
+        der[:, S] = np.linalg.norm(dp, axis=1)
+        return cls(data, ref.theta0, ref.thetaf)
+
+    @property
+    def nodes(self) -> int:
+        return self.data.shape[0]
+
+    def evaluate(self, theta) -> np.ndarray:
+        """All channels at ``theta`` (any shape; clamped), shape ``θ.shape + (NCH,)``."""
+        th = np.asarray(theta, dtype=np.float64)
+        flat = np.ascontiguousarray(th.reshape(-1))
+        out = np.empty((flat.shape[0], NCH))
+        eval_many(self.data, self.theta0, self.h, flat, out)
+        return out.reshape(th.shape + (NCH,))
+
+    def __repr__(self) -> str:
+        return f"ReferenceTable(nodes={self.nodes}, theta=[{self.theta0:g}, {self.thetaf:g}])"
