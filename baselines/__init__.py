@@ -1,0 +1,41 @@
+"""Hand-designed controllers for ``pf_gym/PoseFollowing-v0``, created by name.
+
+>>> import gymnasium as gym, pf_gym, baselines
+>>> env = gym.make("pf_gym/PoseFollowing-v0")
+>>> ctrl = baselines.make("pose-following", env, profile="slow")
+>>> obs, _ = env.reset(seed=0)
+>>> action, _ = ctrl.predict(obs)
+
+Every controller has SB3's ``predict(obs, state=None, episode_start=None,
+deterministic=True)`` and ``reset()``, and accepts one observation or a batch.
+"""
+
+from __future__ import annotations
+
+from .decoupled_pd import DecoupledPD
+from .pose_following import PoseFollowing, PoseTracking
+from .profiles import PRESETS, CallableProfile, Constant, DistanceProfile, Profile, Sinusoidal, make_profile
+
+REGISTRY = {
+    "pose-following": PoseFollowing,
+    "pose-tracking": PoseTracking,
+    "decoupled-pd": DecoupledPD,
+}
+
+
+def make(name: str, env, **params):
+    """Create the controller ``name`` (one of :data:`REGISTRY`) for ``env`` with ``params``.
+
+    Unknown names raise ``ValueError`` listing the valid ones; unknown parameters
+    raise ``TypeError`` naming them.
+    """
+    if name not in REGISTRY:
+        raise ValueError(f"unknown controller {name!r}; expected one of {sorted(REGISTRY)}")
+    try:
+        return REGISTRY[name](env, **params)
+    except TypeError as e:
+        raise TypeError(f"baselines.make({name!r}): {e}") from None
+
+
+__all__ = ["make", "REGISTRY", "PoseFollowing", "PoseTracking", "DecoupledPD", "Profile", "Constant", "Sinusoidal",
+           "DistanceProfile", "CallableProfile", "PRESETS", "make_profile"]  # fmt: skip

@@ -1,0 +1,225 @@
+"""Dual-quaternion pose-following (the paper's law, eqs. 8–10, Theorems 1–2) and pose-tracking [22].
+
+Derivation (with the inertial-frame dual twist ``ω̂ = [0, ω_w] + ε[0, ṗ + p × ω_w]``)
+----------------------------------------------------------------------------------
+Let ``X = Ad_{q̂_e} ω̂_d(θ)``, so that ``ω̂_e = ω̂ − θ̇ X`` (eq. 15b; ``ω̂_d* = −ω̂_d``).
+With ``q̂̇_e = ½ ω̂_e ∘ q̂_e`` (eq. 7a) the derivative of the adjoint is
+
+    d/dt X = ½(ω̂_e ∘ X − X ∘ ω̂_e) + θ̇ Ad_{q̂_e} ω̂_d′ = ω̂_e × X + θ̇ Ad_{q̂_e} ω̂_d′
+
+(``×`` the dual cross product). This is the bracket (7d) written with the
+conjugates in the right places -- the printed (7d) has ``q̂_e`` where
+``q̂_e*`` belongs. Hence
+
+    ω̂̇_e = F̂ + Û − θ̈ X − θ̇ (ω̂_e × X) − θ̇² Ad_{q̂_e} ω̂_d′          (7c–d)
+
+and the feedforward (9) plus feedback (10) are
+
+    Û = −F̂ + U_θ X + θ̇ (ω̂_e × X) + θ̇² Ad_{q̂_e} ω̂_d′ − 2 k̂p ⊙ ln(λ q̂_e) − k̂v ⊙ ω̂_e
+
+giving ``ω̂̇_e = −2 k̂p ⊙ ln(λ q̂_e) − k̂v ⊙ ω̂_e`` when ``θ̈ = U_θ``. The damping
+acts on the twist *error* ``ω̂_e`` (as in [22]); the printed (10) has ``ω̂``.
+``λ = +1`` if the scalar part of the rotation of ``q̂_e`` is ``≥ 0``, else ``−1``.
+
+Plant terms (12d), all in the world frame: ``F̂ = a + ε(p × a + ṗ × ω_w)`` with
+``a = −R J⁻¹(ω × Jω)`` (the sign of (12d)'s ``a`` is a known slip: (1b) gives
+a minus), and ``Û = J_w⁻¹τ_w + ε(f/m + p × J_w⁻¹τ_w)``. So from ``Û = u_r + ε u_d``:
+``τ = J Rᵀ u_r`` (body frame) and ``f = m (u_d − p × u_r)`` (world frame).
+
+Pose-parameter law ``U_θ``: Theorem 2 ``−kθ(θ̇ − θ_vd(θ)) + θ̇ θ_vd′(θ)`` for a
+θ-profile, eq. (11) ``−kθ(θ̇ − θ_vd(δ))`` for a δ-profile, or a user law
+(Theorem 1). Pose-tracking [22] is the same law with ``θ̇ = 1/T``, ``θ̈ = 0``.
+
+Sampled control: the env holds the action over each period ``dt``, so the
+cancellation is exact only at the sampling instants, leaving an ``O(dt)``
+residual on curved paths. ``lookahead=0.5`` evaluates the law at the state
+predicted half a period ahead (one Euler step of the plant under the
+un-shifted action), which reduces the residual to ``O(dt²)``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+from pf_gym._numba import NJIT, dq_translation, dv_Ad, dv_cross, matvec, qlog, qrot, qrot_inv, vadd, vcross, vscale, vsub
+from pf_gym.dynamics import NX, _rhs
+from pf_gym.errors import body_error, ref_parts, ref_twists
+from pf_gym.references.table import NCH, eval_into
+
+from .base import MODE_CLOCK, MODE_DISTANCE, MODE_THETA, Controller, dual_gain, env_model, positive
+
+
+@nb.njit(inline="always")
+def theta_law(x, r, law, ktheta, uext):
+    """``U_θ`` of the law row ``[mode, kind, a0..a3]`` (see :mod:`baselines.profiles`)."""
+    mode = int(law[0])
+    th = x[13]
+    thd = x[14]
+    if mode == MODE_THETA:
+        kind = int(law[1])
+        if kind == 0:
+            return -ktheta * (thd - law[2])
+        arg = law[4] * th + law[5]
+        vd = law[2] + law[3] * math.sin(arg)
+        dvd = law[3] * law[4] * math.cos(arg)
+        return -ktheta * (thd - vd) + thd * dvd
+    if mode == MODE_DISTANCE:
+        d = (x[0] - r[0], x[1] - r[1], x[2] - r[2])
+        sp2 = r[3] ** 2 + r[4] ** 2 + r[5] ** 2
+        along = d[0] * r[3] + d[1] * r[4] + d[2] * r[5]
+        delta = d[0] ** 2 + d[1] ** 2 + d[2] ** 2 - along * along / sp2
+        s = (delta - law[2]) / (law[4] - law[2])
+        s = min(1.0, max(0.0, s))
+        return -ktheta * (thd - (law[3] + s * (law[5] - law[3])))
+    if mode == MODE_CLOCK:
+        return 0.0
+    return uext
+
+
+@nb.njit(**NJIT)
+def dq_law_body(x, r, mass, J, Jinv, kp, kv, ktheta, law, lam_switch, uext, out):
+    """The pose-following law (module docstring) for one state row; writes ``[f, τ, θ̈]`` to ``out``."""
+    p = (x[0], x[1], x[2])
+    v = (x[3], x[4], x[5])
+    q = (x[6], x[7], x[8], x[9])
+    wb = (x[10], x[11], x[12])
+    thd = x[14]
+    er, ed, wea, web, xa, xb = body_error(x, r)
+    pd, dpd, ddpd, qd, wd, dwd = ref_parts(r)
+    twd, dtwd = ref_twists(pd, dpd, ddpd, wd, dwd)
+    u_th = theta_law(x, r, law, ktheta, uext)
+    lam = 1.0
+    if lam_switch and er[0] < 0.0:
+        lam = -1.0
+    lr = qlog((lam * er[0], lam * er[1], lam * er[2], lam * er[3]))
+    pe = dq_translation(er, ed)
+    # F̂ (12d): a = −R J⁻¹ (ω × Jω) in the world frame
+    ww = qrot(q, wb)
+    a_w = qrot(q, vscale(-1.0, matvec(Jinv, vcross(wb, matvec(J, wb)))))
+    fa = a_w
+    fb = vadd(vcross(p, a_w), vcross(v, ww))
+    ca, cb = dv_cross(wea, web, xa, xb)
+    aa, ab = dv_Ad(er, ed, dtwd[0], dtwd[1])
+    th2 = thd * thd
+    ua = (0.0, 0.0, 0.0)
+    ub = (0.0, 0.0, 0.0)
+    ua0 = [0.0, 0.0, 0.0]
+    ub0 = [0.0, 0.0, 0.0]
+    for k in range(3):
+        ua0[k] = -fa[k] + u_th * xa[k] + thd * ca[k] + th2 * aa[k] - 2.0 * kp[1 + k] * lr[k] - kv[1 + k] * wea[k]
+        ub0[k] = -fb[k] + u_th * xb[k] + thd * cb[k] + th2 * ab[k] - 2.0 * kp[5 + k] * 0.5 * pe[k] - kv[5 + k] * web[k]
+    ua = (ua0[0], ua0[1], ua0[2])
+    ub = (ub0[0], ub0[1], ub0[2])
+    tau = matvec(J, qrot_inv(q, ua))
+    f = vscale(mass, vsub(ub, vcross(p, ua)))
+    out[0], out[1], out[2] = f
+    out[3], out[4], out[5] = tau
+    out[6] = u_th
+
+
+@nb.njit(**NJIT)
+def predict_half_step(x, u, mass, J, Jinv, dt, xm):
+    """``xm = x + dt · ẋ(x, u)`` (explicit Euler, ``q`` renormalised) -- the lookahead predictor."""
+    v = (x[3], x[4], x[5])
+    q = (x[6], x[7], x[8], x[9])
+    w = (x[10], x[11], x[12])
+    dp, dv, dq, dw, dth, dthd = _rhs(v, q, w, x[14], (u[0], u[1], u[2]), (u[3], u[4], u[5]), u[6], 1.0 / mass, J, Jinv)
+    for k in range(3):
+        xm[k] = x[k] + dt * dp[k]
+        xm[3 + k] = x[3 + k] + dt * dv[k]
+        xm[10 + k] = x[10 + k] + dt * dw[k]
+    n = 0.0
+    for k in range(4):
+        xm[6 + k] = x[6 + k] + dt * dq[k]
+        n += xm[6 + k] ** 2
+    n = math.sqrt(n)
+    for k in range(4):
+        xm[6 + k] /= n
+    xm[13] = x[13] + dt * dth
+    xm[14] = x[14] + dt * dthd
+
+
+@nb.njit(**NJIT)
+def dq_law_batch(x, tab, th0, h, mass, J, Jinv, kp, kv, ktheta, law, lam_switch, uext, lookahead_dt, out):
+    """:func:`dq_law_body` over the rows of ``x`` (N, 15), optionally with the lookahead."""
+    r = np.empty(NCH)
+    xm = np.empty(NX)
+    for i in range(x.shape[0]):
+        eval_into(tab, th0, h, x[i, 13], r)
+        dq_law_body(x[i], r, mass, J, Jinv, kp, kv, ktheta, law, lam_switch, uext[i], out[i])
+        if lookahead_dt > 0.0:
+            predict_half_step(x[i], out[i], mass, J, Jinv, lookahead_dt, xm)
+            if law[0] == MODE_CLOCK:
+                xm[14] = x[i, 14]
+            eval_into(tab, th0, h, xm[13], r)
+            dq_law_body(xm, r, mass, J, Jinv, kp, kv, ktheta, law, lam_switch, uext[i], out[i])
+
+
+class PoseFollowing(Controller):
+    """Dual-quaternion pose-following (eqs. 8–10) with a velocity profile (Theorem 2, eq. 11).
+
+    Parameters
+    ----------
+    env: the ``PoseFollowing-v0`` env (or vector env) it acts in; m, J and the
+        reference are read from it.
+    kp, kv: dual gains ``k̂p``, ``k̂v`` -- a scalar, ``(k_rot, k_trans)``, 6 or 8
+        numbers. Default 3 (the paper's).
+    k_theta: ``kθ`` of the pose-parameter law. Default 1.
+    profile: preset name (``slow``, ``fast``, ``sinusoidal``, ``progressive``,
+        ``medium``, ``conservative``), a number (constant ``θ_vd``), a
+        :class:`~baselines.profiles.Profile` or a callable ``θ ↦ θ_vd``.
+        Default ``"fast"``.
+    theta_law: optional callable ``state (15,) -> θ̈`` overriding the profile
+        (Theorem 1: it must keep ``θ̇ > 0``).
+    lambda_switch: the λ switch of eq. (10). ``False`` is the paper's ablation
+        (converges to ``+Î`` only).
+    lookahead: fraction of the control period ahead at which the law is
+        evaluated (0 = at the sample, the paper's; 0.5 = mid-step, see the module
+        docstring).
+    """
+
+    def __init__(self, env, kp=3.0, kv=3.0, k_theta: float = 1.0, profile="fast", theta_law=None,
+                 lambda_switch: bool = True, lookahead: float = 0.0):  # fmt: skip
+        super().__init__(env, profile=profile, k_theta=k_theta, theta_law=theta_law)
+        if self.model["timing_law"] is not None and not self.uses_clock:
+            raise ValueError(
+                "pose-following drives θ itself; make the env without timing_law (or use 'pose-tracking')"
+            )
+        self.kp = dual_gain(kp, "kp")
+        self.kv = dual_gain(kv, "kv")
+        if not isinstance(lambda_switch, (bool, np.bool_)):
+            raise ValueError(f"lambda_switch must be True or False, got {lambda_switch!r}")
+        self.lambda_switch = bool(lambda_switch)
+        lookahead = float(lookahead)
+        if not 0.0 <= lookahead <= 1.0:
+            raise ValueError(f"lookahead must lie in [0, 1], got {lookahead!r}")
+        self.lookahead = lookahead
+
+    def _kernel_call(self, x, law, uext, out):
+        data, th0, h = self._tab
+        dq_law_batch(x, data, th0, h, self.model["mass"], self._J, self._Jinv, self.kp, self.kv, self.k_theta, law,
+                     self.lambda_switch, uext, self.lookahead * self.model["dt"], out)  # fmt: skip
+
+    def __repr__(self):
+        return f"PoseFollowing(profile={self.profile!r}, lambda_switch={self.lambda_switch}, lookahead={self.lookahead})"
+
+
+class PoseTracking(PoseFollowing):
+    """Dual-quaternion pose-tracking of Wang & Yu [22] on the time reference ``θ(t) = θ0 + t/T``.
+
+    The same feedback-linearising law with ``θ̇ = 1/T`` and ``θ̈ = 0``; the env must
+    be made with ``timing_law=T`` (it drives θ by the clock).
+    """
+
+    uses_clock = True
+
+    def __init__(self, env, kp=3.0, kv=3.0, lambda_switch: bool = True, lookahead: float = 0.0):
+        if env_model(env)["timing_law"] is None:
+            raise ValueError("pose-tracking needs an env made with timing_law=T (the duration T in seconds)")
+        super().__init__(env, kp=kp, kv=kv, profile=None, lambda_switch=lambda_switch, lookahead=lookahead)
+
+    def __repr__(self):
+        return f"PoseTracking(T={self.model['timing_law']}, lambda_switch={self.lambda_switch})"
