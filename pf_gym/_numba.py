@@ -96,8 +96,10 @@ def qrot_inv(q, v):
 def qlog(q):
     """Vector part ``½ φ n`` of the log of unit ``q`` (as :func:`pf_gym.quat.log`)."""
     s = math.sqrt(q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
-    if s < 1e-8:
-        ratio = 1.0 / q[0] if q[0] != 0.0 else 0.0
+    if s < 1e-8 and q[0] > 0.0:
+        ratio = 1.0 / q[0]
+    elif s == 0.0:
+        ratio = 0.0  # q = -1: a rotation of 2π, axis undefined
     else:
         ratio = math.atan2(s, q[0]) / s
     return (ratio * q[1], ratio * q[2], ratio * q[3])

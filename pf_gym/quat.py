@@ -214,16 +214,19 @@ def log(q) -> np.ndarray:
 
     ``φ = 2 atan2(‖u‖, w) ∈ [0, 2π]`` is the rotation angle of ``q`` itself, *not*
     of the closer of ``±q`` (apply :func:`canonical` first for that). The factor
-    ``atan2(s, w)/s`` uses ``1/w`` below ``s = 1e-8``; it is singular only at
-    ``q = −1`` (a rotation of 2π, where the axis is undefined).
+    ``atan2(s, w)/s`` uses ``1/w`` below ``s = 1e-8`` when ``w > 0``. At
+    exactly ``q = −1`` (a rotation of 2π) the axis is undefined and the result is
+    the zero vector; just off it the log is exact but ill-conditioned.
     """
     q = np.asarray(q, dtype=np.float64)
     u = q[..., 1:]
     s = np.linalg.norm(u, axis=-1, keepdims=True)
     w = q[..., :1]
-    small = s < _SMALL
-    safe = np.where(small, 1.0, s)
-    ratio = np.where(small, 1.0 / np.where(np.abs(w) < 1e-300, 1.0, w), np.arctan2(safe, w) / safe)
+    # Taylor branch only near the identity (w > 0): near w = -1 the ratio
+    # atan2(s, w)/s -> pi/s is large but exact, and must not be replaced by 1/w.
+    small = (s < _SMALL) & (w > 0.0)
+    safe = np.where(s == 0.0, 1.0, s)
+    ratio = np.where(small, 1.0 / np.where(w > 0.0, w, 1.0), np.arctan2(s, w) / safe)
     return ratio * u
 
 

@@ -1,0 +1,374 @@
+"""Paths ``p_d(θ)`` with θ-derivatives up to third order (world frame, metres).
+
+* :class:`SinePath` -- the planar sine of study 1, ``[6θ, 0.5 sin 15θ, 0]``;
+* :class:`WaypointSpline` -- C² cubic spline through waypoints (study 2 when closed);
+* :class:`Helix`, :class:`Line` -- analytic examples;
+* :class:`CallablePath` -- user callables, missing derivatives by finite differences.
+
+Derivatives are analytic for all but :class:`CallablePath`. Methods take
+validated float arrays of any shape (the :class:`~.base.Reference` validates θ)
+and return ``θ.shape + (3,)``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .base import Path
+from .fd import FD_REL_STEP, fd_derivative
+
+__all__ = ["SinePath", "WaypointSpline", "Helix", "Line", "CallablePath"]
+
+
+def _finite_scalar(x, name: str) -> float:
+    try:
+        v = float(x)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a real number, got {x!r}") from exc
+    if not np.isfinite(v):
+        raise ValueError(f"{name} must be finite, got {x!r}")
+    return v
+
+
+def _vec3(x, name: str) -> np.ndarray:
+    a = np.asarray(x, dtype=np.float64)
+    if a.shape != (3,) or not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be a finite 3-vector, got {x!r}")
+    return a
+
+
+def _stack(*cols):
+    cols = np.broadcast_arrays(*cols)
+    return np.stack(cols, axis=-1)
+
+
+class SinePath(Path):
+    """``p_d(θ) = [length_x θ, amplitude sin(frequency θ), 0]``, θ ∈ [0, 1] (study 1).
+
+    Defaults ``6, 0.5, 15`` are those of REPRODUCTION.md study 1 (a planar path in
+    the world x-y plane).
+    """
+
+    def __init__(self, length_x: float = 6.0, amplitude: float = 0.5, frequency: float = 15.0):
+        self.length_x = _finite_scalar(length_x, "length_x")
+        self.amplitude = _finite_scalar(amplitude, "amplitude")
+        self.frequency = _finite_scalar(frequency, "frequency")
+        if self.length_x == 0.0:
+            raise ValueError("length_x must be non-zero (the path would have zero speed)")
+        self.theta0, self.thetaf, self.closed, self.name = 0.0, 1.0, False, "sine"
+
+    def p(self, t):
+        t = np.asarray(t, dtype=np.float64)
+        return _stack(self.length_x * t, self.amplitude * np.sin(self.frequency * t), 0.0 * t)
+
+    def dp(self, t):
+        t = np.asarray(t, dtype=np.float64)
+        a, f = self.amplitude, self.frequency
+        return _stack(self.length_x + 0.0 * t, a * f * np.cos(f * t), 0.0 * t)
+
+    def ddp(self, t):
+        t = np.asarray(t, dtype=np.float64)
+        a, f = self.amplitude, self.frequency
+        return _stack(0.0 * t, -a * f**2 * np.sin(f * t), 0.0 * t)
+
+    def dddp(self, t):
+        t = np.asarray(t, dtype=np.float64)
+        a, f = self.amplitude, self.frequency
+        return _stack(0.0 * t, -a * f**3 * np.cos(f * t), 0.0 * t)
+
+
+class Line(Path):
+    """Straight segment ``p_d(θ) = start + θ (end − start)``, θ ∈ [0, 1]."""
+
+    def __init__(self, start=(0.0, 0.0, 0.0), end=(1.0, 0.0, 0.0)):
+        self.start = _vec3(start, "start")
+        self.end = _vec3(end, "end")
+        if np.linalg.norm(self.end - self.start) <= 1e-12 * max(1.0, np.abs(self.start).max()):
+            raise ValueError("end must differ from start (the line would have zero speed)")
+        self.theta0, self.thetaf, self.closed, self.name = 0.0, 1.0, False, "line"
+
+    def p(self, t):
+        t = np.asarray(t, dtype=np.float64)[..., None]
+        return self.start + t * (self.end - self.start)
+
+    def dp(self, t):
+        return np.broadcast_to(self.end - self.start, np.shape(t) + (3,)).copy()
+
+    def ddp(self, t):
+        return np.zeros(np.shape(t) + (3,))
+
+    def dddp(self, t):
+        return np.zeros(np.shape(t) + (3,))
+
+
+class Helix(Path):
+    """Helix about the world z axis through ``center``, θ ∈ [0, 1].
+
+    ``p_d(θ) = center + [r cos φ, r sin φ, pitch · turns · θ]`` with
+    ``φ = 2π turns θ + phase``; ``pitch`` is the rise per turn (m, may be 0 or
+    negative), so the arc length is ``turns · sqrt((2π r)² + pitch²)``.
+    """
+
+    def __init__(self, radius: float = 1.0, pitch: float = 0.5, turns: float = 2.0,
+                 center=(0.0, 0.0, 0.0), phase: float = 0.0):
+        self.radius = _finite_scalar(radius, "radius")
+        self.pitch = _finite_scalar(pitch, "pitch")
+        self.turns = _finite_scalar(turns, "turns")
+        self.phase = _finite_scalar(phase, "phase")
+        self.center = _vec3(center, "center")
+        if self.radius <= 0:
+            raise ValueError(f"radius must be > 0, got {radius!r}")
+        if self.turns <= 0:
+            raise ValueError(f"turns must be > 0, got {turns!r}")
+        self.theta0, self.thetaf, self.name = 0.0, 1.0, "helix"
+        self.closed = self.pitch == 0.0 and float(self.turns).is_integer()
+        self._w = 2.0 * np.pi * self.turns
+
+    def p(self, t):
+        t = np.asarray(t, dtype=np.float64)
+        ph = self._w * t + self.phase
+        r = self.radius
+        return self.center + _stack(r * np.cos(ph), r * np.sin(ph), self.pitch * self.turns * t)
+
+    def dp(self, t):
+        t = np.asarray(t, dtype=np.float64)
+        ph, w, r = self._w * t + self.phase, self._w, self.radius
+        return _stack(-r * w * np.sin(ph), r * w * np.cos(ph), self.pitch * self.turns + 0.0 * t)
+
+    def ddp(self, t):
+        t = np.asarray(t, dtype=np.float64)
+        ph, w, r = self._w * t + self.phase, self._w, self.radius
+        return _stack(-r * w**2 * np.cos(ph), -r * w**2 * np.sin(ph), 0.0 * t)
+
+    def dddp(self, t):
+        t = np.asarray(t, dtype=np.float64)
+        ph, w, r = self._w * t + self.phase, self._w, self.radius
+        return _stack(r * w**3 * np.sin(ph), -r * w**3 * np.cos(ph), 0.0 * t)
+
+
+class WaypointSpline(Path):
+    """C² cubic interpolating spline through 3-D waypoints (own solver, numpy only).
+
+    Parameters
+    ----------
+    points : (N, 3) array of waypoints (metres, world frame).
+    closed : if true the spline is *periodic* (p, p′, p″ continuous across the
+        closure θf ≡ θ0); the first point is appended if the last differs from it.
+    theta : optional strictly increasing knots, one per waypoint (for a closed
+        spline: one per point of the closed polygon, repeated end point included).
+        Default: normalised cumulative chord length, so θ ∈ [0, 1] and the i-th
+        waypoint is at θ_i = (Σ_{j<i} ‖P_{j+1} − P_j‖) / total.
+    end_condition : open splines only -- ``"not-a-knot"`` (default: p‴ continuous
+        at the second and second-last knots, the most accurate choice for
+        sampled smooth curves; with 3 points it is the interpolating parabola) or
+        ``"natural"`` (p″ = 0 at both ends).
+
+    Knots are the :attr:`breakpoints`: p‴ jumps there, hence so does ``ω_d′`` of a
+    tangent-following frame. At a knot the right-hand piece is evaluated.
+    """
+
+    def __init__(self, points, closed: bool = False, theta=None, end_condition: str = "not-a-knot",
+                 name: str | None = None):
+        pts = np.array(points, dtype=np.float64, copy=True) if _is_numeric(points) else None
+        if pts is None or pts.ndim != 2 or pts.shape[1] != 3:
+            shape = None if pts is None else pts.shape
+            raise ValueError(f"points must be an array of shape (N, 3), got shape {shape}")
+        if not np.all(np.isfinite(pts)):
+            raise ValueError("points must be finite")
+        if end_condition not in ("not-a-knot", "natural"):
+            raise ValueError(f"end_condition must be 'not-a-knot' or 'natural', got {end_condition!r}")
+        self.closed = bool(closed)
+        scale = max(1.0, float(np.abs(pts).max())) if pts.size else 1.0
+        if self.closed and len(pts) >= 1 and np.linalg.norm(pts[-1] - pts[0]) > 1e-12 * scale:
+            pts = np.vstack([pts, pts[:1]])
+        elif self.closed and len(pts) >= 1:
+            pts[-1] = pts[0]
+        need = 3 if self.closed else 2
+        n_distinct = len(pts) - 1 if self.closed else len(pts)
+        if n_distinct < need:
+            kind = "closed" if self.closed else "open"
+            raise ValueError(f"points: a {kind} spline needs at least {need} distinct waypoints, got {n_distinct}")
+        seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+        rep = np.nonzero(seg <= 1e-12 * scale)[0]
+        if rep.size:
+            i = int(rep[0])
+            raise ValueError(f"points: consecutive waypoints {i} and {i + 1} coincide ({pts[i].tolist()})")
+        if theta is None:
+            cum = np.concatenate([[0.0], np.cumsum(seg)])
+            knots = cum / cum[-1]
+        else:
+            knots = np.asarray(theta, dtype=np.float64)
+            if knots.shape != (len(pts),):
+                raise ValueError(
+                    f"theta must have one knot per waypoint{' of the closed polygon' if self.closed else ''} "
+                    f"(shape ({len(pts)},)), got shape {knots.shape}"
+                )
+            if not np.all(np.isfinite(knots)) or np.any(np.diff(knots) <= 0):
+                raise ValueError("theta (spline knots) must be finite and strictly increasing")
+        self.points = pts
+        self.knots = knots
+        self.end_condition = end_condition
+        self.theta0, self.thetaf = float(knots[0]), float(knots[-1])
+        self.name = name or ("closed spline" if self.closed else "spline")
+        m = _second_derivatives(knots, pts, self.closed, end_condition)
+        h = np.diff(knots)[:, None]
+        y0, y1, m0, m1 = pts[:-1], pts[1:], m[:-1], m[1:]
+        # piece i: p(θ) = a + b u + c u² + d u³, u = θ − θ_i
+        self._a = y0
+        self._b = (y1 - y0) / h - h * (2.0 * m0 + m1) / 6.0
+        self._c = 0.5 * m0
+        self._d = (m1 - m0) / (6.0 * h)
+
+    @property
+    def breakpoints(self) -> np.ndarray:
+        return self.knots
+
+    def _piece(self, t):
+        t = np.asarray(t, dtype=np.float64)
+        i = np.clip(np.searchsorted(self.knots, t, side="right") - 1, 0, len(self.knots) - 2)
+        return i, (t - self.knots[i])[..., None]
+
+    def p(self, t):
+        i, u = self._piece(t)
+        return self._a[i] + u * (self._b[i] + u * (self._c[i] + u * self._d[i]))
+
+    def dp(self, t):
+        i, u = self._piece(t)
+        return self._b[i] + u * (2.0 * self._c[i] + 3.0 * u * self._d[i])
+
+    def ddp(self, t):
+        i, u = self._piece(t)
+        return 2.0 * self._c[i] + 6.0 * u * self._d[i]
+
+    def dddp(self, t):
+        i, _ = self._piece(t)
+        return 6.0 * self._d[i]
+
+
+def _is_numeric(x) -> bool:
+    try:
+        np.asarray(x, dtype=np.float64)
+        return True
+    except (TypeError, ValueError):
+        return False
+
+
+def _second_derivatives(t, y, closed: bool, end_condition: str) -> np.ndarray:
+    """Knot second derivatives ``M_i`` of the cubic spline (all 3 coordinates at once).
+
+    Interior (C² continuity) rows: ``h_{i−1} M_{i−1} + 2(h_{i−1} + h_i) M_i + h_i M_{i+1}
+    = 6 [(y_{i+1} − y_i)/h_i − (y_i − y_{i−1})/h_{i−1}]``.
+    """
+    n = len(t)
+    h = np.diff(t)
+    if closed:
+        k = n - 1  # unknowns M_0 … M_{n−2}; M_{n−1} = M_0
+        a = np.zeros((k, k))
+        r = np.zeros((k, 3))
+        for i in range(k):
+            hl, hr = h[i - 1], h[i]  # h[-1] is the closing segment
+            yl = y[i - 1] if i > 0 else y[n - 2]
+            a[i, (i - 1) % k] += hl
+            a[i, i] += 2.0 * (hl + hr)
+            a[i, (i + 1) % k] += hr
+            r[i] = 6.0 * ((y[i + 1] - y[i]) / hr - (y[i] - yl) / hl)
+        m = np.linalg.solve(a, r)
+        return np.vstack([m, m[:1]])
+    if n == 2:
+        return np.zeros((2, 3))
+    a = np.zeros((n, n))
+    r = np.zeros((n, 3))
+    for i in range(1, n - 1):
+        a[i, i - 1], a[i, i], a[i, i + 1] = h[i - 1], 2.0 * (h[i - 1] + h[i]), h[i]
+        r[i] = 6.0 * ((y[i + 1] - y[i]) / h[i] - (y[i] - y[i - 1]) / h[i - 1])
+    if end_condition == "natural":
+        a[0, 0] = a[-1, -1] = 1.0
+    elif n == 3:  # not-a-knot with 3 points: one parabola, M constant
+        a[0, 0], a[0, 1] = 1.0, -1.0
+        a[-1, -1], a[-1, -2] = 1.0, -1.0
+    else:  # p‴ continuous at knots 1 and n−2
+        a[0, :3] = [h[1], -(h[0] + h[1]), h[0]]
+        a[-1, -3:] = [h[-1], -(h[-2] + h[-1]), h[-2]]
+    return np.linalg.solve(a, r)
+
+
+class CallablePath(Path):
+    """Path from user callables.
+
+    ``p(θ)`` (and optionally ``dp``, ``ddp``, ``dddp``) are called with a 1-D float
+    array of θ values and must return an array of shape ``(len(θ), 3)``.
+
+    A missing derivative of order k is obtained by finite differences of the
+    highest-order *given* lower derivative (e.g. with only ``p``: all three from
+    ``p``; with ``p`` and ``dp``: ``ddp``, ``dddp`` from ``dp``). Stencils are
+    6th order (see :func:`~.fd.fd_derivative`) with step
+    ``h = fd_step · {1, 2, 4}`` for relative order 1, 2, 3, default
+    ``fd_step = 1e-3 (θf − θ0)``. Measured on the study-1 sine from ``p`` alone
+    (2.4 periods per domain) the relative errors are ~3e-12, 3e-10, 2e-8 for
+    ``dp, ddp, dddp`` (~3e-11, 1e-8, 6e-7 for 6.4 periods); pass analytic
+    derivatives when more is needed. Near the ends stencils are shifted inside
+    the domain unless ``extrapolate=True`` (then the callables are evaluated up
+    to ``4 h`` outside the domain).
+
+    Validated at construction on a probe grid: output shape, finiteness, and
+    speed ``‖dp/dθ‖ > 1e-9`` everywhere (``ValueError`` naming the path).
+    ``breakpoints`` (optional) are θ values where the path is only piecewise smooth.
+    """
+
+    def __init__(self, p, dp=None, ddp=None, dddp=None, theta0: float = 0.0, thetaf: float = 1.0,
+                 closed: bool = False, name: str = "callable path", fd_step: float | None = None,
+                 extrapolate: bool = False, breakpoints=None):
+        self.theta0 = _finite_scalar(theta0, "theta0")
+        self.thetaf = _finite_scalar(thetaf, "thetaf")
+        if not self.thetaf > self.theta0:
+            raise ValueError(f"thetaf must be > theta0, got [{theta0!r}, {thetaf!r}]")
+        self.closed, self.name, self.extrapolate = bool(closed), str(name), bool(extrapolate)
+        funcs = [p, dp, ddp, dddp]
+        for label, f in zip(("p", "dp", "ddp", "dddp"), funcs):
+            if f is not None and not callable(f):
+                raise ValueError(f"{label} must be callable or None, got {type(f).__name__}")
+        if p is None:
+            raise ValueError("p must be a callable θ -> (len(θ), 3)")
+        span = self.thetaf - self.theta0
+        base = FD_REL_STEP[1] * span if fd_step is None else _finite_scalar(fd_step, "fd_step")
+        if not 0 < base <= span / 50:
+            raise ValueError(f"fd_step must lie in (0, (θf − θ0)/50], got {fd_step!r}")
+        self.fd_step = base
+        self._funcs = funcs
+        bp = [self.theta0, self.thetaf] if breakpoints is None else list(breakpoints)
+        self._bp = np.unique(np.clip(np.concatenate([[self.theta0, self.thetaf], bp]), self.theta0, self.thetaf))
+        self.check(self.name)
+
+    @property
+    def breakpoints(self) -> np.ndarray:
+        return self._bp
+
+    def _call(self, order: int, t):
+        f = self._funcs[order]
+        flat = np.asarray(t, dtype=np.float64).reshape(-1)
+        out = np.asarray(f(flat), dtype=np.float64)
+        if out.shape != (flat.size, 3):
+            label = ("p", "dp", "ddp", "dddp")[order]
+            raise ValueError(f"path {self.name!r}: {label}(θ) must return shape (len(θ), 3), got {out.shape}")
+        return out
+
+    def _eval(self, order: int, t):
+        t = np.asarray(t, dtype=np.float64)
+        if self._funcs[order] is not None:
+            return self._call(order, t).reshape(t.shape + (3,))
+        src = max(j for j in range(order) if self._funcs[j] is not None)
+        k = order - src
+        h = self.fd_step * {1: 1.0, 2: 2.0, 3: 4.0}[k]
+        return fd_derivative(lambda x: self._call(src, x), t, k, self.theta0, self.thetaf, h, self.extrapolate)
+
+    def p(self, t):
+        return self._eval(0, t)
+
+    def dp(self, t):
+        return self._eval(1, t)
+
+    def ddp(self, t):
+        return self._eval(2, t)
+
+    def dddp(self, t):
+        return self._eval(3, t)
