@@ -176,10 +176,15 @@ def integrate(x, u, dt: float, mass: float = 1.0, inertia=(0.01, 0.01, 0.01), su
         raise ValueError("x and u must be finite")
     if not float(mass) > 0.0 or not np.isfinite(mass):
         raise ValueError(f"mass must be a positive finite number, got {mass}")
+    if not np.isfinite(float(dt)):
+        raise ValueError(f"dt must be a finite number, got {dt}")
     if int(substeps) < 1:
         raise ValueError(f"substeps must be >= 1, got {substeps}")
     j = inertia_matrix(inertia)
-    shape = np.broadcast_shapes(x.shape[:-1], u.shape[:-1])
+    try:
+        shape = np.broadcast_shapes(x.shape[:-1], u.shape[:-1])
+    except ValueError:
+        raise ValueError(f"the batch shapes of x {x.shape} and u {u.shape} do not broadcast") from None
     xb = np.ascontiguousarray(np.broadcast_to(x, shape + (NX,)).reshape(-1, NX)).copy()
     ub = np.ascontiguousarray(np.broadcast_to(u, shape + (NU,)).reshape(-1, NU))
     n = xb.shape[0]

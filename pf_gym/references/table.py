@@ -23,9 +23,15 @@ slice   symbol     meaning (world frame)                  θ-derivative stored
 
 Evaluation is cubic Hermite interpolation per channel (``q_d`` renormalised),
 so the error is ``O(h⁴)`` -- with the default ``M = 4097`` nodes it is below
-``1e-9`` on the built-in references (``tests/test_table.py`` measures it).
-Where the source is only piecewise smooth (a cubic spline's ``p‴`` and hence
-``ω_d′`` jump at its knots) the jump is smeared over one grid interval.
+``1e-9`` of each channel's scale (its largest value) on the smooth built-in
+references ("sine", "helix", "line"). Where the source is only piecewise smooth
+(a cubic spline's ``p‴`` and hence ``ω_d′`` jump at its knots: "spatial") the
+error stays below ``1e-8`` of scale away from the knots (for ``ω_d′``, more than
+three intervals away), but in the grid interval containing a knot a channel
+whose k-th θ-derivative jumps by Δ is off by ``O(h^k Δ)``: the ``ω_d′`` jump is
+smeared over that interval, ``p″`` and ``ω_d`` are off by ~``0.15 h Δ`` (about
+``6e-4`` of their scale on "spatial"), ``p`` by less than ``1e-9``
+(``tests/test_table.py`` measures all of this).
 θ outside ``[θ0, θf]`` is clamped to the nearest end.
 """
 
