@@ -31,23 +31,32 @@ FRAMES = {"world": 0, "body": 1, "path": 2}
 WINDOWS = {"always": 0, "theta": 1, "time": 2}
 
 
+def _floats(value):
+    try:
+        return np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        return None
+
+
 def _vec3(value, name: str) -> tuple:
-    a = np.asarray(value, dtype=np.float64)
-    if a.shape != (3,) or not np.all(np.isfinite(a)):
+    a = _floats(value)
+    if a is None or a.shape != (3,) or not np.all(np.isfinite(a)):
         raise ValueError(f"{name} must be 3 finite numbers, got {value!r}")
     return tuple(float(v) for v in a)
 
 
 def _std3(value, name: str) -> tuple:
-    a = np.broadcast_to(np.asarray(value, dtype=np.float64), (3,))
-    if not np.all(np.isfinite(a)) or np.any(a < 0):
+    a = _floats(value)
+    if a is not None and a.shape in ((), (1,)):
+        a = np.broadcast_to(a.reshape(()), (3,))
+    if a is None or a.shape != (3,) or not np.all(np.isfinite(a)) or np.any(a < 0):
         raise ValueError(f"{name} must be a non-negative number or 3 non-negative numbers, got {value!r}")
     return tuple(float(v) for v in a)
 
 
 def _interval(value, name: str, positive: bool = False) -> tuple:
-    a = np.asarray(value, dtype=np.float64)
-    if a.shape != (2,) or not np.all(np.isfinite(a)) or a[1] < a[0]:
+    a = _floats(value)
+    if a is None or a.shape != (2,) or not np.all(np.isfinite(a)) or a[1] < a[0]:
         raise ValueError(f"{name} must be an interval (lo, hi) with lo <= hi, got {value!r}")
     if positive and a[0] < 0:
         raise ValueError(f"{name} must be non-negative, got {value!r}")
@@ -55,7 +64,7 @@ def _interval(value, name: str, positive: bool = False) -> tuple:
 
 
 def _frame(value, name: str) -> str:
-    if value not in FRAMES:
+    if not isinstance(value, str) or value not in FRAMES:
         raise ValueError(f"{name} must be one of {sorted(FRAMES)}, got {value!r}")
     return value
 
@@ -181,6 +190,8 @@ class RandomPulse:
     def __post_init__(self):
         for f in ("start", "duration", "force_magnitude", "torque_magnitude"):
             object.__setattr__(self, f, _interval(getattr(self, f), f"random_pulse.{f}", positive=f != "start"))
+        if not isinstance(self.planar, (bool, np.bool_)):
+            raise ValueError(f"random_pulse.planar must be True or False, got {self.planar!r}")
         if self.window not in ("theta", "time"):
             raise ValueError(f"random_pulse.window must be 'theta' or 'time', got {self.window!r}")
 
@@ -231,10 +242,13 @@ def parse(spec) -> Any:
 
 
 def parse_all(specs) -> tuple:
+    """A tuple of spec objects from ``None``, one spec or an iterable of specs (see :func:`parse`)."""
     if specs is None:
         return ()
     if isinstance(specs, dict) or dataclasses.is_dataclass(specs):
         specs = [specs]
+    if isinstance(specs, (str, bytes)) or not hasattr(specs, "__iter__"):
+        raise ValueError(f"disturbances must be a list of specs (objects or dicts with a 'type' key), got {specs!r}")
     return tuple(parse(s) for s in specs)
 
 

@@ -72,6 +72,10 @@ CFG_FIELDS = (
     "effort_scale",
 )
 NCFG = len(CFG_FIELDS)
+#: optional tail of ``cfg``: observation bounds ``low`` (OBS_DIM) then ``high`` (OBS_DIM);
+#: when present, every observation row is clipped to them
+CFG_OBS_LO = NCFG
+CFG_OBS_HI = NCFG + OBS_DIM
 FAILURES = ("", "non-finite state", "position error bound exceeded", "speed bound exceeded", "angular speed bound exceeded")
 
 
@@ -151,12 +155,14 @@ def step_batch(x, t, u, ulo, uhi, mass, J, Jinv, timing, pulses, noise, obs_nois
     In/out: ``x`` (N,15), ``t`` (N,), ``aux`` (N, NAUX) (running integrals are
     read from it). Out: ``obs`` (N, OBS_DIM), ``reward`` (N,). ``timing`` (N, 2)
     holds ``[T, θ_start]``; ``T > 0`` selects the clock-driven timing law
-    ``θ = θ_start + t/T``. Returns the index of the first body whose action is
+    ``θ = θ_start + t/T``. If ``cfg`` carries the observation bounds (see
+    ``CFG_OBS_LO``), the observation is clipped to them. Returns the index of the first body whose action is
     not finite, or −1.
     """
     n = x.shape[0]
     dt = cfg[0]
     substeps = int(cfg[1])
+    clip_obs = cfg.shape[0] >= NCFG + 2 * OBS_DIM
     r = np.empty(NCH)
     xold = np.empty(NX)
     ua = np.empty(NU)
@@ -229,6 +235,15 @@ def step_batch(x, t, u, ulo, uhi, mass, J, Jinv, timing, pulses, noise, obs_nois
         pe_old = ai[A_PE]
         ad_old = ai[A_AD]
         observe_row(xi, t[i], r, obs[i], ai, obs_noise[i])
+        if clip_obs:
+            oi = obs[i]
+            for k in range(OBS_DIM):
+                lo = cfg[CFG_OBS_LO + k]
+                hi = cfg[CFG_OBS_HI + k]
+                if oi[k] < lo:
+                    oi[k] = lo
+                elif oi[k] > hi:
+                    oi[k] = hi
         ai[A_IPE] += 0.5 * dt * (pe_old + ai[A_PE])
         ai[A_IAE] += 0.5 * dt * (ad_old + ai[A_AD])
         ai[A_CLIP] = clipped

@@ -23,6 +23,8 @@ REWARD_SCALES = {"progress": 0.075, "position": 1.0, "effort": 10.0}
 
 
 def _positive(value, name: str) -> float:
+    if isinstance(value, (bool, str, bytes)):
+        raise ValueError(f"{name} must be a positive number, got {value!r}")
     try:
         v = float(value)
     except (TypeError, ValueError):
@@ -80,23 +82,32 @@ class TaskConfig:
             unknown = sorted(set(self.reward_weights) - set(w))
             if unknown:
                 raise ValueError(f"unknown reward_weights key(s) {unknown}; expected some of {sorted(w)}")
-            for k, v in self.reward_weights.items():
-                v = float(v)
+            for k, value in self.reward_weights.items():
+                try:
+                    v = float(value) if not isinstance(value, (bool, str, bytes)) else math.nan
+                except (TypeError, ValueError):
+                    v = math.nan
                 if not math.isfinite(v) or v < 0:
-                    raise ValueError(f"reward_weights[{k!r}] must be a non-negative number, got {v!r}")
+                    raise ValueError(f"reward_weights[{k!r}] must be a non-negative number, got {value!r}")
                 w[k] = v
         self.reward_weights = w
         for name in ("force_limit", "torque_limit", "theta_ddot_limit", "theta_tolerance", "max_position_error", "max_speed", "max_angular_speed"):
             setattr(self, name, _positive(getattr(self, name), name))
-        self.table = self.ref.table(self.table_nodes)
+        if self.table_nodes is not None and (
+            isinstance(self.table_nodes, bool) or not isinstance(self.table_nodes, (int, np.integer)) or self.table_nodes < 8
+        ):
+            raise ValueError(f"table_nodes must be None or an integer >= 8, got {self.table_nodes!r}")
+        self.table = self.ref.table(None if self.table_nodes is None else int(self.table_nodes))
 
     @property
     def action_high(self) -> np.ndarray:
         return np.array([self.force_limit] * 3 + [self.torque_limit] * 3 + [self.theta_ddot_limit])
 
     def cfg_vector(self) -> np.ndarray:
+        """The kernel's ``cfg`` (layout ``kernel.CFG_FIELDS``, then the observation bounds)."""
         w = self.reward_weights
-        return np.array(
+        low, high = observation_bounds(self)
+        head = np.array(
             [
                 self.dt,
                 self.substeps,
@@ -113,6 +124,7 @@ class TaskConfig:
                 REWARD_SCALES["effort"],
             ]
         )
+        return np.concatenate([head, low, high])
 
 
 RESET_OPTIONS = ("p", "v", "q", "w", "theta", "theta_dot", "random_start")
@@ -122,40 +134,80 @@ RANDOM_START_KEYS = ("radius", "max_angle", "theta")
 def _option_vec(options, key, n, default):
     if key not in options or options[key] is None:
         return default
-    a = np.asarray(options[key], dtype=np.float64)
-    if a.shape != np.shape(default) or not np.all(np.isfinite(a)):
+    try:
+        a = np.asarray(options[key], dtype=np.float64)
+    except (TypeError, ValueError):
+        a = None
+    if a is None or a.shape != np.shape(default) or not np.all(np.isfinite(a)):
         raise ValueError(f"reset option {key!r} must be {n} finite number(s), got {options[key]!r}")
     return a
 
 
+def _spec_number(spec, key, default):
+    value = spec.get(key, default)
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"random_start[{key!r}] must be a number, got {value!r}") from None
+    if not math.isfinite(v):
+        raise ValueError(f"random_start[{key!r}] must be finite, got {value!r}")
+    return v
+
+
+def max_theta_dot(cfg: TaskConfig) -> float:
+    """Bound on ``|θ̇|`` over an episode.
+
+    With a timing law ``θ̇ = 1/T``. Otherwise ``|θ̇(0)| ≤ θ̈_max·max_time`` (checked
+    at reset) and ``|θ̈| ≤ θ̈_max``, so ``|θ̇| ≤ 2·θ̈_max·max_time`` until truncation.
+    """
+    if cfg.timing_law is not None:
+        return 1.0 / cfg.timing_law
+    return 2.0 * cfg.theta_ddot_limit * cfg.max_time
+
+
 def initial_state(cfg: TaskConfig, rng: np.random.Generator, options: dict | None) -> np.ndarray:
-    """The start state for ``reset(options=...)`` (documented in the env docstring)."""
-    options = {} if options is None else dict(options)
-    unknown = sorted(set(options) - set(RESET_OPTIONS))
+    """The start state for ``reset(options=...)`` (documented in the env docstring).
+
+    Random parts are drawn first (always in the same order, whatever the
+    explicit options), then explicit options override them; with
+    ``random_start`` and no explicit ``theta``, θ is the closest-point parameter
+    of the final start position near the anchor.
+    """
+    if options is None:
+        options = {}
+    elif not isinstance(options, dict):
+        raise ValueError(f"reset options must be a dict with keys among {list(RESET_OPTIONS)}, got {options!r}")
+    unknown = sorted(set(options) - set(RESET_OPTIONS), key=str)
     if unknown:
         raise ValueError(f"unknown reset option(s) {unknown}; expected some of {list(RESET_OPTIONS)}")
     ref = cfg.ref
     span = ref.thetaf - ref.theta0
+    theta_opt = options.get("theta") is not None
     theta = float(_option_vec(options, "theta", 1, np.float64(ref.theta0)))
     if not ref.theta0 <= theta <= ref.thetaf:
         raise ValueError(f"reset option 'theta' must lie in [{ref.theta0}, {ref.thetaf}], got {theta}")
     rs = options.get("random_start", False)
+    if rs is not True and rs is not False and rs is not None and not isinstance(rs, dict):
+        raise ValueError(f"reset option 'random_start' must be True/False or a dict with keys {list(RANDOM_START_KEYS)}, got {rs!r}")
+    anchor = None
     if rs:
         spec = {} if rs is True else rs
-        if not isinstance(spec, dict):
-            raise ValueError(f"reset option 'random_start' must be True or a dict with keys {list(RANDOM_START_KEYS)}, got {rs!r}")
-        bad = sorted(set(spec) - set(RANDOM_START_KEYS))
+        bad = sorted(set(spec) - set(RANDOM_START_KEYS), key=str)
         if bad:
             raise ValueError(f"unknown random_start key(s) {bad}; expected some of {list(RANDOM_START_KEYS)}")
-        radius = float(spec.get("radius", 3.0))
-        max_angle = float(spec.get("max_angle", math.pi))
-        if not (math.isfinite(radius) and radius >= 0):
+        radius = _spec_number(spec, "radius", 3.0)
+        max_angle = _spec_number(spec, "max_angle", math.pi)
+        if radius < 0:
             raise ValueError(f"random_start['radius'] must be a non-negative number, got {spec.get('radius')!r}")
-        if not (math.isfinite(max_angle) and 0 <= max_angle <= math.pi):
+        if not 0 <= max_angle <= math.pi:
             raise ValueError(f"random_start['max_angle'] must lie in [0, pi], got {spec.get('max_angle')!r}")
-        lo, hi = spec.get("theta", (ref.theta0, ref.theta0 + 0.1 * span))
+        win = spec.get("theta", (ref.theta0, ref.theta0 + 0.1 * span))
+        try:
+            lo, hi = (float(v) for v in win)
+        except (TypeError, ValueError):
+            raise ValueError(f"random_start['theta'] must be an interval (lo, hi), got {win!r}") from None
         if not (ref.theta0 <= lo <= hi <= ref.thetaf):
-            raise ValueError(f"random_start['theta'] must be an interval inside [{ref.theta0}, {ref.thetaf}], got {(lo, hi)!r}")
+            raise ValueError(f"random_start['theta'] must be an interval inside [{ref.theta0}, {ref.thetaf}], got {win!r}")
         anchor = rng.uniform(lo, hi)
         d = rng.normal(size=3)
         d /= np.linalg.norm(d)
@@ -166,24 +218,73 @@ def initial_state(cfg: TaskConfig, rng: np.random.Generator, options: dict | Non
         else:
             axis = rng.normal(size=3)
             q = quat.mul(quat.from_axis_angle(axis, rng.uniform(0.0, max_angle)), ref.attitude(anchor))
-        th, _ = ref.project(p, theta_guess=anchor, window=0.25 * span)
-        theta = float(th)
-        v = np.zeros(3)
-        w = np.zeros(3)
     else:
         p = ref.position(theta)
         q = ref.attitude(theta)
-        v = np.zeros(3)
-        w = np.zeros(3)
     p = _option_vec(options, "p", 3, p)
-    v = _option_vec(options, "v", 3, v)
+    v = _option_vec(options, "v", 3, np.zeros(3))
     q = _option_vec(options, "q", 4, np.asarray(q, dtype=np.float64))
     q = quat.check_unit(q, "reset option 'q'") / np.linalg.norm(q)
-    w = _option_vec(options, "w", 3, w)
+    w = _option_vec(options, "w", 3, np.zeros(3))
+    if anchor is not None and not theta_opt:
+        th, _ = ref.project(p, theta_guess=anchor, window=0.25 * span)
+        theta = float(th)
     theta_dot = float(_option_vec(options, "theta_dot", 1, np.float64(0.0)))
     if cfg.timing_law is not None:
         theta_dot = 1.0 / cfg.timing_law
+    elif abs(theta_dot) > 0.5 * max_theta_dot(cfg):
+        raise ValueError(
+            f"reset option 'theta_dot' must satisfy |theta_dot| <= theta_ddot_limit * max_time = {0.5 * max_theta_dot(cfg):g}, got {theta_dot!r}"
+        )
+    # the start must not already violate the divergence limits (Episode End)
+    dist = float(np.linalg.norm(p - ref.position(theta)))
+    for name, value, limit in (
+        ("p", dist, cfg.max_position_error),
+        ("v", float(np.linalg.norm(v)), cfg.max_speed),
+        ("w", float(np.linalg.norm(w)), cfg.max_angular_speed),
+    ):
+        if value > limit:
+            what = "distance to p_d(theta)" if name == "p" else "norm"
+            raise ValueError(f"reset option {name!r}: {what} {value:g} exceeds the divergence limit {limit:g}")
     return make_state(p, v, q, w, theta, theta_dot)
+
+
+def observation_bounds(cfg: TaskConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Finite ``(low, high)`` of the observation, implied by the divergence limits.
+
+    A state that has not diverged has ``‖p − p_d‖ ≤ max_position_error``,
+    ``‖ṗ‖ ≤ max_speed``, ``‖ω‖ ≤ max_angular_speed`` and ``|θ̇| ≤``
+    :func:`max_theta_dot`; with the sampled maxima of ``‖p_d‖``, ``‖p_d′‖``,
+    ``‖ω_d‖`` (10 % margin) this bounds every entry, including ``q̂_e`` (eq. 6)
+    and ``ω̂_e`` (eq. 15b). Observations are clipped to these bounds, which only
+    acts on the step where the state diverges (and on far tails of observation noise).
+    """
+    ref = cfg.ref
+    th = np.linspace(ref.theta0, ref.thetaf, 2049)
+    pd = 1.1 * float(np.max(np.linalg.norm(ref.position(th), axis=-1))) + 1.0
+    dpd = 1.1 * float(np.max(np.linalg.norm(ref.d_position(th), axis=-1))) + 1.0
+    wd = 1.1 * float(np.max(np.linalg.norm(ref.omega(th), axis=-1))) + 1.0
+    pmax = cfg.max_position_error + pd  # ‖p‖
+    pe = pmax + pd  # ‖p_e‖ = ‖p − R(q_e) p_d‖
+    vmax, wmax, thd = cfg.max_speed, cfg.max_angular_speed, max_theta_dot(cfg)
+    th_pad = thd * cfg.max_time
+    high = np.empty(K.OBS_DIM)
+    low = np.empty(K.OBS_DIM)
+    high[0:3], high[3:6], high[6:10], high[10:13] = pmax, vmax, 1.0, wmax
+    low[:13] = -high[:13]
+    low[13], high[13] = ref.theta0 - th_pad, ref.thetaf + th_pad
+    low[14], high[14] = -thd, thd
+    high[15:19] = 1.0  # rotation part of q̂_e
+    high[19:23] = 0.5 * pe  # dual part ½ [0, p_e] ∘ q_e
+    high[23:27] = wmax + thd * wd  # ω_w − θ̇ R_e ω_d
+    high[27:31] = vmax + pmax * wmax + thd * (dpd + pd * wd + pe * wd)  # ṗ + p × ω_w − θ̇ (R_e b_d + p_e × R_e ω_d)
+    low[15:] = -high[15:]
+    return low, high
+
+
+def max_episode_steps(cfg: TaskConfig) -> int:
+    """``⌈max_time / dt⌉``: the step count at which an episode is truncated (``t ≥ max_time``)."""
+    return max(1, int(math.ceil(cfg.max_time / cfg.dt - 1e-9)))
 
 
 class Batch:
@@ -211,6 +312,10 @@ class Batch:
         self.ulo = -cfg.action_high
         self.uhi = cfg.action_high.copy()
         self.cfgv = cfg.cfg_vector()
+        self.obs_lo, self.obs_hi = observation_bounds(cfg)
+        #: an episode is truncated once ``t >= t_truncate``: after ``max_episode_steps(cfg)``
+        #: steps (half a step of slack absorbs the rounding of the accumulated ``t``)
+        self.t_truncate = (max_episode_steps(cfg) - 0.5) * cfg.dt
         self.any_wrench_noise = False
         self.any_obs_noise = False
 
@@ -237,6 +342,7 @@ class Batch:
         x, t, obs, aux, on = self.x[sub], self.t[sub], self.obs[sub], self.aux[sub], self.obs_noise[sub]
         tab = cfg.table
         K.reset_batch(x, t, tab.data, tab.theta0, tab.h, obs, aux, on)
+        np.clip(obs, self.obs_lo, self.obs_hi, out=obs)
         if not isinstance(sub, slice):
             self.x[sub], self.t[sub], self.obs[sub], self.aux[sub] = x, t, obs, aux
 
