@@ -77,7 +77,9 @@ MODE_THETA, MODE_DISTANCE, MODE_CLOCK, MODE_EXTERNAL = 0, 1, 2, 3
 class Controller:
     """Base class: observation handling, the θ law and the SB3 ``predict`` signature.
 
-    Subclasses set ``self._kernel_call(states, law_row, uext, out)``.
+    Subclasses implement ``self._kernel_call(obs, law_row, uext, out)``: ``obs``
+    is C-contiguous ``(N, ≥15)`` (only the state columns are read), and the call
+    returns the index of the first row with a non-finite state, or −1.
     """
 
     #: whether the controller drives θ with the env's timing law instead of a profile
@@ -88,7 +90,7 @@ class Controller:
         self.k_theta = positive(k_theta, "k_theta")
         self.theta_law = theta_law
         if theta_law is not None and not callable(theta_law):
-            raise ValueError(f"theta_law must be a callable obs -> theta_ddot, got {theta_law!r}")
+            raise TypeError(f"theta_law must be a callable state (15,) -> theta_ddot, got {theta_law!r}")
         self.profile: Profile | None = None
         if self.uses_clock or (self.model["timing_law"] is not None and theta_law is None and profile is None):
             self._law = np.array([MODE_CLOCK, 0, 0, 0, 0, 0], dtype=float)
@@ -102,11 +104,19 @@ class Controller:
         self._Jinv = np.ascontiguousarray(np.linalg.inv(self._J))
         t = self.model["table"]
         self._tab = (t.data, t.theta0, t.h)
+        self._uzero = np.zeros(1)
 
     # -- θ law evaluated in Python (user profiles / laws) ------------------------
-    def _external_u(self, x: np.ndarray) -> np.ndarray:
+    def _external_u(self, obs: np.ndarray) -> np.ndarray:
+        """``U_θ`` per row for the laws evaluated in Python (zeros, unused, otherwise)."""
+        n = obs.shape[0]
         if self._law[0] != MODE_EXTERNAL:
-            return np.zeros(x.shape[0])
+            if self._uzero.shape[0] < n:
+                self._uzero = np.zeros(n)
+            return self._uzero
+        x = obs[:, :NX]
+        if not np.all(np.isfinite(x)):
+            raise ValueError("observation must be finite")
         if self.theta_law is not None:
             return np.array([float(self.theta_law(row)) for row in x])
         th, thd = x[:, 13], x[:, 14]
@@ -122,14 +132,23 @@ class Controller:
         """The hand-designed controllers are memoryless; kept for the common interface."""
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        """SB3's policy interface: the action(s) for ``observation`` ``(obs_dim,)`` or ``(N, obs_dim)``.
+
+        Only the state ``obs[..., :15]`` is read, so an observation of the
+        PoseFollowing env (31) or a bare state (15) both work. ``state`` is
+        returned unchanged (the controllers are memoryless).
+        """
         obs = np.asarray(observation, dtype=np.float64)
         single = obs.ndim == 1
-        x = obs[None, :NX] if single else obs[:, :NX]
-        if x.shape[-1] != NX or obs.ndim > 2:
-            raise ValueError(f"observation must have shape (obs_dim,) or (N, obs_dim) with obs_dim >= {NX}, got {obs.shape}")
-        if not np.all(np.isfinite(x)):
-            raise ValueError("observation must be finite")
-        x = np.ascontiguousarray(x)
-        out = np.empty((x.shape[0], NU))
-        self._kernel_call(x, self._law, self._external_u(x), out)
+        if single:
+            obs = obs[None]
+        if obs.ndim != 2 or obs.shape[1] < NX:
+            raise ValueError(
+                f"observation must have shape (obs_dim,) or (N, obs_dim) with obs_dim >= {NX}, got {np.shape(observation)}"
+            )
+        obs = np.ascontiguousarray(obs)
+        out = np.empty((obs.shape[0], NU))
+        bad = self._kernel_call(obs, self._law, self._external_u(obs), out)
+        if bad >= 0:
+            raise ValueError(f"observation must be finite; row {bad} has {obs[bad, :NX].tolist()}")
         return (out[0] if single else out), state

@@ -25,18 +25,22 @@ import numpy as np
 
 from pf_gym._numba import NJIT, matvec, qconj, qlog, qmul, qrot, qrot_inv, vadd, vcross, vscale, vsub
 from pf_gym.errors import ref_parts
-from pf_gym.references.table import NCH, eval_into
+from pf_gym.references.table import NCH
 
 from .base import Controller, dual_gain
-from .pose_following import theta_law
+from .pose_following import eval_consistent, first_non_finite, theta_law
 
 
 @nb.njit(**NJIT)
 def pd_law_batch(x, tab, th0, h, mass, J, kp, kv, ktheta, law, lam_switch, uext, out):
+    """The decoupled law (module docstring) over the rows of ``x`` (N, ≥15); −1, or the first non-finite row."""
+    bad = first_non_finite(x)
+    if bad >= 0:
+        return bad
     r = np.empty(NCH)
     for i in range(x.shape[0]):
         xi = x[i]
-        eval_into(tab, th0, h, xi[13], r)
+        eval_consistent(tab, th0, h, xi[13], r)
         p = (xi[0], xi[1], xi[2])
         v = (xi[3], xi[4], xi[5])
         q = (xi[6], xi[7], xi[8], xi[9])
@@ -65,6 +69,7 @@ def pd_law_batch(x, tab, th0, h, mass, J, kp, kv, ktheta, law, lam_switch, uext,
         tau = vadd(matvec(J, qrot_inv(q, alpha)), vcross(wb, matvec(J, wb)))
         out[i, 3], out[i, 4], out[i, 5] = tau
         out[i, 6] = u_th
+    return -1
 
 
 class DecoupledPD(Controller):
@@ -90,8 +95,8 @@ class DecoupledPD(Controller):
 
     def _kernel_call(self, x, law, uext, out):
         data, th0, h = self._tab
-        pd_law_batch(x, data, th0, h, self.model["mass"], self._J, self.kp, self.kv, self.k_theta, law,
-                     self.lambda_switch, uext, out)  # fmt: skip
+        return pd_law_batch(x, data, th0, h, self.model["mass"], self._J, self.kp, self.kv, self.k_theta, law,
+                            self.lambda_switch, uext, out)  # fmt: skip
 
     def __repr__(self):
         return f"DecoupledPD(profile={self.profile!r})"

@@ -30,11 +30,29 @@ Pose-parameter law ``U_θ``: Theorem 2 ``−kθ(θ̇ − θ_vd(θ)) + θ̇ θ_vd
 θ-profile, eq. (11) ``−kθ(θ̇ − θ_vd(δ))`` for a δ-profile, or a user law
 (Theorem 1). Pose-tracking [22] is the same law with ``θ̇ = 1/T``, ``θ̈ = 0``.
 
+Reference rates: the env measures the error against the reference *table*
+(cubic-Hermite interpolants of ``p_d, p_d′, q_d, ω_d, …``), so the
+feedforward must use the θ-derivatives of the interpolants it is compared
+with: ``p_d″ = ∂θ`` of the ``p_d′`` interpolant and ``ω_d′ = ∂θ`` of the ``ω_d``
+interpolant (:func:`eval_consistent`), not the table's separately interpolated
+``p_d″``/``ω_d′`` channels. Away from spline knots both agree to ~1e-7 of
+scale; across a knot of "spatial", where ``ω_d′`` jumps, the ``ω_d′`` channel is
+smeared over a grid interval and its integral misses the change of ``ω_d`` by
+~``½ h Δ`` (``h`` the grid step, ``Δ`` the jump): each knot then kicks the
+closed loop, leaving a dt-independent pose error of ~1e-2 on study 2. The
+derivative of the ``ω_d`` interpolant integrates to it exactly
+(``tests/test_baselines.py`` checks both the integral and the resulting
+``O(dt)`` residual).
+
 Sampled control: the env holds the action over each period ``dt``, so the
 cancellation is exact only at the sampling instants, leaving an ``O(dt)``
 residual on curved paths. ``lookahead=0.5`` evaluates the law at the state
 predicted half a period ahead (one Euler step of the plant under the
-un-shifted action), which reduces the residual to ``O(dt²)``.
+un-shifted action), which reduces the residual to ``O(dt²)`` -- except for the
+kick a jump of ``ω_d′`` (a spline knot) inside a period still gives, which is
+``O(dt)`` and dominates at large ``dt``. Measured on "spatial", fast profile,
+largest ‖p_e‖: 2.8e-3 m (lookahead 0) vs 1.9e-4 m (0.5) at dt = 1e-3, and
+1.3e-3 vs 2.0e-5 at dt = 5e-4 (``experiments/bench_controllers.py``).
 """
 
 from __future__ import annotations
@@ -47,9 +65,38 @@ import numpy as np
 from pf_gym._numba import NJIT, dq_translation, dv_Ad, dv_cross, matvec, qlog, qrot, qrot_inv, vadd, vcross, vscale, vsub
 from pf_gym.dynamics import NX, _rhs
 from pf_gym.errors import body_error, ref_parts, ref_twists
-from pf_gym.references.table import NCH, eval_into
+from pf_gym.references.table import DDP, DP, DW, NCH, W, eval_into
 
 from .base import MODE_CLOCK, MODE_DISTANCE, MODE_THETA, Controller, dual_gain, env_model, positive
+
+
+@nb.njit(**NJIT)
+def eval_consistent(data, theta0, h, theta, out):
+    """Table evaluation whose ``p_d″`` and ``ω_d′`` are the θ-derivatives of its ``p_d′`` and ``ω_d`` interpolants.
+
+    See the module docstring ("Reference rates"): this keeps the feedforward
+    consistent with the interpolated reference the error is measured against.
+    """
+    eval_into(data, theta0, h, theta, out)
+    m = data.shape[0]
+    u = (theta - theta0) / h
+    if u <= 0.0 or u >= m - 1:
+        return  # at or beyond an end node, where the stored channels are the exact derivatives
+    i = int(u)
+    if i > m - 2:
+        i = m - 2
+    t = u - i
+    t2 = t * t
+    # d/dθ of the cubic Hermite basis (θ = θ0 + (i + t) h)
+    g00 = (6.0 * t2 - 6.0 * t) / h
+    g10 = 3.0 * t2 - 4.0 * t + 1.0
+    g01 = (-6.0 * t2 + 6.0 * t) / h
+    g11 = 3.0 * t2 - 2.0 * t
+    a = data[i]
+    b = data[i + 1]
+    for k in range(3):
+        out[DW + k] = g00 * a[W + k] + g10 * a[NCH + W + k] + g01 * b[W + k] + g11 * b[NCH + W + k]
+        out[DDP + k] = g00 * a[DP + k] + g10 * a[NCH + DP + k] + g01 * b[DP + k] + g11 * b[NCH + DP + k]
 
 
 @nb.njit(inline="always")
@@ -142,20 +189,38 @@ def predict_half_step(x, u, mass, J, Jinv, dt, xm):
     xm[14] = x[14] + dt * dthd
 
 
+@nb.njit(inline="always")
+def first_non_finite(x):
+    """Index of the first row of ``x`` whose state columns are not all finite, or −1."""
+    for i in range(x.shape[0]):
+        for k in range(NX):
+            if not math.isfinite(x[i, k]):
+                return i
+    return -1
+
+
 @nb.njit(**NJIT)
 def dq_law_batch(x, tab, th0, h, mass, J, Jinv, kp, kv, ktheta, law, lam_switch, uext, lookahead_dt, out):
-    """:func:`dq_law_body` over the rows of ``x`` (N, 15), optionally with the lookahead."""
+    """:func:`dq_law_body` over the rows of ``x`` (N, ≥15), optionally with the lookahead.
+
+    Returns the index of the first row with a non-finite state (nothing is
+    computed then), or −1.
+    """
+    bad = first_non_finite(x)
+    if bad >= 0:
+        return bad
     r = np.empty(NCH)
     xm = np.empty(NX)
     for i in range(x.shape[0]):
-        eval_into(tab, th0, h, x[i, 13], r)
+        eval_consistent(tab, th0, h, x[i, 13], r)
         dq_law_body(x[i], r, mass, J, Jinv, kp, kv, ktheta, law, lam_switch, uext[i], out[i])
         if lookahead_dt > 0.0:
             predict_half_step(x[i], out[i], mass, J, Jinv, lookahead_dt, xm)
             if law[0] == MODE_CLOCK:
                 xm[14] = x[i, 14]
-            eval_into(tab, th0, h, xm[13], r)
+            eval_consistent(tab, th0, h, xm[13], r)
             dq_law_body(xm, r, mass, J, Jinv, kp, kv, ktheta, law, lam_switch, uext[i], out[i])
+    return -1
 
 
 class PoseFollowing(Controller):
@@ -166,7 +231,8 @@ class PoseFollowing(Controller):
     env: the ``PoseFollowing-v0`` env (or vector env) it acts in; m, J and the
         reference are read from it.
     kp, kv: dual gains ``k̂p``, ``k̂v`` -- a scalar, ``(k_rot, k_trans)``, 6 or 8
-        numbers. Default 3 (the paper's).
+        numbers, all positive; the three translational gains of ``kp`` must be
+        equal (Theorem 1, condition i). Default 3 (the paper's).
     k_theta: ``kθ`` of the pose-parameter law. Default 1.
     profile: preset name (``slow``, ``fast``, ``sinusoidal``, ``progressive``,
         ``medium``, ``conservative``), a number (constant ``θ_vd``), a
@@ -189,19 +255,26 @@ class PoseFollowing(Controller):
                 "pose-following drives θ itself; make the env without timing_law (or use 'pose-tracking')"
             )
         self.kp = dual_gain(kp, "kp")
+        if not (self.kp[5] == self.kp[6] == self.kp[7]):
+            raise ValueError(
+                f"kp: the three translational (dual) gains must be equal (Theorem 1, condition i), got {kp!r}"
+            )
         self.kv = dual_gain(kv, "kv")
         if not isinstance(lambda_switch, (bool, np.bool_)):
             raise ValueError(f"lambda_switch must be True or False, got {lambda_switch!r}")
         self.lambda_switch = bool(lambda_switch)
-        lookahead = float(lookahead)
+        try:
+            lookahead = float(lookahead)
+        except (TypeError, ValueError):
+            raise ValueError(f"lookahead must be a number in [0, 1], got {lookahead!r}") from None
         if not 0.0 <= lookahead <= 1.0:
             raise ValueError(f"lookahead must lie in [0, 1], got {lookahead!r}")
         self.lookahead = lookahead
 
     def _kernel_call(self, x, law, uext, out):
         data, th0, h = self._tab
-        dq_law_batch(x, data, th0, h, self.model["mass"], self._J, self._Jinv, self.kp, self.kv, self.k_theta, law,
-                     self.lambda_switch, uext, self.lookahead * self.model["dt"], out)  # fmt: skip
+        return dq_law_batch(x, data, th0, h, self.model["mass"], self._J, self._Jinv, self.kp, self.kv, self.k_theta,
+                            law, self.lambda_switch, uext, self.lookahead * self.model["dt"], out)  # fmt: skip
 
     def __repr__(self):
         return f"PoseFollowing(profile={self.profile!r}, lambda_switch={self.lambda_switch}, lookahead={self.lookahead})"
