@@ -1,0 +1,248 @@
+"""Run a scenario: every variant from every start with every seed, in-process or in parallel.
+
+The unit of work is a *task*: one variant and a chunk of its episodes, run as
+one batch (:func:`pf_gym.bench.episodes.run_batch`). With ``workers=1`` the
+tasks run in this process; with ``workers=K`` in a pool of ``K`` processes;
+with ``backend="ray"`` as Ray tasks (``pip install 'pf_gym[ray]'``; a local
+instance, or a cluster at ``address``). Tasks are plain data (the scenario's
+resolved dict), so each runs the same everywhere. A task that raises records
+all its episodes as errors (with their seeds); the other tasks complete.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import math
+import multiprocessing as mp
+import os
+import queue as _queue
+import time
+from dataclasses import dataclass, field
+
+from .episodes import Interrupted, error_rows, format_exception, run_batch
+from .scenarios import Scenario, from_dict
+
+BACKENDS = ("process", "ray")
+
+
+@dataclass
+class RunResult:
+    """Rows (one per episode, in scenario order), trajectories by row index, and run facts."""
+
+    scenario: Scenario
+    rows: list
+    trajectories: dict = field(default_factory=dict)
+    interrupted: bool = False
+    wall_time: float = 0.0
+    workers: int = 1
+    backend: str = "process"
+
+    def by_variant(self) -> dict:
+        out: dict = {}
+        for r in self.rows:
+            out.setdefault(r["variant"], []).append(r)
+        return out
+
+
+def plan(scenario: Scenario, workers: int = 1, chunks: int | None = None) -> list[dict]:
+    """The tasks of a scenario: ``{"variant", "episodes": [(index, start, seed), ...]}``, costliest first.
+
+    With several workers and fewer variants than ``2 · workers``, each variant's
+    episodes are split into chunks so that all workers have work.
+    """
+    tasks, index = [], 0
+    variants = scenario.variants
+    if chunks is None:
+        chunks = 1 if workers <= 1 else max(1, math.ceil(2 * workers / len(variants)))
+    for v in variants:
+        eps = []
+        for start, seed in scenario.episodes(v):
+            eps.append((index, start, seed))
+            index += 1
+        k = min(chunks, len(eps))
+        size = math.ceil(len(eps) / k)
+        for c in range(0, len(eps), size):
+            tasks.append({"variant": v.name, "episodes": eps[c : c + size]})
+    max_time = {v.name: float(scenario.env_kwargs(v).get("max_time", 120.0)) for v in variants}
+    dt = {v.name: float(scenario.env_kwargs(v).get("dt", 1e-3)) for v in variants}
+    for t in tasks:
+        steps = max_time[t["variant"]] / dt[t["variant"]]
+        t["cost"] = steps * (10.0 + 2.0 * len(t["episodes"]))  # per-step overhead + per-body work (µs)
+        t["sim_seconds"] = max_time[t["variant"]] * len(t["episodes"])
+    return sorted(tasks, key=lambda t: -t["cost"])
+
+
+def run_task(scenario, task: dict, *, controller=None, success=None, report=None) -> list[dict]:
+    """Run one task; returns ``[(index, result dict), ...]``. Never raises (except KeyboardInterrupt)."""
+    sc = scenario if isinstance(scenario, Scenario) else from_dict(scenario, deep=False)
+    eps = task["episodes"]
+    try:
+        v = sc.variant(task["variant"])
+        env = sc.make_env(v)
+        from .controllers import resolve
+
+        ctrl = resolve(controller if controller is not None else v.controller, env, **({} if controller is not None else v.params))
+        ref = env.config.ref
+        options = [sc.start(s).options(ref) for _, s, _ in eps]
+        res = run_batch(env, ctrl, options, [seed for _, _, seed in eps], record_every=sc.run.record_every,
+                        early_time=sc.run.early_time, convergence_threshold=sc.run.convergence_threshold,
+                        success=success, report=report)  # fmt: skip
+    except Interrupted as e:
+        raise Interrupted(_label(sc, task, e.results)) from None
+    except KeyboardInterrupt:
+        raise
+    except Exception as e:
+        msg, tb = format_exception(e)
+        res = error_rows(len(eps), msg, tb)
+        if report is not None:
+            report(task["sim_seconds"])
+    return _label(sc, task, res)
+
+
+def _label(sc, task, res):
+    return [(index, {"index": index, "scenario": sc.name, "variant": task["variant"], "start": start, "seed": seed, **r})
+            for (index, start, seed), r in zip(task["episodes"], res) if r is not None]  # fmt: skip
+
+
+# --------------------------------------------------------------------------- process pool
+_QUEUE = None
+
+
+def _init_worker(q):
+    global _QUEUE
+    _QUEUE = q
+
+
+def _pool_task(scenario_dict, task, success):
+    def report(s):
+        _QUEUE.put(s)
+
+    return run_task(scenario_dict, task, success=success, report=report)
+
+
+def _ray_task(scenario_dict, task, success):
+    return run_task(scenario_dict, task, success=success)
+
+
+def run_scenario(scenario: Scenario, *, workers: int = 1, backend: str = "process", address: str | None = None,
+                 progress: bool = True, controllers: dict | None = None, success=None, desc: str | None = None) -> RunResult:  # fmt: skip
+    """Run every episode of ``scenario`` (see the module docstring).
+
+    ``controllers`` maps variant names to controller objects (user policies) --
+    those run in this process. ``success`` is passed to :func:`run_batch`. On
+    Ctrl-C the finished episodes are returned with ``interrupted=True``.
+    """
+    from tqdm.auto import tqdm
+
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be a positive integer, got {workers!r}")
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
+    controllers = dict(controllers or {})
+    for name in controllers:
+        scenario.variant(name)
+    t0 = time.perf_counter()
+    parallel = backend == "ray" or workers > 1
+    tasks = plan(scenario, workers if parallel else 1)
+    local = [t for t in tasks if t["variant"] in controllers or not parallel]
+    remote = [t for t in tasks if t not in local]
+    total = sum(t["sim_seconds"] for t in tasks)
+    results: dict = {}
+    interrupted = False
+    sd = scenario.to_dict()
+    tqdm.monitor_interval = 0  # no monitor thread (it would be forked into the workers)
+    bar = tqdm(total=total, unit="sim-s", desc=desc or scenario.name, disable=not progress, leave=False,
+               bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} sim-s [{elapsed}<{remaining}]")  # fmt: skip
+    try:
+        if remote and backend == "ray":
+            _run_ray(sd, remote, success, address, bar, results)
+        elif remote:
+            _run_pool(sd, remote, success, workers, bar, results)
+        for t in local:
+            for i, r in run_task(scenario, t, controller=controllers.get(t["variant"]), success=success, report=bar.update):
+                results[i] = r
+    except Interrupted as e:
+        interrupted = True
+        results.update(dict(e.results))
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        bar.close()
+    rows = [results[i] for i in sorted(results)]
+    trajs = {r["index"]: r.pop("trajectory", None) for r in rows}
+    return RunResult(scenario, rows, {k: v for k, v in trajs.items() if v is not None}, interrupted,
+                     time.perf_counter() - t0, workers, backend)  # fmt: skip
+
+
+def _run_pool(sd, tasks, success, workers, bar, results) -> None:
+    ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+    q = ctx.Queue()
+    ex = cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(q,))
+    futs = {ex.submit(_pool_task, sd, t, success): t for t in tasks}
+    try:
+        pending = set(futs)
+        while pending:
+            done, pending = cf.wait(pending, timeout=0.2, return_when=cf.FIRST_COMPLETED)
+            _drain(q, bar)
+            for f in done:
+                try:
+                    for i, r in f.result():
+                        results[i] = r
+                except Exception as e:  # the worker process died: record the task's episodes
+                    t = futs[f]
+                    msg, tb = format_exception(e)
+                    for (i, start, seed), r in zip(t["episodes"], error_rows(len(t["episodes"]), msg, tb)):
+                        results[i] = {"index": i, "scenario": sd["name"], "variant": t["variant"], "start": start, "seed": seed, **r}
+        _drain(q, bar)
+        ex.shutdown(wait=True)
+    except KeyboardInterrupt:
+        # Ctrl-C reaches the workers too: each running batch returns its episodes as "interrupted"
+        for f in futs:
+            if not f.done():
+                f.cancel()
+        done, _ = cf.wait([f for f in futs if not f.cancelled()], timeout=3.0)
+        for f in done:
+            try:
+                for i, r in f.result():
+                    results[i] = r
+            except Interrupted as e:
+                results.update(dict(e.results))
+            except BaseException:
+                pass
+        for p in list(getattr(ex, "_processes", {}).values()):
+            p.terminate()  # the pool's own worker processes (none survive a Ctrl-C)
+        ex.shutdown(wait=False, cancel_futures=True)
+        raise
+
+
+def _drain(q, bar) -> None:
+    while True:
+        try:
+            bar.update(q.get_nowait())
+        except _queue.Empty:
+            return
+
+
+def _run_ray(sd, tasks, success, address, bar, results) -> None:
+    try:
+        import ray
+    except ModuleNotFoundError:
+        raise ValueError("--backend ray needs Ray: pip install 'pf_gym[ray]'") from None
+    if not ray.is_initialized():
+        ray.init(address=address, include_dashboard=False, log_to_driver=False,
+                 runtime_env={"env_vars": {"NUMBA_NUM_THREADS": os.environ.get("NUMBA_NUM_THREADS", "1")}})  # fmt: skip
+    remote = ray.remote(_ray_task)
+    refs = {remote.remote(sd, t, success): t for t in tasks}
+    pending = list(refs)
+    while pending:
+        done, pending = ray.wait(pending, num_returns=1, timeout=1.0)
+        for ref in done:
+            t = refs[ref]
+            try:
+                for i, r in ray.get(ref):
+                    results[i] = r
+            except Exception as e:
+                msg, tb = format_exception(e)
+                for (i, start, seed), r in zip(t["episodes"], error_rows(len(t["episodes"]), msg, tb)):
+                    results[i] = {"index": i, "scenario": sd["name"], "variant": t["variant"], "start": start, "seed": seed, **r}
+            bar.update(t["sim_seconds"])

@@ -1,0 +1,457 @@
+"""Benchmark scenarios: TOML data files, validated on load.
+
+A scenario is a plant (``[env]``: keywords of ``PoseFollowing-v0``), a list of
+starts (``[[starts]]``: reset options), a list of named controller variants
+(``[[variants]]``) and run settings (``[run]``). Every variant is run from every
+start (or from the starts it lists) with the same seeds, so that all
+controllers of one comparison meet identical starts and disturbance draws
+(common random numbers). The built-in files live in ``pf_gym/bench/scenarios/``;
+:func:`load_scenario` takes a built-in name or a path.
+
+Layout (every key is checked; an unknown key or a bad value is a ``ValueError``
+naming the file, the section and the key)::
+
+    name = "..."                 # required
+    kind = "generic"             # "tracking-vs-following" | "stability" | "generic": figures and claims
+    description = "..."
+
+    [env]                        # PoseFollowing-v0 keywords (reference, dt, substeps, max_time, ...)
+    [[env.disturbances]]         # pf_gym.disturbances specs, as tables with a "type" key
+
+    [run]
+    seeds = 1                    # episodes per (variant, start): seeds seed, seed+1, ...
+    seed = 0
+    record_every = 10            # keep every k-th step of the trajectories (metrics use every step)
+    early_time = 3.0             # s: "first seconds" window of the start-up metrics
+    convergence_threshold = 1e-2 # pose error (m and rad) below which the body counts as on the path
+
+    [[starts]]                   # reset options; default one start on the path at θ0, at rest
+    name = "..."
+    p = [x, y, z]                # world position; θ0 = closest path point unless theta is given
+    theta = 0.0
+    attitude_ypr_deg = [yaw, pitch, roll]   # q = q_d(θ0) ∘ Rz(yaw) Ry(pitch) Rx(roll)
+    q = [w, x, y, z]             # or an explicit attitude
+    qe_scalar_sign = -1          # choose the sign of q so that the scalar part of q_e has this sign
+    v, w, theta_dot              # optional initial velocities
+    random_start = {radius = 3.0, max_angle = 3.14159, theta = [0.0, 0.1]}
+
+    [[variants]]
+    name = "..."                 # unique
+    label = "..."                # for figures and tables (default: name)
+    controller = "pose-following"   # spec for pf_gym.bench.controllers.resolve
+    params = {profile = "fast"}  # controller keywords
+    env = {timing_law = 14.445}  # overrides of [env] for this variant
+    starts = ["a", "b"]          # restrict to these starts (default: all)
+
+    [claims]                     # settings of the claim checks of this kind (pf_gym.bench.claims)
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+import os
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from .. import quat
+from ..envs.task import RANDOM_START_KEYS, TaskConfig
+from ..references import Reference, make_reference
+from . import controllers
+
+try:  # Python >= 3.11
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+KINDS = ("generic", "tracking-vs-following", "stability")
+TOP_KEYS = ("name", "kind", "description", "env", "run", "starts", "variants", "claims")
+START_KEYS = ("name", "p", "v", "w", "q", "theta", "theta_dot", "attitude_ypr_deg", "qe_scalar_sign", "random_start")
+VARIANT_KEYS = ("name", "label", "controller", "params", "env", "starts")
+ENV_KEYS = tuple(f.name for f in dataclasses.fields(TaskConfig) if f.init)
+#: claim settings accepted per kind (defaults in pf_gym.bench.claims)
+CLAIM_KEYS = {
+    "generic": (),
+    "tracking-vs-following": ("tracking", "following", "clear_margin", "visible_error", "almost_none_ratio",
+                              "recovered_tolerance", "theta_dot_tolerance"),
+    "stability": ("profiles", "ablation", "ablation_reference", "final_tolerance", "theta_dot_tolerance"),
+}
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    """The ``[run]`` section (see the module docstring)."""
+
+    seeds: int = 1
+    seed: int = 0
+    record_every: int = 10
+    early_time: float = 3.0
+    convergence_threshold: float = 1e-2
+
+    def __post_init__(self):
+        for name, lo in (("seeds", 1), ("seed", 0), ("record_every", 0)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
+                raise ValueError(f"[run] {name} must be an integer >= {lo}, got {v!r}")
+        for name in ("early_time", "convergence_threshold"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                raise ValueError(f"[run] {name} must be a positive number, got {v!r}")
+
+    @property
+    def seed_list(self) -> list[int]:
+        return [self.seed + i for i in range(self.seeds)]
+
+
+@dataclass(frozen=True)
+class Start:
+    """One ``[[starts]]`` entry; :meth:`options` turns it into env reset options."""
+
+    name: str
+    spec: dict = field(default_factory=dict)
+
+    def options(self, ref: Reference) -> dict:
+        """Reset options (``p, v, q, w, theta, theta_dot, random_start``) on reference ``ref``."""
+        s = self.spec
+        opts = {k: s[k] for k in ("v", "w", "theta_dot", "random_start") if k in s}
+        theta = s.get("theta")
+        if "p" in s:
+            opts["p"] = list(map(float, s["p"]))
+            if theta is None:
+                theta = float(ref.project(np.asarray(opts["p"]))[0])
+        if theta is None and "random_start" not in s:
+            theta = ref.theta0
+        if theta is not None:
+            if not ref.theta0 <= theta <= ref.thetaf:
+                raise ValueError(f"start {self.name!r}: theta must lie in [{ref.theta0}, {ref.thetaf}], got {theta}")
+            opts["theta"] = float(theta)
+        q = None
+        if "q" in s:
+            q = quat.normalize(np.asarray(s["q"], dtype=float), f"start {self.name!r}: q")
+        elif "attitude_ypr_deg" in s:
+            yaw, pitch, roll = np.radians(s["attitude_ypr_deg"])
+            r = quat.mul(quat.mul(quat.from_axis_angle([0, 0, 1], yaw), quat.from_axis_angle([0, 1, 0], pitch)),
+                         quat.from_axis_angle([1, 0, 0], roll))  # fmt: skip
+            q = quat.mul(ref.attitude(theta), r)
+        if "qe_scalar_sign" in s:
+            if theta is None:
+                raise ValueError(f"start {self.name!r}: qe_scalar_sign needs a definite start (p or theta)")
+            if q is None:
+                q = ref.attitude(theta)
+            if np.sign(qe_scalar(q, ref, theta)) != s["qe_scalar_sign"]:
+                q = -q
+        if q is not None:
+            opts["q"] = [float(c) for c in q]
+        return opts
+
+
+def qe_scalar(q, ref: Reference, theta) -> float:
+    """Scalar part of the rotation of ``q̂_e``: ``(q ∘ q_d*(θ))_w`` (decides λ in eq. 10)."""
+    return float(quat.mul(np.asarray(q, dtype=float), quat.conj(ref.attitude(theta)))[..., 0])
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One named controller variant: controller spec + params + env overrides."""
+
+    name: str
+    controller: str
+    params: dict = field(default_factory=dict)
+    env: dict = field(default_factory=dict)
+    label: str = ""
+    starts: tuple | None = None
+
+    @property
+    def display(self) -> str:
+        return self.label or self.name
+
+
+_REF_CACHE: dict = {}
+
+
+def cached_reference(name):
+    """Built-in references are built once per process (their tables are cached on them)."""
+    if not isinstance(name, str):
+        return name
+    if name not in _REF_CACHE:
+        _REF_CACHE[name] = make_reference(name)
+    return _REF_CACHE[name]
+
+
+@dataclass
+class Scenario:
+    """A validated scenario (see the module docstring); build it with :func:`load_scenario`."""
+
+    name: str
+    kind: str
+    description: str
+    env: dict
+    run: RunSettings
+    starts: tuple
+    variants: tuple
+    claims: dict
+    source: str = "<dict>"
+
+    # -- lookup
+    def variant(self, name: str) -> Variant:
+        for v in self.variants:
+            if v.name == name:
+                return v
+        raise ValueError(f"unknown variant {name!r} in scenario {self.name!r}; valid: {[v.name for v in self.variants]}")
+
+    def start(self, name: str) -> Start:
+        for s in self.starts:
+            if s.name == name:
+                return s
+        raise ValueError(f"unknown start {name!r} in scenario {self.name!r}; valid: {[s.name for s in self.starts]}")
+
+    def env_kwargs(self, variant: Variant) -> dict:
+        """Keywords of the variant's env: ``[env]`` updated by the variant's ``env`` table."""
+        kw = copy.deepcopy(self.env)
+        kw.update(copy.deepcopy(variant.env))
+        return kw
+
+    def make_env(self, variant: Variant):
+        """The variant's ``PoseFollowingEnv`` (built-in references are shared within the process)."""
+        from ..envs.pose_following import PoseFollowingEnv
+
+        kw = self.env_kwargs(variant)
+        kw["reference"] = cached_reference(kw.get("reference", "spatial"))
+        return PoseFollowingEnv(**kw)
+
+    def episodes(self, variant: Variant) -> list[tuple[str, int]]:
+        """``(start name, seed)`` of the variant's episodes, in a fixed order."""
+        names = variant.starts if variant.starts is not None else [s.name for s in self.starts]
+        return [(n, seed) for n in names for seed in self.run.seed_list]
+
+    # -- derived scenarios
+    def replace(self, *, seeds: int | None = None, seed: int | None = None, variants=None, max_time: float | None = None,
+                record_every: int | None = None) -> "Scenario":  # fmt: skip
+        """A copy with other seeds / variants / horizon (validated again)."""
+        d = self.to_dict()
+        if seeds is not None:
+            d["run"]["seeds"] = seeds
+        if seed is not None:
+            d["run"]["seed"] = seed
+        if record_every is not None:
+            d["run"]["record_every"] = record_every
+        if max_time is not None:
+            d["env"]["max_time"] = max_time
+        if variants is not None:
+            d["variants"] = [v if isinstance(v, dict) else _variant_dict(v) for v in variants]
+        return from_dict(d, self.source)
+
+    def to_dict(self) -> dict:
+        """The fully resolved scenario as plain data (what results.json stores; :func:`from_dict` inverts it)."""
+        return {
+            "name": self.name,
+            "kind": self.kind,
+            "description": self.description,
+            "env": copy.deepcopy(self.env),
+            "run": dataclasses.asdict(self.run),
+            "starts": [{"name": s.name, **copy.deepcopy(s.spec)} for s in self.starts],
+            "variants": [_variant_dict(v) for v in self.variants],
+            "claims": copy.deepcopy(self.claims),
+        }
+
+
+def _variant_dict(v: Variant) -> dict:
+    d = {"name": v.name, "controller": v.controller, "params": copy.deepcopy(v.params), "env": copy.deepcopy(v.env)}
+    if v.label:
+        d["label"] = v.label
+    if v.starts is not None:
+        d["starts"] = list(v.starts)
+    return d
+
+
+# --------------------------------------------------------------------------- validation
+def _unknown(d: dict, allowed, where: str) -> None:
+    bad = sorted(set(d) - set(allowed))
+    if bad:
+        raise ValueError(f"{where}: unknown key(s) {bad}; expected some of {list(allowed)}")
+
+
+def _table(value, where: str) -> dict:
+    if not isinstance(value, dict):
+        raise ValueError(f"{where} must be a table, got {value!r}")
+    return value
+
+
+def _name(value, where: str) -> str:
+    if not isinstance(value, str) or not value.strip() or "," in value:
+        raise ValueError(f"{where} must be a non-empty string without commas, got {value!r}")
+    return value
+
+
+def _vector(value, n: int, where: str) -> list:
+    a = np.asarray(value, dtype=float) if isinstance(value, (list, tuple)) else None
+    if a is None or a.shape != (n,) or not np.all(np.isfinite(a)):
+        raise ValueError(f"{where} must be a list of {n} finite numbers, got {value!r}")
+    return [float(x) for x in a]
+
+
+def _check_start(d: dict, where: str) -> Start:
+    d = dict(_table(d, where))
+    _unknown(d, START_KEYS, where)
+    name = _name(d.pop("name", None), f"{where} name")
+    for key, n in (("p", 3), ("v", 3), ("w", 3), ("q", 4), ("attitude_ypr_deg", 3)):
+        if key in d:
+            d[key] = _vector(d[key], n, f"{where} {key}")
+    for key in ("theta", "theta_dot"):
+        if key in d:
+            d[key] = _vector([d[key]], 1, f"{where} {key}")[0]
+    if "q" in d and "attitude_ypr_deg" in d:
+        raise ValueError(f"{where}: give q or attitude_ypr_deg, not both")
+    if "qe_scalar_sign" in d and d["qe_scalar_sign"] not in (1, -1):
+        raise ValueError(f"{where} qe_scalar_sign must be 1 or -1, got {d['qe_scalar_sign']!r}")
+    if "random_start" in d:
+        rs = d["random_start"]
+        if rs is not True and not isinstance(rs, dict):
+            raise ValueError(f"{where} random_start must be true or a table, got {rs!r}")
+        if isinstance(rs, dict):
+            _unknown(rs, RANDOM_START_KEYS, f"{where} random_start")
+        if "attitude_ypr_deg" in d or "qe_scalar_sign" in d:
+            raise ValueError(f"{where}: attitude_ypr_deg / qe_scalar_sign need an explicit start, not random_start")
+    return Start(name, d)
+
+
+def _check_env(env: dict, where: str) -> dict:
+    env = dict(_table(env, where))
+    _unknown(env, ENV_KEYS, where)
+    return env
+
+
+def _validate_env(kw: dict, where: str) -> TaskConfig:
+    kw = dict(kw)
+    try:
+        kw["reference"] = cached_reference(kw.get("reference", "spatial"))
+        return TaskConfig(**kw)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"{where}: {e}") from None
+
+
+def from_dict(data: dict, source: str = "<dict>", deep: bool = True) -> Scenario:
+    """Validate plain scenario data (a parsed TOML file or :meth:`Scenario.to_dict`).
+
+    ``deep`` also builds every variant's env config, resolves every start and
+    constructs the baseline controllers, so that a bad value fails here.
+    """
+    data = copy.deepcopy(_table(data, source))
+    _unknown(data, TOP_KEYS, source)
+    name = _name(data.get("name"), f"{source}: name")
+    kind = data.get("kind", "generic")
+    if kind not in KINDS:
+        raise ValueError(f"{source}: kind must be one of {list(KINDS)}, got {kind!r}")
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise ValueError(f"{source}: description must be a string")
+    env = _check_env(data.get("env", {}), f"{source} [env]")
+    run_d = dict(_table(data.get("run", {}), f"{source} [run]"))
+    _unknown(run_d, [f.name for f in dataclasses.fields(RunSettings)], f"{source} [run]")
+    try:
+        run = RunSettings(**run_d)
+    except ValueError as e:
+        raise ValueError(f"{source}: {e}") from None
+    starts_raw = data.get("starts", [{"name": "on-path"}])
+    if not isinstance(starts_raw, list) or not starts_raw:
+        raise ValueError(f"{source}: starts must be a non-empty array of tables")
+    starts = tuple(_check_start(s, f"{source} starts[{i}]") for i, s in enumerate(starts_raw))
+    _unique([s.name for s in starts], f"{source}: start names")
+    variants_raw = data.get("variants")
+    if not isinstance(variants_raw, list) or not variants_raw:
+        raise ValueError(f"{source}: variants must be a non-empty array of tables")
+    start_names = [s.name for s in starts]
+    variants = []
+    for i, v in enumerate(variants_raw):
+        where = f"{source} variants[{i}]"
+        v = dict(_table(v, where))
+        _unknown(v, VARIANT_KEYS, where)
+        vname = _name(v.get("name"), f"{where} name")
+        spec = v.get("controller")
+        try:
+            controllers.parse_spec(spec)
+        except ValueError as e:
+            raise ValueError(f"{where} controller: {e}") from None
+        params = dict(_table(v.get("params", {}), f"{where} params"))
+        venv = _check_env(v.get("env", {}), f"{where} env")
+        vstarts = v.get("starts")
+        if vstarts is not None:
+            if not isinstance(vstarts, list) or not vstarts:
+                raise ValueError(f"{where} starts must be a non-empty list of start names")
+            bad = [s for s in vstarts if s not in start_names]
+            if bad:
+                raise ValueError(f"{where} starts: unknown start(s) {bad}; valid: {start_names}")
+            vstarts = tuple(vstarts)
+        label = v.get("label", "")
+        if not isinstance(label, str):
+            raise ValueError(f"{where} label must be a string")
+        variants.append(Variant(vname, spec, params, venv, label, vstarts))
+    _unique([v.name for v in variants], f"{source}: variant names")
+    claims = dict(_table(data.get("claims", {}), f"{source} [claims]"))
+    _unknown(claims, CLAIM_KEYS[kind], f"{source} [claims]")
+    sc = Scenario(name, kind, description, env, run, starts, tuple(variants), claims, source)
+    if deep:
+        _deep_validate(sc)
+    return sc
+
+
+def _unique(names, where: str) -> None:
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise ValueError(f"{where} must be unique; repeated: {dup}")
+
+
+def _deep_validate(sc: Scenario) -> None:
+    """Build every variant's env config, resolve every start and construct the baseline controllers."""
+    resolved = {}
+    for i, v in enumerate(sc.variants):
+        where = f"{sc.source} variants[{i}] ({v.name!r})"
+        cfg = _validate_env(sc.env_kwargs(v), f"{where} env")
+        ref = cfg.ref
+        for s in (sc.start(n) for n in (v.starts or [s.name for s in sc.starts])):
+            if (id(ref), s.name) not in resolved:
+                try:
+                    resolved[(id(ref), s.name)] = s.options(ref)
+                except ValueError as e:
+                    raise ValueError(f"{sc.source} start {s.name!r}: {e}") from None
+        kind, _ = controllers.parse_spec(v.controller)
+        if kind == "baseline":
+            env = sc.make_env(v)
+            try:
+                controllers.resolve(v.controller, env, **v.params)
+            except (TypeError, ValueError) as e:
+                raise ValueError(f"{where} params: {e}") from None
+        elif v.params:
+            raise ValueError(f"{where} params: controller {v.controller!r} takes no params, got {sorted(v.params)}")
+
+
+# --------------------------------------------------------------------------- loading
+def builtin_names() -> list[str]:
+    """Names of the scenarios shipped in ``pf_gym/bench/scenarios/``."""
+    root = resources.files("pf_gym.bench") / "scenarios"
+    return sorted(p.name[: -len(".toml")] for p in root.iterdir() if p.name.endswith(".toml"))
+
+
+def load_scenario(name_or_path) -> Scenario:
+    """A built-in scenario by name, or a TOML file by path; validated (``ValueError`` naming the problem)."""
+    s = os.fspath(name_or_path)
+    if s in builtin_names():
+        text = (resources.files("pf_gym.bench") / "scenarios" / f"{s}.toml").read_text(encoding="utf-8")
+        source = f"{s}.toml"
+    elif s.endswith(".toml") or os.sep in s:
+        path = Path(s)
+        if not path.is_file():
+            raise ValueError(f"scenario file {s!r} does not exist")
+        text = path.read_text(encoding="utf-8")
+        source = str(path)
+    else:
+        raise ValueError(f"unknown scenario {s!r}; valid names: {builtin_names()} (or a path to a .toml file)")
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ValueError(f"{source}: invalid TOML: {e}") from None
+    return from_dict(data, source)

@@ -1,0 +1,88 @@
+"""Aggregation over seeds: mean, standard deviation, 95 % confidence intervals, Wilson intervals."""
+
+from __future__ import annotations
+
+import math
+
+#: two-sided 95 % quantiles t_{0.975, ν} of Student's t for ν = 1..30
+_T975 = (12.706204736, 4.302652730, 3.182446305, 2.776445105, 2.570581836, 2.446911851, 2.364624252, 2.306004135,
+         2.262157163, 2.228138852, 2.200985160, 2.178812830, 2.160368656, 2.144786688, 2.131449546, 2.119905299,
+         2.109815578, 2.100922040, 2.093024054, 2.085963447, 2.079613845, 2.073873068, 2.068657610, 2.063898562,
+         2.059538553, 2.055529439, 2.051830516, 2.048407142, 2.045229642, 2.042272456)  # fmt: skip
+Z975 = 1.959963984540054
+
+
+def t_quantile_975(df: int) -> float:
+    """``t_{0.975, df}``: table for df ≤ 30, Cornish–Fisher expansion above (error < 1e-5)."""
+    if df < 1:
+        raise ValueError(f"df must be >= 1, got {df}")
+    if df <= 30:
+        return _T975[df - 1]
+    z = Z975
+    g1 = (z**3 + z) / 4
+    g2 = (5 * z**5 + 16 * z**3 + 3 * z) / 96
+    g3 = (3 * z**7 + 19 * z**5 + 17 * z**3 - 15 * z) / 384
+    return z + g1 / df + g2 / df**2 + g3 / df**3
+
+
+def summarize(values) -> dict:
+    """``n, mean, std, ci95_low, ci95_high`` of the finite values (``None`` entries skipped).
+
+    The interval is mean ± t_{0.975, n−1}·std/√n (``None`` for n < 2).
+    """
+    v = [float(x) for x in values if x is not None and math.isfinite(float(x))]
+    n = len(v)
+    if n == 0:
+        return {"n": 0, "mean": None, "std": None, "ci95_low": None, "ci95_high": None}
+    mean = sum(v) / n
+    if n < 2:
+        return {"n": 1, "mean": mean, "std": None, "ci95_low": None, "ci95_high": None}
+    std = math.sqrt(sum((x - mean) ** 2 for x in v) / (n - 1))
+    half = t_quantile_975(n - 1) * std / math.sqrt(n)
+    return {"n": n, "mean": mean, "std": std, "ci95_low": mean - half, "ci95_high": mean + half}
+
+
+def wilson_interval(successes: int, n: int, z: float = Z975) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion (95 % by default)."""
+    if n <= 0:
+        raise ValueError(f"n must be positive, got {n}")
+    if not 0 <= successes <= n:
+        raise ValueError(f"successes must lie in [0, n], got {successes}")
+    p = successes / n
+    den = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / den
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+#: metrics shown in the aggregate table (key, header, format)
+TABLE_METRICS = (
+    ("int_position_error", "∫‖p_e‖dt", "{:.4g}"),
+    ("int_attitude_error", "∫d_att dt", "{:.4g}"),
+    ("max_transverse_distance", "max d⊥", "{:.3g}"),
+    ("rms_transverse_distance", "rms d⊥", "{:.3g}"),
+    ("max_transverse_distance_window", "max d⊥ win", "{:.3g}"),
+    ("max_transverse_distance_after", "max d⊥ after", "{:.3g}"),
+    ("completion_time", "t_done", "{:.4g}"),
+    ("theta_dot_min_disturbed", "min θ̇ dist", "{:.3g}"),
+    ("theta_dot_error_final", "|θ̇−θ_vd| end", "{:.2g}"),
+    ("final_position_error", "‖p_e‖ end", "{:.2g}"),
+    ("int_force", "∫‖f‖dt", "{:.4g}"),
+    ("int_torque", "∫‖τ‖dt", "{:.3g}"),
+    ("score", "score", "{:.4g}"),
+)
+
+
+def aggregate(rows: list, keys=None) -> list[dict]:
+    """Per variant: episode counts (total, failed) and :func:`summarize` of each metric in ``keys``."""
+    keys = [k for k, _, _ in TABLE_METRICS] if keys is None else keys
+    groups: dict = {}
+    for r in rows:
+        groups.setdefault(r["variant"], []).append(r)
+    out = []
+    for name, rs in groups.items():
+        entry = {"variant": name, "episodes": len(rs), "failed": sum(bool(r.get("failed")) for r in rs)}
+        for k in keys:
+            entry[k] = summarize([r.get(k) for r in rs])
+        out.append(entry)
+    return out

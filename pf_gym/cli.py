@@ -1,0 +1,288 @@
+"""``pf-gym``: reproduce the paper's case studies, benchmark controllers, Monte-Carlo starts.
+
+    pf-gym reproduce {tracking-vs-following,stability,all}
+    pf-gym bench --scenario S [--controllers a,b,...] [--seeds N]
+    pf-gym montecarlo --starts N [--reference R] [--profile P]
+    pf-gym speed ...
+
+Common options: ``--out DIR`` (default ``runs/<UTC timestamp>``), ``--workers K``,
+``--seed S``, ``--quiet``. Exit status: 0 on success, 1 if a paper claim fails
+(reproduce) or an episode fails (bench), 2 on bad arguments, 130 on Ctrl-C.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+STUDIES = ("tracking-vs-following", "stability")
+
+
+def _positive_int(name):
+    def parse(s):
+        try:
+            v = int(s)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a positive integer, got {s!r}") from None
+        if v < 1:
+            raise argparse.ArgumentTypeError(f"{name} must be a positive integer, got {s!r}")
+        return v
+
+    return parse
+
+
+def _nonneg_int(s):
+    try:
+        v = int(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--seed must be a non-negative integer, got {s!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"--seed must be a non-negative integer, got {s!r}")
+    return v
+
+
+def _positive_float(name):
+    def parse(s):
+        try:
+            v = float(s)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a positive number, got {s!r}") from None
+        if not v > 0 or v != v or v == float("inf"):
+            raise argparse.ArgumentTypeError(f"{name} must be a positive finite number, got {s!r}")
+        return v
+
+    return parse
+
+
+def _common(p):
+    g = p.add_argument_group("common options")
+    g.add_argument("--out", type=Path, default=None, help="output directory (default: runs/<UTC timestamp>)")
+    g.add_argument("--workers", type=_positive_int("--workers"), default=1, help="worker processes (default 1: in-process)")
+    g.add_argument("--backend", choices=("process", "ray"), default="process", help="parallel backend (ray: pip install 'pf_gym[ray]')")
+    g.add_argument("--address", default=None, help="Ray cluster address (with --backend ray; default: a local instance)")
+    g.add_argument("--seed", type=_nonneg_int, default=None, help="base seed (episodes use seed, seed+1, ...)")
+    g.add_argument("--max-time", type=_positive_float("--max-time"), default=None, help="override the episodes' time limit (s)")
+    g.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="pf-gym", description="Pose-following with dual quaternions: reproduce, benchmark, Monte-Carlo.")
+    sub = p.add_subparsers(dest="command", metavar="{reproduce,bench,montecarlo,speed}")
+    r = sub.add_parser("reproduce", help="reproduce the paper's case studies and check its claims",
+                       description="Run study 1 (tracking-vs-following), study 2 (stability) or both; save results, "
+                       "figures and the claims check. Exit status 1 if a claim fails.")  # fmt: skip
+    r.add_argument("study", choices=(*STUDIES, "all"), help="which study")
+    r.add_argument("--no-figures", action="store_true", help="skip the figures")
+    _common(r)
+    b = sub.add_parser("bench", help="run controllers on a scenario", description="Run controllers on a scenario with common random numbers.")
+    b.add_argument("--scenario", required=True, help="built-in scenario name or path to a .toml file")
+    b.add_argument("--controllers", default=None, help="comma-separated variant names of the scenario or controller specs (default: all variants)")
+    b.add_argument("--seeds", type=_positive_int("--seeds"), default=None, help="episodes per start (default: the scenario's)")
+    b.add_argument("--no-figures", action="store_true", help="skip the figures")
+    _common(b)
+    m = sub.add_parser("montecarlo", help="success rate from random starts", description="Random starts from the env's sampler; "
+                       "success = pose error below --tolerance and θ̇ at the profile before θf. Prints the success rate with a "
+                       "95%% Wilson interval and saves the failures' seeds (failures.json).")  # fmt: skip
+    m.add_argument("--starts", type=_positive_int("--starts"), required=True, help="number of random starts")
+    m.add_argument("--reference", default="spatial", help="reference name (default spatial)")
+    m.add_argument("--profile", default="fast", help="velocity profile preset (default fast)")
+    m.add_argument("--controller", default="pose-following", help="controller spec (default pose-following)")
+    m.add_argument("--radius", type=_positive_float("--radius"), default=3.0, help="start-position ball radius, m (default 3)")
+    m.add_argument("--dt", type=_positive_float("--dt"), default=1e-3, help="control period, s (default 1e-3)")
+    m.add_argument("--tolerance", type=_positive_float("--tolerance"), default=1e-3, help="pose-error bound (m and rad, default 1e-3)")
+    m.add_argument("--theta-dot-tolerance", type=_positive_float("--theta-dot-tolerance"), default=1e-3, help="|θ̇ − θ_vd| bound (default 1e-3)")
+    _common(m)
+    s = sub.add_parser("speed", help="speed benchmarks (pf_gym.bench.speed)", add_help=False)
+    s.add_argument("args", nargs=argparse.REMAINDER)
+    return p
+
+
+class UsageError(Exception):
+    """A bad argument: printed with the subcommand's usage, exit status 2."""
+
+
+def _out_dir(args) -> Path:
+    from .bench.io import default_out_dir
+
+    return args.out if args.out is not None else default_out_dir()
+
+
+def _say(args, *msg):
+    print(*msg, flush=True)
+
+
+def _run(sc, args, desc=None, success=None):
+    from .bench.runner import run_scenario
+
+    try:
+        return run_scenario(sc, workers=args.workers, backend=args.backend, address=args.address, progress=not args.quiet,
+                            success=success, desc=desc)  # fmt: skip
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+
+
+def _overrides(sc, args, seeds=None):
+    try:
+        return sc.replace(seed=args.seed, max_time=args.max_time, seeds=seeds)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+
+
+def cmd_reproduce(args) -> int:
+    from .bench import claims as C
+    from .bench.io import atomic_write_text, write_json
+    from .bench.report import metrics_table
+    from .bench.results import save_run
+    from .bench.scenarios import load_scenario
+
+    out = _out_dir(args)
+    studies = STUDIES if args.study == "all" else (args.study,)
+    all_claims, interrupted = [], False
+    for name in studies:
+        sc = _overrides(load_scenario(name), args)
+        res = _run(sc, args, desc=name)
+        cl = C.check(res)
+        d = out / name if args.study == "all" else out
+        save_run(res, d, claims=cl, figures=not args.no_figures, argv=sys.argv)
+        labels = {v.name: v.display for v in sc.variants}
+        _say(args, f"\n## {name}  ({len(res.rows)} episodes, {res.wall_time:.1f} s)\n")
+        _say(args, metrics_table(res.rows, sc.kind, labels))
+        all_claims += cl
+        interrupted |= res.interrupted
+        if res.interrupted:
+            break
+    cl_md = C.claims_markdown(all_claims)
+    if args.study == "all":
+        atomic_write_text(out / "claims.md", "# Claims check\n\n" + cl_md + "\n")
+        write_json(out / "claims.json", all_claims)
+    _say(args, "\n## Claims\n")
+    _say(args, cl_md)
+    failed = [c["id"] for c in all_claims if not c["passed"]]
+    _say(args, f"\n{len(all_claims) - len(failed)}/{len(all_claims)} claims pass" + (f"; FAILED: {failed}" if failed else ""))
+    _say(args, f"results in {out}")
+    if interrupted:
+        print(f"interrupted: the finished episodes are saved in {out}", file=sys.stderr)
+        return 130
+    return 1 if failed else 0
+
+
+def cmd_bench(args) -> int:
+    from .bench import controllers as CT
+    from .bench.report import metrics_table
+    from .bench.results import save_run
+    from .bench.scenarios import load_scenario
+
+    try:
+        sc = load_scenario(args.scenario)
+    except ValueError as e:
+        raise UsageError(f"--scenario: {e}") from None
+    if args.controllers is not None:
+        names = [c.strip() for c in args.controllers.split(",") if c.strip()]
+        if not names:
+            raise UsageError("--controllers: give at least one name")
+        if len(set(names)) != len(names):
+            raise UsageError(f"--controllers: repeated name(s) in {names}")
+        known = {v.name: v for v in sc.variants}
+        variants = []
+        for n in names:
+            if n in known:
+                variants.append(known[n])
+                continue
+            try:
+                CT.parse_spec(n)
+            except ValueError:
+                raise UsageError(f"--controllers: unknown controller {n!r}; valid: the scenario's variants "
+                                 f"{sorted(known)} or the specs {CT.valid_specs()}") from None  # fmt: skip
+            variants.append({"name": n, "controller": n})
+        try:
+            sc = sc.replace(variants=variants)
+        except ValueError as e:
+            raise UsageError(f"--controllers: {e}") from None
+    sc = _overrides(sc, args, seeds=args.seeds)
+    out = _out_dir(args)
+    res = _run(sc, args)
+    save_run(res, out, figures=not args.no_figures, argv=sys.argv)
+    _say(args, f"\n## {sc.name}  ({len(res.rows)} episodes, {res.wall_time:.1f} s)\n")
+    _say(args, metrics_table(res.rows, sc.kind, {v.name: v.display for v in sc.variants}))
+    failed = [r for r in res.rows if r["failed"]]
+    for r in failed:
+        _say(args, f"failed: {r['variant']} start {r['start']} seed {r['seed']}: {r['status']} ({r['failure']})")
+    _say(args, f"results in {out}")
+    if res.interrupted:
+        print(f"interrupted: the finished episodes are saved in {out}", file=sys.stderr)
+        return 130
+    return 1 if failed else 0
+
+
+def cmd_montecarlo(args) -> int:
+    from .bench import montecarlo as MC
+    from .bench.io import write_json
+    from .bench.results import save_run
+
+    try:
+        sc = MC.montecarlo_scenario(args.starts, reference=args.reference, profile=args.profile, controller=args.controller,
+                                    seed=0 if args.seed is None else args.seed, radius=args.radius, dt=args.dt,
+                                    max_time=args.max_time or 120.0)  # fmt: skip
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    out = _out_dir(args)
+    res = _run(sc, args, desc="montecarlo", success=(args.tolerance, args.tolerance, args.theta_dot_tolerance))
+    summary = MC.summarize(res, args.tolerance, args.theta_dot_tolerance)
+    save_run(res, out, figures=False, argv=sys.argv, extra={"montecarlo": {k: v for k, v in summary.items() if k != "failures"}})
+    write_json(out / "failures.json", summary["failures"])
+    if not summary["starts"]:
+        print(f"interrupted before any start finished; nothing to report in {out}", file=sys.stderr)
+        return 130
+    lo, hi = summary["wilson95"]
+    _say(args, f"\nmontecarlo: {summary['successes']}/{summary['starts']} starts converge "
+               f"(‖p_e‖, φ_e < {args.tolerance:g} and |θ̇ − θ_vd| < {args.theta_dot_tolerance:g} before θf)")  # fmt: skip
+    med = summary["median_time_to_success"]
+    _say(args, f"success rate {summary['success_rate']:.4f}, 95% Wilson interval [{lo:.4f}, {hi:.4f}]; median time to success "
+               + ("n/a" if med is None else f"{med:.2f} s") + f"; {res.wall_time:.1f} s wall")  # fmt: skip
+    _say(args, f"{len(summary['failures'])} failures' seeds in {out / 'failures.json'}")
+    if res.interrupted:
+        print(f"interrupted: the finished episodes are saved in {out}", file=sys.stderr)
+        return 130
+    return 0
+
+
+def cmd_speed(args) -> int:
+    try:
+        from .bench import speed
+    except ModuleNotFoundError:
+        print("pf-gym speed: pf_gym.bench.speed is not available in this installation", file=sys.stderr)
+        return 2
+    rc = speed.main(args.args)
+    return int(rc or 0)
+
+
+def main(argv=None) -> int:
+    """Entry point of the ``pf-gym`` console script; returns the exit status."""
+    os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser()
+    if argv and argv[0] == "speed":
+        ns = argparse.Namespace(command="speed", args=argv[1:])
+    else:
+        try:
+            ns = parser.parse_args(argv)
+        except SystemExit as e:
+            return int(e.code or 0)
+    if ns.command is None:
+        parser.print_help()
+        return 2
+    cmds = {"reproduce": cmd_reproduce, "bench": cmd_bench, "montecarlo": cmd_montecarlo, "speed": cmd_speed}
+    try:
+        return cmds[ns.command](ns)
+    except UsageError as e:
+        print(f"pf-gym {ns.command}: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,421 @@
+"""The benchmark harness: scenario files and their validation, per-episode metrics on a
+synthetic trajectory, batched episodes against the plain env, common random numbers,
+failure isolation, parallel runs, and the statistics.
+
+Expected values come from closed-form integrals, from the env run step by step
+through its Gymnasium API, or from the definitions (t distribution, Wilson
+interval), never from the harness's own output.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import numpy as np
+import pytest
+
+import baselines
+from baselines.profiles import Constant
+from pf_gym import quat
+from pf_gym.bench import controllers as CT
+from pf_gym.bench.episodes import run_batch
+from pf_gym.bench.metrics import Accumulator
+from pf_gym.bench.runner import run_scenario
+from pf_gym.bench.scenarios import builtin_names, from_dict, load_scenario
+from pf_gym.bench.stats import summarize, t_quantile_975, wilson_interval
+from pf_gym.disturbances import WrenchPulse, parse_all, study1_disturbance
+from pf_gym.dynamics import NX
+from pf_gym.envs import kernel as K
+from pf_gym.envs.pose_following import PoseFollowingEnv
+
+
+def small(**over):
+    """A small valid scenario (plain data) on the sine reference."""
+    d = {
+        "name": "small",
+        "env": {"reference": "sine", "dt": 3e-3, "max_time": 0.6},
+        "run": {"seeds": 2, "record_every": 1},
+        "starts": [{"name": "s0", "theta": 0.0}, {"name": "s1", "theta": 0.2}],
+        "variants": [
+            {"name": "pf", "controller": "pose-following", "params": {"profile": "fast"}},
+            {"name": "pd", "controller": "decoupled-pd", "params": {"profile": "fast"}},
+        ],
+    }
+    d.update(over)
+    return d
+
+
+# --------------------------------------------------------------------------- scenarios
+def test_builtin_scenarios_load_with_the_reproduction_parameters():
+    assert {"tracking-vs-following", "stability"} <= set(builtin_names())
+    s1 = load_scenario("tracking-vs-following")
+    assert s1.env["reference"] == "sine" and s1.env["dt"] <= 3e-3
+    (pulse,) = parse_all(s1.env["disturbances"])
+    ref_pulse = study1_disturbance()
+    assert pulse.theta_window == ref_pulse.theta_window
+    np.testing.assert_allclose(pulse.force, ref_pulse.force, rtol=1e-15)
+    np.testing.assert_allclose(pulse.torque, ref_pulse.torque)
+    assert (pulse.force_frame, pulse.torque_frame) == ("path", "world")
+    assert s1.env_kwargs(s1.variant("tracking"))["timing_law"] == 14.445
+    for name in ("progressive", "medium", "conservative"):
+        v = s1.variant(name)
+        assert v.params["profile"] == name and "timing_law" not in s1.env_kwargs(v)
+    s2 = load_scenario("stability")
+    assert s2.env["reference"] == "spatial" and s2.env["dt"] <= 1e-3
+    assert {v.params.get("profile") for v in s2.variants} >= {"slow", "fast", "sinusoidal"}
+    assert s2.variant("no-lambda-switch").params["lambda_switch"] is False
+
+
+def test_stability_starts_are_far_off_the_path_with_large_attitude_errors():
+    sc = load_scenario("stability")
+    env = sc.make_env(sc.variants[0])
+    ref = env.reference
+    grid = np.linspace(ref.theta0, ref.thetaf, 20001)
+    pg = ref.position(grid)
+    negative = []
+    for s in sc.starts:
+        o = s.options(ref)
+        p, q, th = np.array(o["p"]), np.array(o["q"]), o["theta"]
+        dist = np.linalg.norm(pg - p, axis=1)
+        assert np.linalg.norm(p - ref.position(th)) <= dist.min() + 1e-9  # θ0 is the closest path point
+        assert 1.0 <= dist.min() <= 3.0
+        qe = quat.mul(q, quat.conj(ref.attitude(th)))  # rotation of q̂_e, computed here independently
+        angle = math.degrees(2 * math.atan2(np.linalg.norm(qe[1:]), abs(qe[0])))
+        assert 60.0 <= angle <= 150.0
+        negative.append(qe[0] < 0)
+        assert ref.thetaf - th > 0.8  # room to converge before the end of the path
+    assert any(negative) and not all(negative)
+    abl = sc.variant("no-lambda-switch")
+    (abl_start,) = abl.starts
+    assert negative[[s.name for s in sc.starts].index(abl_start)]
+
+
+@pytest.mark.parametrize(
+    "mutate, message",
+    [
+        (lambda d: d.update(colour="red"), r"unknown key\(s\) \['colour'\]"),
+        (lambda d: d["env"].update(dtt=1e-3), r"\[env\]: unknown key\(s\) \['dtt'\]"),
+        (lambda d: d["env"].update(dt=-1.0), r"dt must be a positive"),
+        (lambda d: d["env"].update(reference="spiral"), r"unknown reference name 'spiral'"),
+        (lambda d: d["run"].update(seeds=0), r"\[run\] seeds must be an integer >= 1"),
+        (lambda d: d["run"].update(record=3), r"\[run\]: unknown key\(s\) \['record'\]"),
+        (lambda d: d["variants"][0].update(controller="pid"), r"variants\[0\] controller: unknown controller 'pid'"),
+        (lambda d: d["variants"][0].update(params={"profile": "medium-rare"}), r"variants\[0\].*unknown profile 'medium-rare'"),
+        (lambda d: d["variants"][0].update(params={"gain": 3}), r"variants\[0\].*gain"),
+        (lambda d: d["variants"][1].update(name="pf"), r"variant names must be unique; repeated: \['pf'\]"),
+        (lambda d: d["variants"][0].update(starts=["nowhere"]), r"unknown start\(s\) \['nowhere'\]"),
+        (lambda d: d["starts"][0].update(p=[1, 2]), r"starts\[0\] p must be a list of 3 finite numbers"),
+        (lambda d: d["starts"][0].update(qe_scalar_sign=0), r"qe_scalar_sign must be 1 or -1"),
+        (lambda d: d["starts"][0].update(spin=1), r"starts\[0\]: unknown key\(s\) \['spin'\]"),
+        (lambda d: d["starts"][1].update(theta=2.0), r"start 's1'.*theta must lie in"),
+        (lambda d: d.update(kind="tournament"), r"kind must be one of"),
+        (lambda d: d.update(claims={"tracking": "x"}), r"\[claims\]: unknown key\(s\) \['tracking'\]"),
+    ],
+)
+def test_scenario_validation_names_the_bad_key(mutate, message):
+    d = small()
+    mutate(d)
+    with pytest.raises(ValueError, match=message):
+        from_dict(d, "test.toml")
+
+
+def test_scenario_files_unknown_name_and_user_file(tmp_path):
+    with pytest.raises(ValueError, match=r"unknown scenario 'nope'; valid names: \[.*'stability'.*\]"):
+        load_scenario("nope")
+    with pytest.raises(ValueError, match="does not exist"):
+        load_scenario(str(tmp_path / "missing.toml"))
+    bad = tmp_path / "bad.toml"
+    bad.write_text('name = "x"\n[[variants]]\nname = "a"\ncontroller = "pose-following"\nparams = { profile = "fast" }\n[env]\nmass = "heavy"\n')
+    with pytest.raises(ValueError, match=r"bad.toml.*mass"):
+        load_scenario(str(bad))
+    good = tmp_path / "mine.toml"
+    good.write_text('name = "mine"\n[env]\nreference = "line"\nmax_time = 1.0\n[[variants]]\nname = "a"\ncontroller = "pose-following"\n')
+    sc = load_scenario(str(good))
+    assert sc.name == "mine" and sc.episodes(sc.variants[0]) == [("on-path", 0)]
+    assert from_dict(sc.to_dict()).to_dict() == sc.to_dict()
+
+
+# --------------------------------------------------------------------------- metrics
+def test_metrics_on_a_synthetic_trajectory_match_closed_forms():
+    """θ = 0.1 t, d⊥ = t, ‖p_e‖ = e^{-t}, constant speeds; a θ-window (0.2, 0.4) ↔ t ∈ (2, 4)."""
+    dt, T = 1e-3, 10.0
+    steps = int(round(T / dt))
+    pulses = np.zeros((1, 1, 12))
+    pulses[0, 0, :3] = (1, 0.2, 0.4)
+    pulses[0, 0, 11] = 1.0
+    ulo, uhi = -np.array([100.0] * 3 + [1.0] * 3 + [10.0]), np.array([100.0] * 3 + [1.0] * 3 + [10.0])
+    acc = Accumulator(1, theta_end=1.0, theta_goal=0.999, early_time=3.0, convergence_threshold=1e-2,
+                      profile=Constant(0.05), pulses=pulses, ulo=ulo, uhi=uhi)  # fmt: skip
+    x = np.zeros((1, NX))
+    aux = np.zeros((1, K.NAUX))
+    u = np.array([[3.0, 4.0, 0.0, 2.0, -2.0, 0.5, 0.0]])  # torque clipped to (1, -1, 0.5)
+
+    def state(t):
+        x[0, 3:6] = (1.0, 0.0, 0.0)  # speed 1
+        x[0, 10:13] = (0.0, 0.0, 2.0)  # ‖ω‖ = 2
+        x[0, 13], x[0, 14] = 0.1 * t, 0.1
+        aux[0, K.A_PE], aux[0, K.A_AE], aux[0, K.A_AD], aux[0, K.A_DT] = math.exp(-t), 0.0, 0.5 * math.exp(-t), t
+        return x, aux
+
+    acc.begin(np.zeros(1), *state(0.0), np.ones(1))
+    for k in range(1, steps + 1):
+        acc.update(dt, *state(k * dt), np.ones(1), u)
+    m = acc.result(0)
+    rel = dict(rel=2e-3)
+    assert m["int_position_error"] == pytest.approx(1 - math.exp(-T), rel=1e-6)
+    assert m["int_attitude_error"] == pytest.approx(0.5 * (1 - math.exp(-T)), rel=1e-6)
+    assert m["int_transverse_distance"] == pytest.approx(T**2 / 2, rel=1e-9)
+    assert m["max_transverse_distance"] == pytest.approx(T)
+    assert m["rms_transverse_distance"] == pytest.approx(math.sqrt(T**2 / 3), rel=1e-6)
+    assert m["window_duration"] == pytest.approx(2.0, **rel)
+    assert m["max_transverse_distance_window"] == pytest.approx(4.0, **rel)
+    assert m["rms_transverse_distance_window"] == pytest.approx(math.sqrt((4**3 - 2**3) / 3 / 2), **rel)
+    assert m["max_transverse_distance_after"] == pytest.approx(T)
+    assert m["rms_transverse_distance_after"] == pytest.approx(math.sqrt((T**3 - 4**3) / 3 / (T - 4)), **rel)
+    assert m["int_force"] == pytest.approx(5 * T, rel=1e-9)
+    assert m["int_torque"] == pytest.approx(1.5 * T, rel=1e-9)
+    assert m["path_length"] == pytest.approx(T) and m["total_rotation"] == pytest.approx(2 * T)
+    assert m["completion_time"] == pytest.approx(9.99, abs=2 * dt)
+    assert m["progress"] == pytest.approx(1.0)
+    assert m["theta_dot_error_rms"] == pytest.approx(0.05) and m["theta_dot_error_final"] == pytest.approx(0.05)
+    assert m["theta_dot_min_disturbed"] == pytest.approx(0.1)
+    assert m["max_position_error_early"] == pytest.approx(1.0)
+    assert m["int_position_error_early"] == pytest.approx(1 - math.exp(-3), rel=1e-5)
+    assert m["time_converged"] == pytest.approx(math.log(100), abs=2 * dt)
+    assert m["theta_converged"] == pytest.approx(0.1 * math.log(100), abs=1e-3)
+    assert m["duration"] == pytest.approx(T) and m["final_qe_scalar"] == 1.0
+
+
+def test_convergence_point_is_the_last_entry_into_the_ball():
+    acc = Accumulator(1, theta_end=1.0, convergence_threshold=0.1)
+    x = np.zeros((1, NX))
+    aux = np.zeros((1, K.NAUX))
+    acc.begin(np.zeros(1), x, aux, np.ones(1))  # starts inside
+    errors = [0.05, 0.5, 0.5, 0.05, 0.2, 0.01, 0.01]  # leaves, re-enters, leaves, enters for good at step 6
+    for k, e in enumerate(errors, 1):
+        x[0, 13] = 0.1 * k
+        aux[0, K.A_PE] = e
+        acc.update(1.0, x, aux, np.ones(1), np.zeros((1, 7)))
+    assert acc.result(0)["theta_converged"] == pytest.approx(0.6)
+    assert acc.result(0)["time_converged"] == pytest.approx(6.0)
+
+
+# --------------------------------------------------------------------------- episodes
+def _env_episode(env, ctrl, seed, options):
+    obs, info = env.reset(seed=seed, options=options)
+    while True:
+        a, _ = ctrl.predict(obs)
+        obs, _, term, trunc, info = env.step(a)
+        if term or trunc:
+            return env.state, info
+
+
+def test_batched_episodes_equal_the_env_stepped_through_its_api():
+    """Three bodies ending at different times (compaction) vs the plain env, one at a time."""
+    env = PoseFollowingEnv(reference="sine", dt=3e-3, max_time=2.0, disturbances=[study1_disturbance()])
+    ctrl = baselines.make("pose-following", env, profile="progressive")
+    opts = [{"theta": 0.97}, {"theta": 0.4, "p": [2.5, 0.3, 0.1]}, {"theta": 0.93}]
+    res = run_batch(env, ctrl, opts, [3, 4, 5], record_every=7)
+    assert [r["status"] for r in res] == ["completed", "timeout", "completed"]
+    assert res[0]["duration"] < res[2]["duration"] < res[1]["duration"]
+    env1 = PoseFollowingEnv(reference="sine", dt=3e-3, max_time=2.0, disturbances=[study1_disturbance()])
+    for r, o, seed in zip(res, opts, [3, 4, 5]):
+        x_end, info = _env_episode(env1, baselines.make("pose-following", env1, profile="progressive"), seed, o)
+        assert r["int_position_error"] == pytest.approx(info["int_position_error"], rel=1e-12)
+        assert r["int_attitude_error"] == pytest.approx(info["int_attitude_error"], rel=1e-12)
+        assert r["duration"] == pytest.approx(info["t"], abs=1e-12)
+        np.testing.assert_allclose(r["trajectory"]["state"][-1], x_end, rtol=0, atol=1e-12)
+        assert r["final_position_error"] == pytest.approx(info["position_error"], rel=1e-12)
+    assert res[1]["max_transverse_distance_window"] is not None  # θ0 = 0.4 starts inside (0.38, 0.43)
+
+
+def test_common_random_numbers_two_controllers_meet_identical_disturbance_draws():
+    d = small()
+    d["env"]["disturbances"] = [{"type": "wrench_noise", "force_std": 0.5, "torque_std": 0.01},
+                                {"type": "random_pulse", "window": "time", "start": [0.0, 0.2], "duration": [0.1, 0.3]}]  # fmt: skip
+    res = run_scenario(from_dict(d), progress=False)
+    by = {}
+    for r in res.rows:
+        by.setdefault((r["start"], r["seed"]), {})[r["variant"]] = res.trajectories[r["index"]]["disturbance"]
+    assert len(by) == 4
+    draws = []
+    for key, tr in by.items():
+        a, b = tr["pf"], tr["pd"]
+        assert a.shape == b.shape and np.abs(a[1:, :3]).max() > 0
+        # forces are world-frame noise + world-frame pulse: identical whatever the controller does
+        np.testing.assert_array_equal(a[:, :3], b[:, :3])
+        draws.append(a[1:, :3])
+    assert not np.allclose(draws[0], draws[1])  # different seeds draw differently
+
+
+def test_parallel_workers_give_the_same_rows_as_in_process():
+    sc = from_dict(small())
+    one = run_scenario(sc, progress=False)
+    two = run_scenario(sc, workers=2, progress=False)
+    assert [r["index"] for r in two.rows] == list(range(8))
+    for a, b in zip(one.rows, two.rows):
+        assert (a["variant"], a["start"], a["seed"]) == (b["variant"], b["start"], b["seed"])
+        assert a["int_position_error"] == b["int_position_error"] and a["status"] == b["status"]
+        np.testing.assert_array_equal(one.trajectories[a["index"]]["state"], two.trajectories[b["index"]]["state"])
+
+
+class FlakyController:
+    """A pose-following controller that raises for bodies that start with θ ≥ 0.15."""
+
+    def __init__(self, env):
+        self.inner = baselines.make("pose-following", env, profile="fast")
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        o = np.atleast_2d(obs)
+        if np.any(o[:, 13] >= 0.15):
+            raise RuntimeError("flaky controller gave up")
+        return self.inner.predict(obs)
+
+
+def test_a_failing_episode_is_recorded_and_the_others_survive():
+    d = small()
+    d["variants"] += [
+        {"name": "fragile", "controller": "pose-following", "params": {"profile": "fast"}, "env": {"max_angular_speed": 0.5}},
+        {"name": "strict", "controller": "pose-following", "params": {"profile": "fast"}, "env": {"max_position_error": 0.3}},
+        {"name": "missing-model", "controller": "sb3:/nonexistent/model.zip"},
+    ]
+    d["starts"].append({"name": "off", "theta": 0.1, "p": [0.6, 1.0, 0.0], "attitude_ypr_deg": [120.0, 0.0, 0.0]})
+    sc = from_dict(d)
+    env = sc.make_env(sc.variant("pf"))
+    res = run_scenario(sc, progress=False, controllers={"pf": FlakyController(env)})
+    rows = {(r["variant"], r["start"], r["seed"]): r for r in res.rows}
+    assert len(rows) == 5 * 3 * 2
+    for seed in (0, 1):
+        assert rows[("pf", "s1", seed)]["status"] == "error"
+        assert "flaky controller gave up" in rows[("pf", "s1", seed)]["failure"]
+        assert rows[("pf", "s0", seed)]["status"] == "timeout" and rows[("pf", "s0", seed)]["duration"] == pytest.approx(0.6)
+        fr = rows[("fragile", "off", seed)]
+        assert fr["status"] == "diverged" and fr["failure"] == "angular speed bound exceeded" and fr["failed"]
+        assert fr["duration"] < 0.6 and fr["seed"] == seed
+        assert rows[("fragile", "s0", seed)]["status"] == "timeout"
+        st = rows[("strict", "off", seed)]
+        assert st["status"] == "error" and "invalid start" in st["failure"] and "divergence limit" in st["failure"]
+        assert rows[("strict", "s1", seed)]["status"] == "timeout"
+        mm = rows[("missing-model", "s0", seed)]
+        assert mm["status"] == "error" and mm["seed"] == seed and "nonexistent" in mm["failure"]
+    assert all(r["status"] == "timeout" for r in res.rows if r["variant"] == "pd")
+
+
+def test_non_finite_actions_end_only_their_episode():
+    env = PoseFollowingEnv(reference="sine", dt=3e-3, max_time=0.3)
+    inner = baselines.make("pose-following", env, profile="fast")
+
+    class NaNForOne:
+        def predict(self, obs, state=None, episode_start=None, deterministic=True):
+            a, _ = inner.predict(obs)
+            a = np.array(a)
+            a[np.atleast_2d(obs)[:, 13] > 0.45] = np.nan
+            return a, None
+
+    res = run_batch(env, NaNForOne(), [{"theta": 0.0}, {"theta": 0.5}], [0, 0], record_every=0)
+    assert res[0]["status"] == "timeout" and res[1]["status"] == "error" and "non-finite" in res[1]["failure"]
+
+
+def test_success_criterion_stops_episodes_as_converged():
+    env = PoseFollowingEnv(reference="line", dt=1e-2, max_time=30.0)
+    ctrl = baselines.make("pose-following", env, profile=0.02)
+    res = run_batch(env, ctrl, [{"p": [0.0, 0.3, 0.0]}, {"p": [0.0, 0.0, 0.0]}], [0, 1], record_every=0,
+                    success=(1e-3, 1e-3, 1e-3))  # fmt: skip
+    for r in res:
+        assert r["status"] == "converged" and r["final_position_error"] < 1e-3
+        assert abs(r["final_theta_dot"] - 0.02) < 1e-3 and r["duration"] < 30.0
+    # on the path only θ̇ has to converge: θ̇ − θ_vd = −0.02 e^{−kθ t} reaches 1e-3 at t = ln 20
+    assert res[1]["duration"] == pytest.approx(math.log(20), abs=0.011)
+    # off the path the (under-damped, s² + 3s + 3) position error passes zero earlier; convergence needs its rate too
+    assert res[0]["duration"] > 4.0
+
+
+# --------------------------------------------------------------------------- controllers
+def test_resolve_controller_specs():
+    env = PoseFollowingEnv(reference="line", max_time=1.0)
+    assert isinstance(CT.resolve("pose-following", env, profile="slow"), baselines.PoseFollowing)
+    obj = FlakyController(env)
+    assert CT.resolve(obj, env) is obj
+    with pytest.raises(ValueError, match=r"unknown controller 'lqr'; valid: \[.*'pose-following'.*'sb3:PATH'"):
+        CT.resolve("lqr", env)
+    with pytest.raises(ValueError, match="takes no params"):
+        CT.resolve("sb3:model.zip", env, profile="fast")
+    assert CT.parse_spec("learned-theta") == ("learned-theta", None)
+    assert CT.parse_spec("learned-theta:/a/b.zip") == ("learned-theta", "/a/b.zip")
+
+
+def test_learned_spec_without_the_rl_module_is_a_clear_error(monkeypatch):
+    import importlib
+
+    real = importlib.import_module
+
+    def fake(name, *a, **k):
+        if name == "pf_gym.rl":
+            raise ModuleNotFoundError("No module named 'stable_baselines3'")
+        return real(name, *a, **k)
+
+    monkeypatch.setattr(CT.importlib, "import_module", fake)
+    env = PoseFollowingEnv(reference="line", max_time=1.0)
+    with pytest.raises(ValueError, match=r"needs pf_gym.rl and stable-baselines3 \(pip install 'pf_gym\[rl\]'\)"):
+        CT.resolve("learned-theta", env)
+
+
+# --------------------------------------------------------------------------- statistics
+def _t_cdf(x, df, n=20000):
+    """CDF of Student's t by Simpson's rule on its density (independent of the quantile table)."""
+    c = math.exp(math.lgamma((df + 1) / 2) - math.lgamma(df / 2)) / math.sqrt(df * math.pi)
+    u = np.linspace(0.0, x, n + 1)
+    f = c * (1 + u * u / df) ** (-(df + 1) / 2)
+    return 0.5 + (x / n / 3) * (f[0] + f[-1] + 4 * f[1:-1:2].sum() + 2 * f[2:-1:2].sum())
+
+
+@pytest.mark.parametrize("df", [1, 2, 5, 12, 30, 31, 60, 500])
+def test_t_quantile_matches_the_t_distribution(df):
+    assert _t_cdf(t_quantile_975(df), df) == pytest.approx(0.975, abs=2e-6)
+
+
+def test_summarize_and_wilson_interval():
+    rng = np.random.default_rng(0)
+    v = rng.normal(size=9)
+    s = summarize(list(v) + [None, float("nan")])
+    assert s["n"] == 9 and s["mean"] == pytest.approx(v.mean()) and s["std"] == pytest.approx(v.std(ddof=1))
+    assert s["ci95_high"] - s["mean"] == pytest.approx(t_quantile_975(8) * v.std(ddof=1) / 3)
+    assert summarize([1.5])["ci95_low"] is None and summarize([])["mean"] is None
+    z = 1.959963984540054
+    for n in (10, 1000):
+        lo, hi = wilson_interval(n, n)  # all successes: closed form
+        assert hi == pytest.approx(1.0) and lo == pytest.approx(n / (n + z * z))
+        lo, hi = wilson_interval(0, n)
+        assert lo == pytest.approx(0.0, abs=1e-15) and hi == pytest.approx(z * z / (n + z * z))
+    lo, hi = wilson_interval(30, 100)
+    assert lo < 0.3 < hi and (hi - 0.3) > (0.3 - lo)  # skewed towards 1/2
+    with pytest.raises(ValueError, match="successes"):
+        wilson_interval(5, 4)
+
+
+def test_pulse_window_of_the_accumulator_is_the_kernels():
+    """The window rule of the metrics equals the kernel's: a study-1 run records force exactly there."""
+    d = small(env={"reference": "sine", "dt": 3e-3, "max_time": 8.0, "disturbances": [copy.deepcopy(
+        {"type": "pulse", "force": [0, 4, 0], "theta_window": [0.1, 0.15]})]}, run={"seeds": 1, "record_every": 1})  # fmt: skip
+    d["starts"] = [{"name": "s0", "theta": 0.0}]
+    d["variants"] = d["variants"][:1]
+    res = run_scenario(from_dict(d), progress=False)
+    (r,) = res.rows
+    tr = res.trajectories[0]
+    pushed = np.abs(tr["disturbance"][:, 1]) > 0  # the force of the period ending at t
+    assert r["window_duration"] == pytest.approx(pushed.sum() * 3e-3, abs=1e-12)
+    assert isinstance(parse_all(d["env"]["disturbances"])[0], WrenchPulse)
+
+
+def test_a_saved_row_can_be_rerun_from_results_json(tmp_path):
+    from pf_gym.bench.results import rerun, save_run
+
+    d = small()
+    d["env"]["disturbances"] = [{"type": "wrench_noise", "force_std": 0.3}]
+    res = run_scenario(from_dict(d), progress=False)
+    save_run(res, tmp_path, figures=False)
+    for row in (res.rows[3], res.rows[6]):
+        again = rerun(tmp_path / "results.json", row["index"])
+        assert again["int_position_error"] == row["int_position_error"]
+        assert again["int_force"] == row["int_force"] and again["status"] == row["status"]
