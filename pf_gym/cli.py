@@ -191,10 +191,13 @@ def cmd_bench(args) -> int:
                 variants.append(known[n])
                 continue
             try:
-                CT.parse_spec(n)
+                kind, arg = CT.parse_spec(n)
             except ValueError:
                 raise UsageError(f"--controllers: unknown controller {n!r}; valid: the scenario's variants "
                                  f"{sorted(known)} or the specs {CT.valid_specs()}") from None  # fmt: skip
+            # a saved model must exist before any episode runs (SB3 appends ".zip" when missing)
+            if kind in CT.LEARNED_KINDS and arg is not None and not (os.path.isfile(arg) or os.path.isfile(arg + ".zip")):
+                raise UsageError(f"--controllers: {n!r}: no saved model at {arg!r}")
             variants.append({"name": n, "controller": n})
         try:
             sc = sc.replace(variants=variants)
