@@ -22,6 +22,17 @@ from pf_gym.dynamics import NU, NX
 from .profiles import Profile, make_profile
 
 
+def _model_from_config(cfg) -> dict:
+    return {
+        "mass": float(cfg.mass),
+        "inertia": np.asarray(cfg.J, dtype=float),
+        "table": cfg.table,
+        "reference": cfg.ref,
+        "dt": float(cfg.dt),
+        "timing_law": cfg.timing_law,
+    }
+
+
 def env_model(env) -> dict:
     """``mass``, ``inertia``, ``table``, ``reference``, ``dt``, ``timing_law`` of an env or vector env."""
     candidates = [env, getattr(env, "unwrapped", None)]
@@ -30,14 +41,14 @@ def env_model(env) -> dict:
         candidates.append(subs[0].unwrapped)
     for c in candidates:
         if c is not None and hasattr(c, "reference") and hasattr(c, "config"):
-            return {
-                "mass": float(c.mass),
-                "inertia": np.asarray(c.inertia, dtype=float),
-                "table": c.config.table,
-                "reference": c.reference,
-                "dt": float(c.dt),
-                "timing_law": c.timing_law,
-            }
+            return _model_from_config(c.config)
+    if callable(getattr(env, "get_attr", None)):  # e.g. AsyncVectorEnv: ask the first sub-env
+        try:
+            cfg = env.get_attr("config")[0]
+        except Exception:
+            cfg = None
+        if cfg is not None and hasattr(cfg, "table") and hasattr(cfg, "ref"):
+            return _model_from_config(cfg)
     raise ValueError(f"env must be a pf_gym PoseFollowing env (or a vector env of them), got {env!r}")
 
 
