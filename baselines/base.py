@@ -13,10 +13,10 @@ Only the physical state ``obs[..., :15]`` is used.
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 
+from pf_gym._validate import positive_number as positive
 from pf_gym.dynamics import NU, NX
 
 from .profiles import Profile, make_profile
@@ -69,16 +69,6 @@ def dual_gain(value, name: str) -> np.ndarray:
     if not np.all(np.isfinite(g)) or np.any(g[[1, 2, 3, 5, 6, 7]] <= 0):
         raise ValueError(f"{name} must be positive and finite (Theorem 1, condition i), got {value!r}")
     return g
-
-
-def positive(value, name: str) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a positive number, got {value!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
-    return v
 
 
 # law row: [mode, kind, a0, a1, a2, a3]; mode 0 θ-profile, 1 δ-profile, 2 no θ̈ (timing law), 3 external U_θ

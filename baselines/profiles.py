@@ -19,23 +19,14 @@ Presets (``../shared`` numbers of the paper's authors)::
 
 from __future__ import annotations
 
-import math
 from typing import Callable
 
 import numpy as np
 
+from pf_gym._validate import finite_number as _finite
+
 # kernel_row layout: [mode, kind, a0, a1, a2, a3]; mode 0 = θ-profile, 1 = δ-profile
 KIND_CONSTANT, KIND_SINE, KIND_PWL = 0, 1, 2
-
-
-def _finite(value, name: str) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number, got {value!r}") from None
-    if not math.isfinite(v):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    return v
 
 
 class Profile:

@@ -14,24 +14,14 @@ import numpy as np
 
 from .. import disturbances as dist
 from .. import quat
+from .._validate import finite_number
+from .._validate import positive_number as _positive
 from ..dynamics import NU, NX, inertia_matrix, make_state
 from ..references import Reference, make_reference
 from . import kernel as K
 
 DEFAULT_REWARD_WEIGHTS = {"progress": 1.0, "position": 1.0, "attitude": 0.5, "effort": 0.01}
 REWARD_SCALES = {"progress": 0.075, "position": 1.0, "effort": 10.0}
-
-
-def _positive(value, name: str) -> float:
-    if isinstance(value, (bool, str, bytes)):
-        raise ValueError(f"{name} must be a positive number, got {value!r}")
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a positive number, got {value!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
-    return v
 
 
 @dataclass
@@ -144,14 +134,7 @@ def _option_vec(options, key, n, default):
 
 
 def _spec_number(spec, key, default):
-    value = spec.get(key, default)
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"random_start[{key!r}] must be a number, got {value!r}") from None
-    if not math.isfinite(v):
-        raise ValueError(f"random_start[{key!r}] must be finite, got {value!r}")
-    return v
+    return finite_number(spec.get(key, default), f"random_start[{key!r}]")
 
 
 def max_theta_dot(cfg: TaskConfig) -> float:
