@@ -1,0 +1,91 @@
+# Hyperparameters of the training scripts, rl-zoo style: algorithm -> env id -> settings.
+#
+#   n_timesteps   default --timesteps
+#   n_envs        default --n-envs (vectorized copies of the env)
+#   env_kwargs    keywords of gym.make(env_id, ...); disturbances as dicts with a "type" key
+#   eval_env_kwargs  overrides of env_kwargs for the held-out evaluation
+#   everything else goes to the SB3 algorithm's constructor (policy_kwargs too).
+#
+# ThetaPolicy-v0's defaults (randomized disturbances, random starts, v in [0.01, 0.075])
+# are documented in pf_gym/envs/theta_policy.py; the evaluation starts on the path at
+# rest, as study 1 does.
+
+ppo:
+  pf_gym/ThetaPolicy-v0:
+    n_timesteps: 500000
+    n_envs: 8
+    policy: MlpPolicy
+    n_steps: 256
+    batch_size: 256
+    n_epochs: 10
+    learning_rate: 1.0e-3
+    gamma: 0.99
+    gae_lambda: 0.95
+    clip_range: 0.2
+    ent_coef: 0.0
+    policy_kwargs:
+      net_arch: [64, 64]
+      log_std_init: 0.0
+    env_kwargs: {}
+    eval_env_kwargs:
+      random_start: false
+
+  pf_gym/PoseFollowing-v0:
+    n_timesteps: 500000
+    n_envs: 8
+    policy: MlpPolicy
+    n_steps: 512
+    batch_size: 512
+    n_epochs: 10
+    learning_rate: 3.0e-4
+    gamma: 0.995
+    gae_lambda: 0.95
+    clip_range: 0.2
+    ent_coef: 0.0
+    policy_kwargs:
+      net_arch: [128, 128]
+      log_std_init: -1.0
+    env_kwargs: &full_env
+      reference: sine
+      dt: 0.003
+      max_time: 30.0
+      disturbances:
+        - {type: random_pulse, start: [0.1, 0.9], duration: [0.02, 0.1], force_magnitude: [0.0, 6.0],
+           torque_magnitude: [0.0, 0.02], window: theta, planar: true}
+    eval_env_kwargs: {}
+
+sac:
+  pf_gym/ThetaPolicy-v0:
+    n_timesteps: 60000
+    n_envs: 4
+    policy: MlpPolicy
+    learning_rate: 3.0e-4
+    buffer_size: 200000
+    learning_starts: 2000
+    batch_size: 256
+    gamma: 0.99
+    tau: 0.01
+    train_freq: 4
+    gradient_steps: 1
+    policy_kwargs:
+      net_arch: [64, 64]
+    env_kwargs: {}
+    eval_env_kwargs:
+      random_start: false
+
+  pf_gym/PoseFollowing-v0:
+    n_timesteps: 100000
+    n_envs: 4
+    policy: MlpPolicy
+    learning_rate: 3.0e-4
+    buffer_size: 300000
+    learning_starts: 5000
+    batch_size: 256
+    gamma: 0.995
+    tau: 0.01
+    train_freq: 4
+    gradient_steps: 1
+    policy_kwargs:
+      net_arch: [128, 128]
+    env_kwargs: *full_env
+    eval_env_kwargs: {}

@@ -1,0 +1,141 @@
+"""Train an end-to-end policy on ``pf_gym/PoseFollowing-v0``'s full 7-D action with SB3.
+
+    python experiments/train_full_action.py --algo ppo --timesteps 500000 --seed 0
+
+The hard baseline: the policy outputs ``[f, τ, θ̈]`` itself (no inner
+pose-following law), through ``RescaleAction(env, −1, 1)``; observations are
+divided by the fixed :data:`pf_gym.rl.FULL_OBS_SCALE`. The env's own reward
+(progress − position/attitude error − effort, see ``PoseFollowing-v0``) is
+maximized; the held-out evaluation reports the composite score
+(``T + 10·∫d⊥dt + 100·failed``) through the harness controller
+(:class:`pf_gym.rl.SB3Controller`), exactly as ``--controllers sb3:PATH`` runs it.
+
+Same conventions as ``train_theta_policy.py``: hyperparameters from
+``experiments/hyperparams.yml``, vectorized envs seeded ``seed + i``, an
+evaluation on held-out seeds every ``eval_freq`` steps keeping the best model,
+optional TensorBoard, a progress bar, and ``runs/<name>/`` with ``model.zip``,
+``best_model.zip``, ``config.json`` and ``evaluation.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+
+
+@dataclass
+class Args:
+    """Train a full-action policy on pf_gym/PoseFollowing-v0 with Stable-Baselines3."""
+
+    algo: str = field(default="ppo", metadata={"help": "ppo or sac"})
+    timesteps: int | None = field(default=None, metadata={"help": "training steps (control periods); default from the YAML"})
+    seed: int = field(default=0, metadata={"help": "seed of the model and of the training envs (seed + i)"})
+    n_envs: int | None = field(default=None, metadata={"help": "vectorized envs; default from the YAML"})
+    vec: str = field(default="dummy", metadata={"help": "dummy (one process) or subproc (one process per env)"})
+    hyperparams: str = field(default=os.path.join(HERE, "hyperparams.yml"), metadata={"help": "rl-zoo style YAML"})
+    env_kwargs: list[str] = field(default_factory=list, metadata={"help": "env keywords key=value (YAML values)"})
+    eval_freq: int = field(default=100_000, metadata={"help": "steps between held-out evaluations"})
+    eval_episodes: int = field(default=5, metadata={"help": "episodes per evaluation"})
+    eval_seed: int = field(default=1_000_000, metadata={"help": "first held-out evaluation seed"})
+    run_dir: str = field(default="runs", metadata={"help": "parent directory of the run"})
+    name: str | None = field(default=None, metadata={"help": "run name (default: full_<algo>_<seed>_<time>)"})
+    tensorboard: bool = field(default=False, metadata={"help": "log to <run>/tb (needs tensorboard)"})
+    progress: bool = field(default=True, metadata={"help": "show a progress bar"})
+
+    def __post_init__(self):
+        if self.algo not in ("ppo", "sac"):
+            raise ValueError(f"--algo must be ppo or sac, got {self.algo!r}")
+        if self.vec not in ("dummy", "subproc"):
+            raise ValueError(f"--vec must be dummy or subproc, got {self.vec!r}")
+        for name in ("timesteps", "n_envs"):
+            v = getattr(self, name)
+            if v is not None and v < 1:
+                raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {v}")
+
+
+def wrap(env):
+    """``RescaleAction(env, −1, 1)`` and the fixed observation scaling (what the policy sees)."""
+    import gymnasium as gym
+    import numpy as np
+
+    from pf_gym.rl import FULL_OBS_SCALE
+
+    scale = np.asarray(FULL_OBS_SCALE)
+    env = gym.wrappers.RescaleAction(env, np.float32(-1.0), np.float32(1.0))
+    space = gym.spaces.Box(-np.inf, np.inf, scale.shape, np.float64)
+    return gym.wrappers.TransformObservation(env, lambda o: o / scale, space)
+
+
+def main(argv=None) -> str:
+    import torch
+
+    torch.set_num_threads(1)
+    import gymnasium as gym
+
+    import pf_gym  # noqa: F401  (registers the env ids)
+    from pf_gym import rl
+
+    args = rl.parse_dataclass(Args, argv)
+    env_id = rl.FULL_ENV_ID
+    hyper = rl.load_hyperparams(args.hyperparams, args.algo, env_id)
+    env_kwargs = {**hyper.get("env_kwargs", {}), **rl.parse_env_kwargs(args.env_kwargs)}
+    eval_kwargs = {**env_kwargs, **hyper.get("eval_env_kwargs", {})}
+    total = args.timesteps or int(hyper["n_timesteps"])
+    n_envs = args.n_envs or int(hyper.get("n_envs", 1))
+    name = args.name or f"full_{args.algo}_{args.seed}_{time.strftime('%Y%m%d-%H%M%S')}"
+    out = os.path.join(args.run_dir, name)
+    os.makedirs(out, exist_ok=True)
+
+    probe = gym.make(env_id, **env_kwargs)
+    space = probe.unwrapped.action_space
+    meta = {"kind": "sb3", "algo": args.algo, "env_id": env_id, "env_kwargs": env_kwargs,
+            "obs_scale": list(rl.FULL_OBS_SCALE), "action_low": space.low.tolist(), "action_high": space.high.tolist()}  # fmt: skip
+    probe.close()
+    venv = rl.make_vec_env(env_id, n_envs, args.seed, env_kwargs, vec=args.vec, wrapper=wrap)
+    model = rl.build_model(args.algo, venv, hyper, args.seed, os.path.join(out, "tb") if args.tensorboard else None)
+    seeds = range(args.eval_seed, args.eval_seed + args.eval_episodes)
+    eval_env = gym.make(env_id, **eval_kwargs)
+
+    def evaluate(m):
+        ctrl = rl.SB3Controller(m, meta)
+        scores = [rl.run_episode(eval_env, ctrl, seed=s)["score"] for s in seeds]
+        mean, half = rl.mean_ci(scores)
+        return {"mean_score": mean, "ci95": half, "scores": scores}
+
+    history: list = []
+    callbacks = [rl.seeded_eval_callback(evaluate, args.eval_freq, os.path.join(out, "best_model.zip"), meta, history)]
+    if args.progress:
+        callbacks.append(rl.progress_callback(total))
+    print(f"training {args.algo} on {env_id} (full action) for {total} steps ({n_envs} {args.vec} envs) -> {out}", flush=True)
+    t0 = time.time()
+    model.learn(total_timesteps=total, callback=callbacks)
+    wall = time.time() - t0
+    venv.close()
+    rl.save_model(model, os.path.join(out, "model.zip"), dict(meta, timesteps=int(model.num_timesteps)))
+    final = evaluate(model)
+    history.append({"timesteps": int(model.num_timesteps), "final": True,
+                    **{k: v for k, v in final.items() if k != "scores"}})  # fmt: skip
+    if not os.path.exists(os.path.join(out, "best_model.zip")) or final["mean_score"] <= min(h["mean_score"] for h in history):
+        rl.save_model(model, os.path.join(out, "best_model.zip"), dict(meta, best_timesteps=int(model.num_timesteps)))
+    eval_env.close()
+    command = "python " + " ".join([os.path.relpath(__file__)] + list(sys.argv[1:] if argv is None else argv))
+    config = {"args": asdict(args), "command": command, "hyperparams": hyper, "env_kwargs": env_kwargs,
+              "eval_env_kwargs": eval_kwargs, "timesteps": int(model.num_timesteps), "n_envs": n_envs,
+              "wall_time_s": round(wall, 1), "versions": rl.versions()}  # fmt: skip
+    with open(os.path.join(out, "config.json"), "w") as fh:
+        json.dump(config, fh, indent=2, default=str)
+    with open(os.path.join(out, "evaluation.json"), "w") as fh:
+        json.dump({"eval_seeds": [seeds.start, seeds.stop], "history": history}, fh, indent=2)
+    best = min(history, key=lambda h: h["mean_score"])
+    print(f"done in {wall:.0f} s; final score {final['mean_score']:.3f} ± {final['ci95']:.3f}, "
+          f"best {best['mean_score']:.3f} at {best['timesteps']} steps; saved in {out}")  # fmt: skip
+    return out
+
+
+if __name__ == "__main__":
+    main()
