@@ -61,7 +61,7 @@ def evaluate(args: Args) -> dict:
     import pf_gym  # noqa: F401
     from pf_gym import rl
     from pf_gym.disturbances import study1_disturbance
-    from pf_gym.envs.theta_policy import default_disturbances
+    from pf_gym.envs.theta_features import default_disturbances
 
     base = dict(reference="sine", dt=3e-3, max_time=args.max_time)
     results = {"study1": {}, "randomized": {}}

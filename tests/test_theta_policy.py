@@ -21,7 +21,7 @@ import baselines
 import pf_gym  # noqa: F401
 from pf_gym import dq, quat
 from pf_gym import disturbances as D
-from pf_gym.envs import theta_policy as TP
+from pf_gym.envs import theta_features as TP
 
 SINE = dict(reference="sine", dt=3e-3)
 

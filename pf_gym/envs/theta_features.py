@@ -1,0 +1,351 @@
+"""The pieces a θ-policy shares between ``ThetaPolicy-v0`` and the harness controller.
+
+* :func:`theta_command` -- the documented action mapping ``a ↦ θ̇`` command;
+* :class:`InnerLoop` -- ``(obs, command) ↦ [f, τ, θ̈]`` through the compiled
+  pose-following law (eqs. 8–10, λ switch) with ``θ̈ = −kθ(θ̇ − command)``;
+* :class:`ThetaFeatures` -- the policy's observation, computed from
+  ``PoseFollowing-v0`` observations and the applied actions only.
+
+Used by :class:`pf_gym.envs.theta_policy.ThetaPolicyEnv` and
+:class:`pf_gym.rl.LearnedThetaController`, so that a policy behaves identically
+in both.
+"""
+
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+import gymnasium as gym
+from gymnasium import spaces
+
+from baselines.base import MODE_EXTERNAL, dual_gain, env_model, positive
+from baselines.pose_following import dq_law_batch
+
+from .. import disturbances as dist
+from .._numba import NJIT, dq_translation, matvec, qlog, qrot_inv, vcross, vdot, vnorm, vscale, vsub
+from ..bench.score import FAILURE_PENALTY, W_DEVIATION, composite_score
+from ..dynamics import NU, NX
+from ..references import table as T
+from ..references.table import NCH, eval_into
+from .kernel import OBS_DIM
+from .pose_following import PoseFollowingEnv
+
+#: θ fractions (of the domain) ahead of θ at which the path curvature is observed
+LOOKAHEAD = (0.0, 0.02, 0.05, 0.1)
+#: every feature is clipped to ±FEATURE_CLIP after scaling
+FEATURE_CLIP = 10.0
+FEATURE_NAMES = (
+    ("progress",)
+    + ("theta_dot",)
+    + tuple(f"rot_error_{a}" for a in "123")
+    + tuple(f"pos_error_{a}" for a in "123")
+    + tuple(f"ang_vel_error_{a}" for a in "123")
+    + tuple(f"lin_vel_error_{a}" for a in "123")
+    + ("d_perp", "d_perp_rate")
+    + tuple(f"dist_force_{a}" for a in "123")
+    + ("dist_torque",)
+    + ("path_speed",)
+    + tuple(f"curvature_{c}_{k}" for k in range(len(LOOKAHEAD)) for c in ("e2", "e3"))
+)
+FEATURE_DIM = len(FEATURE_NAMES)
+# scales (divisors) of the features, in their units (rad, m, rad/s, m/s, m, m/s, N, N·m, m/s, 1/m)
+S_ANGLE, S_POSITION, S_ANG_VEL, S_LIN_VEL, S_D_PERP, S_D_PERP_RATE = 0.5, 0.5, 1.0, 1.0, 0.2, 0.5
+S_FORCE, S_TORQUE, S_SPEED, S_CURVATURE = 4.0, 0.01, 0.5, 0.5
+
+
+def default_disturbances() -> tuple:
+    """The randomized training disturbances (drawn anew at every reset).
+
+    * a planar force/torque pulse in a random θ window (start ∈ [0.1, 0.9],
+      length ∈ [0.02, 0.1]), force ≤ 6 N in a random world-xy direction, torque
+      ≤ 0.02 N·m about ±z -- study 1's disturbance (4 N, 0.01 N·m, θ ∈ (0.38, 0.43))
+      lies inside this family;
+    * a second one in a random *time* window (start ∈ [0, 12] s, 0.2–1.5 s);
+    * a steady wind: a random planar force ≤ 0.5 N for the whole episode
+      (a time window covering it);
+    * mass and inertia scaled by U(0.8, 1.2) (the inner law keeps the nominal
+      values, so this is model error).
+    """
+    return (
+        dist.RandomPulse(start=(0.1, 0.9), duration=(0.02, 0.1), force_magnitude=(0.0, 6.0),
+                         torque_magnitude=(0.0, 0.02), window="theta", planar=True),
+        dist.RandomPulse(start=(0.0, 12.0), duration=(0.2, 1.5), force_magnitude=(0.0, 6.0),
+                         torque_magnitude=(0.0, 0.02), window="time", planar=True),
+        dist.RandomPulse(start=(0.0, 0.0), duration=(1e4, 1e4), force_magnitude=(0.0, 0.5),
+                         torque_magnitude=(0.0, 0.0), window="time", planar=True),
+        dist.MassRandomization(mass_range=(0.8, 1.2), inertia_range=(0.8, 1.2)),
+    )  # fmt: skip
+
+
+def default_random_start(reference) -> dict:
+    """Training starts: within 0.3 m and 0.5 rad of the path, anchored in the first 60 % of θ, at rest."""
+    span = reference.thetaf - reference.theta0
+    return {"radius": 0.3, "max_angle": 0.5, "theta": (reference.theta0, reference.theta0 + 0.6 * span)}
+
+
+def theta_command(action, v_range) -> np.ndarray:
+    """The action mapping: ``a ∈ [−1, 1] ↦ v = v_min + (a + 1)/2 · (v_max − v_min)``.
+
+    ``a`` is clipped to ``[−1, 1]`` first, so ``v ∈ [v_min, v_max]`` (θ̇ units, 1/s).
+    The inner loop then tracks it with ``θ̈ = −kθ (θ̇ − v)`` -- eq. (11) with the
+    hand-designed ``θ_vd(d⊥)`` replaced by the policy's command.
+    """
+    lo, hi = v_range
+    a = np.clip(np.asarray(action, dtype=np.float64).reshape(-1), -1.0, 1.0)
+    return lo + 0.5 * (a + 1.0) * (hi - lo)
+
+
+def action_high(env) -> np.ndarray:
+    """The upper bounds of the 7-D physical action of a ``PoseFollowing-v0`` env or vector env."""
+    for c in (env, getattr(env, "unwrapped", None)):
+        space = getattr(c, "single_action_space", None) or getattr(c, "action_space", None)
+        if isinstance(space, spaces.Box) and space.shape == (NU,):
+            return np.asarray(space.high, dtype=np.float64)
+    subs = getattr(env, "envs", None)
+    if subs:
+        return action_high(subs[0])
+    raise ValueError(f"env must have the 7-D action space of PoseFollowing-v0, got {env!r}")
+
+
+class InnerLoop:
+    """``[f, τ, θ̈]`` from the pose-following law (eqs. 8–10) with ``θ̈ = −kθ (θ̇ − v)``.
+
+    The law is the compiled kernel of :mod:`baselines.pose_following` with its
+    pose-parameter row in external mode, fed ``U_θ = −kθ (θ̇ − v)`` (so the
+    feedforward (9) contains the same ``θ̈`` that is applied).
+    """
+
+    def __init__(self, env, kp=3.0, kv=3.0, k_theta: float = 1.0, lambda_switch: bool = True):
+        self.model = env_model(env)
+        self.kp = dual_gain(kp, "kp")
+        self.kv = dual_gain(kv, "kv")
+        self.k_theta = positive(k_theta, "k_theta")
+        self.lambda_switch = bool(lambda_switch)
+        self._law = np.array([MODE_EXTERNAL, 0, 0, 0, 0, 0], dtype=float)
+        self._J = np.ascontiguousarray(self.model["inertia"])
+        self._Jinv = np.ascontiguousarray(np.linalg.inv(self._J))
+        tab = self.model["table"]
+        self._tab = (tab.data, tab.theta0, tab.h)
+
+    def __call__(self, obs: np.ndarray, v_cmd: np.ndarray) -> np.ndarray:
+        """Actions ``(N, 7)`` for observations ``(N, ≥15)`` and commands ``(N,)``."""
+        x = np.ascontiguousarray(obs[:, :NX], dtype=np.float64)
+        uext = -self.k_theta * (x[:, 14] - v_cmd)
+        out = np.empty((x.shape[0], NU))
+        data, th0, h = self._tab
+        dq_law_batch(x, data, th0, h, self.model["mass"], self._J, self._Jinv, self.kp, self.kv, self.k_theta,
+                     self._law, self.lambda_switch, uext, 0.0, out)  # fmt: skip
+        return out
+
+
+@nb.njit(**NJIT)
+def record_rows(obs, act, high, dt, mass, J, Jinv, dv, dw, elapsed):
+    """Accumulate ``Σ f/m Δt`` and ``Σ J⁻¹(τ − ω × Jω) Δt`` of the clipped actions (see :class:`ThetaFeatures`)."""
+    for i in range(obs.shape[0]):
+        f = [0.0, 0.0, 0.0]
+        tau = [0.0, 0.0, 0.0]
+        for k in range(3):
+            f[k] = min(high[k], max(-high[k], act[i, k]))
+            tau[k] = min(high[3 + k], max(-high[3 + k], act[i, 3 + k]))
+        w = (obs[i, 10], obs[i, 11], obs[i, 12])
+        g = vcross(w, matvec(J, w))
+        wdot = matvec(Jinv, (tau[0] - g[0], tau[1] - g[1], tau[2] - g[2]))
+        for k in range(3):
+            dv[i, k] += f[k] * dt / mass
+            dw[i, k] += wdot[k] * dt
+        elapsed[i] += dt
+
+
+@nb.njit(**NJIT)
+def features_rows(obs, rows, tab, th0, h, thetaf, lookahead, mass, J, v_max, v0, w0, dv, dw, elapsed, dperp0, out):
+    """Features of ``obs[rows]`` into ``out[rows]``; restarts the accumulation of those rows."""
+    r = np.empty(NCH)
+    span = thetaf - th0
+    for i in rows:
+        o = obs[i]
+        th = o[13]
+        thd = o[14]
+        eval_into(tab, th0, h, th, r)
+        qd = (r[T.Q], r[T.Q + 1], r[T.Q + 2], r[T.Q + 3])
+        er = (o[15], o[16], o[17], o[18])
+        ed = (o[19], o[20], o[21], o[22])
+        lam = 1.0 if er[0] >= 0.0 else -1.0
+        lr = qlog((lam * er[0], lam * er[1], lam * er[2], lam * er[3]))
+        rot = qrot_inv(qd, (2.0 * lr[0], 2.0 * lr[1], 2.0 * lr[2]))
+        pos = qrot_inv(qd, dq_translation(er, ed))
+        wa = qrot_inv(qd, (o[24], o[25], o[26]))
+        wb = qrot_inv(qd, (o[28], o[29], o[30]))
+        # d⊥: p − p_d(θ) without its tangent component
+        d = (o[0] - r[T.P], o[1] - r[T.P + 1], o[2] - r[T.P + 2])
+        tng = (r[T.DP], r[T.DP + 1], r[T.DP + 2])
+        sp = vnorm(tng)
+        along = vdot(d, tng) / sp
+        perp2 = vdot(d, d) - along * along
+        dperp = math.sqrt(perp2) if perp2 > 0.0 else 0.0
+        el = elapsed[i]
+        fh = (0.0, 0.0, 0.0)
+        th_norm = 0.0
+        rate = 0.0
+        if el > 0.0:
+            fw = ((o[3] - v0[i, 0] - dv[i, 0]) * mass / el, (o[4] - v0[i, 1] - dv[i, 1]) * mass / el,
+                  (o[5] - v0[i, 2] - dv[i, 2]) * mass / el)  # fmt: skip
+            fh = qrot_inv(qd, fw)
+            tw = matvec(J, ((o[10] - w0[i, 0] - dw[i, 0]) / el, (o[11] - w0[i, 1] - dw[i, 1]) / el,
+                            (o[12] - w0[i, 2] - dw[i, 2]) / el))  # fmt: skip
+            th_norm = vnorm(tw)
+            rate = (dperp - dperp0[i]) / el
+        f = out[i]
+        f[0] = 2.0 * (th - th0) / span - 1.0
+        f[1] = thd / v_max
+        for k in range(3):
+            f[2 + k] = rot[k] / S_ANGLE
+            f[5 + k] = pos[k] / S_POSITION
+            f[8 + k] = wa[k] / S_ANG_VEL
+            f[11 + k] = wb[k] / S_LIN_VEL
+            f[16 + k] = fh[k] / S_FORCE
+        f[14] = dperp / S_D_PERP
+        f[15] = rate / S_D_PERP_RATE
+        f[19] = th_norm / S_TORQUE
+        f[20] = sp * thd / S_SPEED
+        # curvature vector κ = (p″ − (p″·t) t)/‖p′‖² at θ + Δ, on the e2, e3 of the frame there
+        for j in range(lookahead.shape[0]):
+            eval_into(tab, th0, h, min(thetaf, th + lookahead[j] * span), r)
+            d1 = (r[T.DP], r[T.DP + 1], r[T.DP + 2])
+            d2 = (r[T.DDP], r[T.DDP + 1], r[T.DDP + 2])
+            s2 = vdot(d1, d1)
+            c = vdot(d1, d2) / s2
+            kap = vscale(1.0 / s2, vsub(d2, vscale(c, d1)))
+            kp = qrot_inv((r[T.Q], r[T.Q + 1], r[T.Q + 2], r[T.Q + 3]), kap)
+            f[21 + 2 * j] = kp[1] / S_CURVATURE
+            f[22 + 2 * j] = kp[2] / S_CURVATURE
+        for k in range(f.shape[0]):
+            f[k] = min(FEATURE_CLIP, max(-FEATURE_CLIP, f[k]))
+        for k in range(3):
+            v0[i, k] = o[3 + k]
+            w0[i, k] = o[10 + k]
+            dv[i, k] = 0.0
+            dw[i, k] = 0.0
+        elapsed[i] = 0.0
+        dperp0[i] = dperp
+
+
+class ThetaFeatures:
+    """The θ-policy's observation, from ``PoseFollowing-v0`` observations (``(N, 31)``).
+
+    Call :meth:`reset` at an episode start, :meth:`record` at every control
+    period with the observation and the action applied from it, and
+    ``features(obs)`` at every decision: it returns ``(N, FEATURE_DIM)`` float32
+    and starts a new accumulation period. Nothing is read from the simulator's
+    ground truth: the disturbance is *estimated* as the residual between the
+    measured change of ``ṗ`` (``ω``) over the last decision period and the change
+    the applied, clipped control predicts with the nominal model::
+
+        f̂_dist = m (Δṗ − Σ f_k/m Δt) / Σ Δt                      (world, then path frame)
+        τ̂_dist = J (Δω − Σ J⁻¹(τ_k − ω_k × J ω_k) Δt) / Σ Δt       (body, its norm)
+
+    It is exact (for ``J ∝ I`` and the nominal mass) for the piecewise-constant
+    disturbances of :mod:`pf_gym.disturbances`: ``ṗ`` integrates a held force
+    exactly, so ``f̂_dist`` is the mean disturbance force over the period.
+
+    ========  ==============================================================  =========
+    index     feature (vectors in the path frame ``(e1, e2, e3)`` at θ)       scale
+    ========  ==============================================================  =========
+    0         progress ``2 (θ − θ0)/(θf − θ0) − 1``                          –
+    1         ``θ̇ / v_max``                                                  –
+    2–4       rotation error ``φ n`` of ``ln(λ q̂_e)`` (eq. 10)               0.5 rad
+    5–7       position error ``p_e`` (translation of ``q̂_e``)                 0.5 m
+    8–10      angular part of ``ω̂_e``                                        1 rad/s
+    11–13     linear part of ``ω̂_e``                                         1 m/s
+    14        ``d⊥``                                                          0.2 m
+    15        ``ḋ⊥`` over the last decision period                            0.5 m/s
+    16–18     disturbance force estimate                                      4 N
+    19        disturbance torque estimate, norm                               0.01 N·m
+    20        path speed ``‖p_d′(θ)‖ θ̇``                                      0.5 m/s
+    21–28     curvature ``κ`` along ``e2``, ``e3`` of the frame at
+              ``θ + Δ``, ``Δ ∈`` :data:`LOOKAHEAD` × the domain                0.5 1/m
+    ========  ==============================================================  =========
+
+    Every feature is clipped to ``±FEATURE_CLIP``. Both steps are compiled
+    (:func:`record_rows`, :func:`features_rows`) and loop over the rows, so one
+    object serves a single env or a batch.
+
+    ``model`` is :func:`baselines.base.env_model` of the env (m, J, dt, the
+    reference table), ``high`` its 7-D action bounds, ``v_max`` the top θ̇ command.
+    """
+
+    def __init__(self, model: dict, high, v_max: float):
+        tab = model["table"]
+        self._tab = (tab.data, tab.theta0, tab.h, tab.thetaf)
+        self.mass = float(model["mass"])
+        self.J = np.ascontiguousarray(model["inertia"], dtype=np.float64)
+        self.Jinv = np.ascontiguousarray(np.linalg.inv(self.J))
+        self.dt = float(model["dt"])
+        self.high = np.ascontiguousarray(np.asarray(high, dtype=np.float64)[:6])
+        self.v_max = float(v_max)
+        self._look = np.asarray(LOOKAHEAD, dtype=np.float64)
+        self._alloc(0)
+
+    def _alloc(self, n: int) -> None:
+        self.n = n
+        self.v0 = np.zeros((n, 3))
+        self.w0 = np.zeros((n, 3))
+        self.dv = np.zeros((n, 3))
+        self.dw = np.zeros((n, 3))
+        self.elapsed = np.zeros(n)
+        self.dperp0 = np.zeros(n)
+        self._out = np.zeros((n, FEATURE_DIM))
+
+    def _run(self, obs, rows) -> None:
+        data, th0, h, thf = self._tab
+        features_rows(obs, rows, data, th0, h, thf, self._look, self.mass, self.J, self.v_max, self.v0, self.w0,
+                      self.dv, self.dw, self.elapsed, self.dperp0, self._out)  # fmt: skip
+
+    @staticmethod
+    def _check(obs) -> np.ndarray:
+        obs = np.ascontiguousarray(obs, dtype=np.float64)
+        if obs.ndim != 2 or obs.shape[1] < OBS_DIM:
+            raise ValueError(f"observations must have shape (N, {OBS_DIM}) (PoseFollowing-v0's), got {obs.shape}")
+        return obs
+
+    def reset(self, obs, rows=None) -> None:
+        """Start episodes at ``obs`` (``(N, 31)``) for ``rows`` (default all; reallocates if N changed)."""
+        obs = self._check(obs)
+        if rows is None or obs.shape[0] != self.n:
+            self._alloc(obs.shape[0])
+            rows = np.arange(obs.shape[0])
+        self.elapsed[rows] = 0.0
+        self._run(obs, np.asarray(rows, dtype=np.int64))
+
+    def record(self, obs, action) -> None:
+        """Accumulate the velocity change that ``action`` (``(N, 7)``, physical, applied from ``obs``) predicts."""
+        record_rows(self._check(obs), np.ascontiguousarray(action, dtype=np.float64), self.high, self.dt, self.mass,
+                    self.J, self.Jinv, self.dv, self.dw, self.elapsed)  # fmt: skip
+
+    def __call__(self, obs, rows=None) -> np.ndarray:
+        """Features ``(len(rows), FEATURE_DIM)`` of ``obs[rows]`` (default all rows); restarts their accumulation."""
+        obs = self._check(obs)
+        if obs.shape[0] != self.n:
+            raise ValueError(f"got {obs.shape[0]} observations, but reset() was called with {self.n}")
+        rows = np.arange(self.n, dtype=np.int64) if rows is None else np.asarray(rows, dtype=np.int64)
+        self._run(obs, rows)
+        return self._out[rows].astype(np.float32)
+
+
+def decision_steps(decision_period: float, dt: float) -> int:
+    """Control periods per decision; ``decision_period`` must be a multiple of ``dt``."""
+    k = int(round(decision_period / dt))
+    if k < 1 or abs(k * dt - decision_period) > 1e-9 * max(1.0, decision_period):
+        raise ValueError(f"decision_period must be a positive multiple of dt = {dt}, got {decision_period!r}")
+    return k
+
+
+def _v_range(value) -> tuple:
+    a = np.asarray(value, dtype=np.float64)
+    if a.shape != (2,) or not np.all(np.isfinite(a)) or not 0.0 <= a[0] < a[1]:
+        raise ValueError(f"v_range must be (v_min, v_max) with 0 <= v_min < v_max, got {value!r}")
+    return float(a[0]), float(a[1])
+
+

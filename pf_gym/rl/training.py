@@ -1,0 +1,172 @@
+"""Shared helpers of the training scripts (``experiments/train_*.py``): hyperparameters,
+vectorized envs, callbacks, argument parsing. Stable-Baselines3 is imported lazily."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import RL_EXTRA_HINT, _sb3, algo_class, save_model
+
+
+def load_hyperparams(path: str, algo: str, env_id: str) -> dict:
+    """The hyperparameters of ``algo`` for ``env_id`` in an rl-zoo style YAML file (``algo: env_id: {...}``)."""
+    try:
+        import yaml
+    except ImportError as e:
+        raise ImportError(f"reading hyperparameters needs PyYAML: {RL_EXTRA_HINT} ({e})") from None
+    with open(path) as fh:
+        table = yaml.safe_load(fh) or {}
+    if algo not in table:
+        raise ValueError(f"{path!r} has no section for algo {algo!r} (has {sorted(table)})")
+    if env_id not in table[algo]:
+        raise ValueError(f"{path!r} has no {algo!r} hyperparameters for env {env_id!r} (has {sorted(table[algo])})")
+    return dict(table[algo][env_id])
+
+
+def make_vec_env(env_id: str, n_envs: int, seed: int, env_kwargs: dict, vec: str = "dummy", wrapper=None):
+    """``n_envs`` copies of ``env_id`` in a ``DummyVecEnv`` or ``SubprocVecEnv``, seeded ``seed + i``, monitored."""
+    _sb3()
+    from stable_baselines3.common.env_util import make_vec_env as _make
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    if vec not in ("dummy", "subproc"):
+        raise ValueError(f"vec must be 'dummy' or 'subproc', got {vec!r}")
+    import functools
+
+    import gymnasium as gym
+
+    cls = DummyVecEnv if vec == "dummy" else SubprocVecEnv
+    kwargs = {"start_method": "fork"} if vec == "subproc" else None
+    # a factory rather than the id: SB3 would otherwise try render_mode="rgb_array" first
+    return _make(functools.partial(gym.make, env_id), n_envs=n_envs, seed=seed, env_kwargs=env_kwargs, vec_env_cls=cls, vec_env_kwargs=kwargs,
+                 wrapper_class=wrapper)  # fmt: skip
+
+
+def progress_callback(total: int):
+    """A tqdm progress bar over the training timesteps (SB3's own needs ``rich``)."""
+    _sb3()
+    from stable_baselines3.common.callbacks import BaseCallback
+    from tqdm.auto import tqdm
+
+    class _Progress(BaseCallback):
+        def _on_training_start(self):
+            self.bar = tqdm(total=total, unit="step", dynamic_ncols=True, mininterval=1.0)
+
+        def _on_step(self):
+            self.bar.update(max(0, min(total, self.model.num_timesteps) - self.bar.n))
+            buf = self.model.ep_info_buffer
+            if buf and self.n_calls % 50 == 0:
+                self.bar.set_postfix(ep_return=f"{np.mean([e['r'] for e in buf]):.1f}",
+                                     ep_len=f"{np.mean([e['l'] for e in buf]):.0f}")  # fmt: skip
+            return True
+
+        def _on_training_end(self):
+            self.bar.close()
+
+    return _Progress()
+
+
+def seeded_eval_callback(evaluate, eval_freq: int, save_path: str | None, meta: dict, log: list, verbose: int = 1):
+    """Every ``eval_freq`` timesteps, ``evaluate(model) -> {"mean_score", ...}`` (lower is better).
+
+    Appends ``{"timesteps", **result}`` to ``log``, saves the best model so far to
+    ``save_path`` (with ``meta``) and records it in the SB3 logger.
+    """
+    _sb3()
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class _SeededEval(BaseCallback):
+        def __init__(self):
+            super().__init__(verbose)
+            self.best = math.inf
+            self.last = 0
+
+        def _on_step(self):
+            if self.model.num_timesteps - self.last < eval_freq:
+                return True
+            self.last = self.model.num_timesteps
+            res = evaluate(self.model)
+            entry = {"timesteps": int(self.model.num_timesteps), **{k: v for k, v in res.items() if k != "scores"}}
+            log.append(entry)
+            self.logger.record("eval/mean_score", res["mean_score"])
+            if res["mean_score"] < self.best:
+                self.best = res["mean_score"]
+                if save_path is not None:
+                    save_model(self.model, save_path, dict(meta, best_timesteps=entry["timesteps"]))
+            if self.verbose:
+                print(f"\n[eval] {entry['timesteps']} steps: score {res['mean_score']:.3f} ± {res['ci95']:.3f} "
+                      f"(best {self.best:.3f})", flush=True)  # fmt: skip
+            return True
+
+    return _SeededEval()
+
+
+def parse_dataclass(cls, argv=None, description: str | None = None):
+    """Parse command-line ``argv`` into the dataclass ``cls`` (typed fields; ``metadata["help"]``).
+
+    ``--field-name value`` per field; ``bool`` fields take ``--flag`` / ``--no-flag``;
+    ``list`` fields take several values. Types are converted by the field's annotation.
+    """
+    import argparse
+    import dataclasses
+    import typing
+
+    parser = argparse.ArgumentParser(description=description or cls.__doc__)
+    hints = typing.get_type_hints(cls)
+    for f in dataclasses.fields(cls):
+        tp = hints[f.name]
+        opt = "--" + f.name.replace("_", "-")
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        help_ = f.metadata.get("help", "") + f" (default: {default!r})"
+        args = typing.get_args(tp)
+        base = next((a for a in args if a is not type(None)), tp) if args and typing.get_origin(tp) is not list else tp
+        if base is bool:
+            parser.add_argument(opt, action=argparse.BooleanOptionalAction, default=default, help=help_)
+        elif typing.get_origin(base) is list:
+            parser.add_argument(opt, nargs="*", type=typing.get_args(base)[0], default=default, help=help_)
+        else:
+            parser.add_argument(opt, type=base, default=default, help=help_)
+    return cls(**vars(parser.parse_args(argv)))
+
+
+def parse_env_kwargs(items) -> dict:
+    """``["key=value", ...]`` → dict, each value parsed as YAML (numbers, lists, dicts, booleans)."""
+    import yaml
+
+    out = {}
+    for item in items or ():
+        if "=" not in item:
+            raise ValueError(f"env keyword must look like key=value, got {item!r}")
+        k, v = item.split("=", 1)
+        out[k.strip()] = yaml.safe_load(v)
+    return out
+
+
+def versions() -> dict:
+    """Versions of the libraries a trained model depends on."""
+    import platform
+
+    import gymnasium
+    import torch
+
+    sb3 = _sb3()
+    from .. import __version__
+
+    return {"pf_gym": __version__, "stable_baselines3": sb3.__version__, "torch": torch.__version__,
+            "gymnasium": gymnasium.__version__, "numpy": np.__version__, "python": platform.python_version()}  # fmt: skip
+
+
+def build_model(algo: str, env, hyper: dict, seed: int, tensorboard_log: str | None):
+    """An SB3 model of ``algo`` from the YAML ``hyper`` (minus the script-level keys)."""
+    cls = algo_class(algo)
+    skip = {"n_timesteps", "n_envs", "env_kwargs", "eval_env_kwargs", "policy"}
+    kwargs = {k: v for k, v in hyper.items() if k not in skip}
+    if tensorboard_log is not None:
+        try:
+            import tensorboard  # noqa: F401
+        except ImportError:
+            raise ImportError("--tensorboard needs the tensorboard package: pip install tensorboard") from None
+    return cls(hyper.get("policy", "MlpPolicy"), env, seed=seed, device="cpu", verbose=0,
+               tensorboard_log=tensorboard_log, **kwargs)  # fmt: skip
