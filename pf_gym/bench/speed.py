@@ -1,0 +1,281 @@
+"""Throughput of the envs: steps per second, against Gymnasium's Pendulum-v1.
+
+One run prints, in env-steps per second (a vector step of ``N`` bodies counts
+``N``, minus the bodies being autoreset, as ``gymnasium.utils.performance``
+counts them):
+
+* ``Pendulum-v1`` through ``gym.make`` with a zero action (the yardstick);
+* ``pf_gym/PoseFollowing-v0`` through ``gym.make`` with a zero action;
+* the same single env in closed loop with the ``pose-following`` controller;
+* the vector env (``gym.make_vec(..., vectorization_mode="vector_entry_point")``)
+  at each ``N`` of ``--sizes``, with a zero action and in closed loop with the
+  batched ``pose-following`` controller (one ``predict`` on ``(N, 31)`` per step);
+* with ``--threads T``, the vector env stepped by ``T`` threads as well;
+
+and each rate divided by Pendulum-v1's, with the targets of the issue. Every
+row is the best of ``--repeats`` timed blocks (other processes on the machine
+only ever slow a block down); episodes that end are reset inside the timed loop.
+Compilation and the first resets happen before timing.
+
+    NUMBA_NUM_THREADS=1 python experiments/bench_speed.py [--sizes 1,64,1024,8192] [--seconds 1] [--quick]
+    pf-gym speed --quick
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+ENV_ID = "pf_gym/PoseFollowing-v0"
+#: the issue's targets: (case, N or None) -> (kind, value); kind "ratio" is × Pendulum-v1, "rate" env-steps/s
+TARGETS = {
+    ("single, zero action", None): ("ratio", 1.0),
+    ("single + pose-following", None): ("rate", 50_000.0),
+    ("vector, zero action", 8192): ("rate", 5_000_000.0),
+    ("vector + pose-following", 8192): ("rate", 1_000_000.0),
+}
+
+
+@dataclass
+class Args:
+    sizes: tuple = (1, 64, 1024, 8192)
+    """numbers of bodies of the vector-env rows"""
+    seconds: float = 1.0
+    """timed seconds per block"""
+    repeats: int = 3
+    """timed blocks per row (the best is reported)"""
+    steps: int | None = None
+    """if set, each block is this many env-steps instead of ``seconds`` long"""
+    threads: int = 1
+    """if > 1, also time the vector env stepped by this many threads"""
+    reference: str = "spatial"
+    """reference of the PoseFollowing-v0 env"""
+    profile: str = "fast"
+    """velocity profile of the pose-following controller"""
+    json: str | None = None
+    """write the rows to this JSON file"""
+    check: bool = False
+    """exit with status 1 if a target is missed"""
+    quick: bool = False
+    """a fast smoke run: only the sizes <= 1024; 0.25 s blocks; 2 repeats"""
+
+
+@dataclass
+class Row:
+    case: str
+    n: int | None
+    rate: float
+    """env-steps per second"""
+    threads: int = 1
+    reset_ms: float | None = None
+    """wall time of one full reset of the vector env (ms)"""
+    ratio: float | None = None
+    target: str = ""
+    ok: bool | None = None
+
+
+def parse_args(argv=None) -> Args:
+    d = Args()
+    ap = argparse.ArgumentParser(prog="pf-gym speed", description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", default=",".join(map(str, d.sizes)), help="comma-separated N of the vector-env rows (default %(default)s)")
+    ap.add_argument("--seconds", type=float, default=d.seconds, help="timed seconds per block (default %(default)s)")
+    ap.add_argument("--repeats", type=int, default=d.repeats, help="timed blocks per row, best reported (default %(default)s)")
+    ap.add_argument("--steps", type=int, default=None, help="env-steps per block instead of --seconds")
+    ap.add_argument("--threads", type=int, default=d.threads, help="also time the vector env with this many threads (sizes >= 2 x pf_gym.envs.vector.MIN_ROWS_PER_THREAD)")
+    ap.add_argument("--reference", default=d.reference, help="reference of the env (default %(default)s)")
+    ap.add_argument("--profile", default=d.profile, help="velocity profile of the controller (default %(default)s)")
+    ap.add_argument("--json", default=None, help="write the results to this JSON file")
+    ap.add_argument("--check", action="store_true", help="exit with status 1 if a target is missed")
+    ap.add_argument("--quick", action="store_true", help="smoke run: sizes <= 1024 only, 0.25 s blocks, 2 repeats")
+    ns = ap.parse_args(argv)
+    try:
+        sizes = tuple(int(s) for s in ns.sizes.split(",") if s.strip())
+    except ValueError:
+        ap.error(f"--sizes must be comma-separated integers, got {ns.sizes!r}")
+    seconds, repeats = ns.seconds, ns.repeats
+    if ns.quick:
+        sizes = tuple(s for s in sizes if s <= 1024) or (1,)
+        seconds, repeats = min(seconds, 0.25), min(repeats, 2)
+    if not sizes or any(s < 1 for s in sizes):
+        ap.error("--sizes must be integers >= 1")
+    if not seconds > 0 or repeats < 1 or (ns.steps is not None and ns.steps < 1) or ns.threads < 1:
+        ap.error("--seconds must be > 0, --repeats, --steps and --threads >= 1")
+    return Args(sizes=sizes, seconds=seconds, repeats=repeats, steps=ns.steps, threads=ns.threads, reference=ns.reference,
+                profile=ns.profile, json=ns.json, check=ns.check, quick=ns.quick)  # fmt: skip
+
+
+def machine() -> dict:
+    """CPU model, core count and library versions of this run."""
+    import gymnasium
+    import numba
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    try:
+        usable = len(os.sched_getaffinity(0))
+    except AttributeError:
+        usable = os.cpu_count()
+    return {
+        "cpu": cpu,
+        "nproc": usable,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "numba": numba.__version__,
+        "gymnasium": gymnasium.__version__,
+        "NUMBA_NUM_THREADS": os.environ.get("NUMBA_NUM_THREADS", "unset"),
+        "loadavg": round(os.getloadavg()[0], 2) if hasattr(os, "getloadavg") else None,
+    }
+
+
+def _time_blocks(step_block, chunk: int, n: int, args: Args) -> float:
+    """Best env-steps/s over ``args.repeats`` blocks.
+
+    ``step_block(k)`` makes ``k`` step calls of ``n`` bodies and returns the env-steps done;
+    a block is ``args.steps`` env-steps, or as many chunks of ``chunk`` calls as fit in
+    ``args.seconds``.
+    """
+    best = 0.0
+    for _ in range(args.repeats):
+        steps = 0
+        t0 = time.perf_counter()
+        if args.steps is not None:
+            while steps < args.steps:
+                steps += step_block(min(chunk, -(-(args.steps - steps) // n)))
+        else:
+            while True:
+                steps += step_block(chunk)
+                if time.perf_counter() - t0 >= args.seconds:
+                    break
+        best = max(best, steps / (time.perf_counter() - t0))
+    return best
+
+
+def bench_single(env, policy=None, args: Args | None = None) -> float:
+    """Steps/s of a single env with a zero action, or with ``policy(obs) -> action``."""
+    zero = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
+    state = {"obs": env.reset(seed=0)[0]}
+
+    def block(k: int) -> int:
+        obs = state["obs"]
+        for _ in range(k):
+            a = zero if policy is None else policy(obs)
+            obs, _, term, trunc, _ = env.step(a)
+            if term or trunc:
+                obs, _ = env.reset()
+        state["obs"] = obs
+        return k
+
+    block(50)  # warm up (compilation, caches)
+    return _time_blocks(block, 500, 1, args)
+
+
+def bench_vector(venv, policy=None, args: Args | None = None) -> float:
+    """Env-steps/s of a vector env with zero actions, or with ``policy(obs) -> actions``."""
+    n = venv.num_envs
+    zero = np.zeros(venv.action_space.shape)
+    state = {"obs": venv.reset(seed=0)[0], "prev_done": np.zeros(n, dtype=bool)}
+
+    def block(k: int) -> int:
+        obs, prev, steps = state["obs"], state["prev_done"], 0
+        for _ in range(k):
+            a = zero if policy is None else policy(obs)
+            obs, _, term, trunc, _ = venv.step(a)
+            steps += n - int(np.count_nonzero(prev))  # NEXT_STEP: reset bodies did not step
+            prev = term | trunc
+        state["obs"], state["prev_done"] = obs, prev
+        return steps
+
+    block(3)
+    return _time_blocks(block, max(1, 20_000 // n), n, args)
+
+
+def _controller(env, args: Args):
+    import baselines
+
+    ctrl = baselines.make("pose-following", env, profile=args.profile)
+    return lambda obs: ctrl.predict(obs)[0]
+
+
+def run(args: Args, out=sys.stdout) -> tuple[dict, list[Row]]:
+    """Time every row; print each as it completes. Returns ``(machine(), rows)``."""
+    import gymnasium as gym
+
+    import pf_gym  # noqa: F401  (registers the env ids)
+
+    info = machine()
+    print(
+        f"machine: {info['cpu']}, {info['nproc']} cores usable; Python {info['python']}, numpy {info['numpy']}, "
+        f"numba {info['numba']}, gymnasium {info['gymnasium']}; NUMBA_NUM_THREADS={info['NUMBA_NUM_THREADS']}; "
+        f"load average {info['loadavg']} (other processes slow the rows down)",
+        file=out,
+    )
+    print(f"blocks: {args.repeats} × {f'{args.steps} env-steps' if args.steps else f'{args.seconds:g} s'} per row, best reported; "
+          f"reference {args.reference!r}, controller pose-following/{args.profile}", file=out)  # fmt: skip
+    print(f"{'case':<28} {'N':>6} {'thr':>3} {'env-steps/s':>13} {'× Pendulum':>11} {'reset ms':>9}  target", file=out)
+    rows: list[Row] = []
+
+    def emit(row: Row) -> None:
+        rows.append(row)
+        row.ratio = row.rate / rows[0].rate
+        key = next((k for k in TARGETS if k[0] == row.case and (k[1] is None or k[1] == row.n)), None)
+        if key is not None:
+            kind, value = TARGETS[key]
+            row.ok = (row.ratio if kind == "ratio" else row.rate) >= value
+            row.target = (f"≥ {value:g}× Pendulum" if kind == "ratio" else f"≥ {value:,.0f}") + ("  ok" if row.ok else "  MISSED")
+        n = "" if row.n is None else str(row.n)
+        reset = "" if row.reset_ms is None else f"{row.reset_ms:9.1f}"
+        print(f"{row.case:<28} {n:>6} {row.threads:>3} {row.rate:>13,.0f} {row.ratio:>11.2f} {reset:>9}  {row.target}", file=out, flush=True)
+
+    env = gym.make("Pendulum-v1")
+    emit(Row("Pendulum-v1, zero action", None, bench_single(env, args=args)))
+    env.close()
+    env = gym.make(ENV_ID, reference=args.reference)
+    emit(Row("single, zero action", None, bench_single(env, args=args)))
+    emit(Row("single + pose-following", None, bench_single(env, _controller(env, args), args=args)))
+    env.close()
+
+    configs = [(n, 1) for n in args.sizes]
+    if args.threads > 1:
+        from pf_gym.envs.vector import MIN_ROWS_PER_THREAD
+
+        configs += [(n, args.threads) for n in args.sizes if n >= 2 * MIN_ROWS_PER_THREAD]
+    for n, threads in configs:
+        venv = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", reference=args.reference, threads=threads)
+        t0 = time.perf_counter()
+        venv.reset(seed=0)
+        reset_ms = 1e3 * (time.perf_counter() - t0)
+        emit(Row("vector, zero action", n, bench_vector(venv, args=args), threads=threads, reset_ms=reset_ms))
+        emit(Row("vector + pose-following", n, bench_vector(venv, _controller(venv, args), args=args), threads=threads))
+        venv.close()
+    return info, rows
+
+
+def main(argv=None) -> int:
+    """Entry point of ``experiments/bench_speed.py`` and ``pf-gym speed``."""
+    args = parse_args(argv)
+    info, rows = run(args)
+    missed = [r for r in rows if r.ok is False]
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump({"machine": info, "args": asdict(args), "rows": [asdict(r) for r in rows]}, f, indent=2)
+    if missed:
+        print(f"{len(missed)} target(s) missed: " + "; ".join(f"{r.case} N={r.n}" for r in missed))
+    return 1 if (args.check and missed) else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

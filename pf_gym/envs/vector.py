@@ -1,0 +1,475 @@
+"""``pf_gym/PoseFollowing-v0`` as a natively batched vector env.
+
+``gym.make_vec("pf_gym/PoseFollowing-v0", num_envs=N, vectorization_mode="vector_entry_point")``
+builds :class:`PoseFollowingVectorEnv`: ``N`` bodies held as ``(N, ...)`` arrays
+in one :class:`~pf_gym.envs.task.Batch` and advanced by one call of the
+compiled step (:func:`pf_gym.envs.kernel.step_batch`) -- the same routine, on
+the same arrays, as the single env, which is a batch of one. Sub-env ``i``
+reproduces ``gym.make("pf_gym/PoseFollowing-v0", **kwargs)`` reset with seed
+``seed + i`` step for step.
+"""
+
+from __future__ import annotations
+
+import copy as _copy
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+import gymnasium as gym
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from ..dynamics import NU
+from . import kernel as K
+from .pose_following import CONFIG_KEYWORDS, FAILURES, INFO_SCALARS, _inward_f32
+from .task import RESET_OPTIONS, Batch, TaskConfig, observation_bounds
+
+#: per-env shape of each reset option (a value with one more leading axis of length N is per env)
+OPTION_NDIM = {"p": 1, "v": 1, "q": 1, "w": 1, "theta": 0, "theta_dot": 0}
+#: arrays of :class:`~pf_gym.envs.task.Batch` with one row per body; the others are shared
+BATCH_ROW_ARRAYS = ("x", "t", "u", "mass", "J", "Jinv", "timing", "pulses", "noise", "obs_noise", "wrench_std",
+                    "obs_std", "obs", "aux", "reward")  # fmt: skip
+BATCH_SHARED_ARRAYS = ("ulo", "uhi", "cfgv", "obs_lo", "obs_hi")
+#: fewest bodies per thread worth a thread (below it the step runs in the calling thread; on a
+#: 2-core machine the hand-off costs about as much as stepping ~1000 bodies)
+MIN_ROWS_PER_THREAD = 2048
+
+_INFO_COLUMNS = tuple(K.AUX_FIELDS.index(k) for k in INFO_SCALARS)
+_FAILURE_NAMES = np.array(FAILURES, dtype=object)
+
+
+def split_options(options, n: int, name: str = "options") -> list:
+    """``n`` per-env option dicts from ``None``, one dict, or a sequence of ``n`` dicts.
+
+    In a dict, an entry is per env when it has one more leading axis of length
+    ``n`` than the single env takes (``p``, ``v``, ``w``: ``(n, 3)``; ``q``:
+    ``(n, 4)``; ``theta``, ``theta_dot``: ``(n,)``), or, for ``random_start``,
+    when it is a list or tuple of ``n`` values; any other entry applies to all.
+    """
+    if options is None:
+        return [None] * n
+    if isinstance(options, dict):
+        shared, per_env = {}, {}
+        for key, value in options.items():
+            if key in OPTION_NDIM and value is not None:
+                try:
+                    nd = np.ndim(value)
+                except ValueError:
+                    nd = -1  # ragged: left to the single env's check, which names the option
+                if nd == OPTION_NDIM[key] + 1:
+                    if len(value) != n:
+                        raise ValueError(f"{name}[{key!r}] has a per-env axis of length {len(value)}; expected num_envs = {n}")
+                    per_env[key] = value
+                    continue
+            elif key == "random_start" and isinstance(value, (list, tuple)):
+                if len(value) != n:
+                    raise ValueError(f"{name}['random_start'] as a sequence must have num_envs = {n} entries, got {len(value)}")
+                per_env[key] = value
+                continue
+            shared[key] = value
+        return [{**shared, **{k: v[i] for k, v in per_env.items()}} for i in range(n)]
+    if isinstance(options, (list, tuple)):
+        if len(options) != n:
+            raise ValueError(f"{name} as a sequence must have num_envs = {n} entries, got {len(options)}")
+        for i, o in enumerate(options):
+            if o is not None and not isinstance(o, dict):
+                raise ValueError(f"{name}[{i}] must be a dict or None, got {o!r}")
+        return list(options)
+    raise ValueError(f"{name} must be None, a dict (keys among {list(RESET_OPTIONS)}) or a sequence of {n} dicts, got {options!r}")
+
+
+def _autoreset_mode(value) -> AutoresetMode:
+    """An ``AutoresetMode`` from itself, its value (``"NextStep"``) or snake case (``"next_step"``)."""
+    if isinstance(value, AutoresetMode):
+        return value
+    if isinstance(value, str):
+        key = value.replace("_", "").lower()
+        for m in AutoresetMode:
+            if m.value.lower() == key:
+                return m
+    raise ValueError(
+        f"autoreset_mode must be an AutoresetMode or one of {[m.value for m in AutoresetMode]} "
+        f"(or snake case, e.g. 'next_step'), got {value!r}"
+    )
+
+
+class PoseFollowingVectorEnv(VectorEnv):
+    r"""
+    ``N`` independent ``PoseFollowing-v0`` bodies, simulated as ``(N, ...)`` arrays.
+
+    Everything per body -- dynamics, reward, termination, observation, ``info``
+    -- is that of :class:`~pf_gym.envs.pose_following.PoseFollowingEnv` (its
+    docstring is the spec), computed by the same compiled step on all rows at
+    once. ``step`` is one kernel call plus a fixed number of numpy operations;
+    Python loops run only over the bodies being reset and, when a noise
+    disturbance is configured, over the bodies drawing their noise.
+
+    ## Spaces
+
+    ``single_action_space`` / ``single_observation_space`` are the single env's
+    ``action_space`` / ``observation_space``; ``action_space`` and
+    ``observation_space`` are them batched: ``(N, 7)`` and ``(N, 31)``.
+
+    ## Seeding
+
+    Each body owns a ``np.random.Generator`` (start, random pulses, noise, mass
+    randomization), as the single env owns ``np_random``. ``reset(seed=s)``
+    seeds body ``i`` with ``s + i`` (as ``SyncVectorEnv``); ``seed`` may also be
+    a list of ``N`` ints or ``None`` (``None``: keep the body's generator, or
+    seed it from entropy at the first reset). ``np_random`` is the tuple of the
+    generators.
+
+    ## Reset options
+
+    ``options`` is ``None``, a dict for all bodies, or a list of ``N`` dicts.
+    In a dict, an entry with a leading per-env axis of length ``N`` is split
+    across the bodies: ``p``, ``v``, ``w`` of shape ``(N, 3)``, ``q`` of shape
+    ``(N, 4)``, ``theta`` and ``theta_dot`` of shape ``(N,)``, ``random_start``
+    as a list of ``N`` values (see :func:`split_options`). The key
+    ``reset_mask`` (bool array ``(N,)``, Gymnasium's convention) resets only
+    those bodies; the returned ``info`` then carries values only where the mask
+    is set (``_key`` masks).
+
+    ## Autoreset
+
+    ``metadata["autoreset_mode"]`` is the mode chosen with ``autoreset_mode``
+    (default ``NEXT_STEP``, Gymnasium's default), with the semantics of
+    ``SyncVectorEnv``:
+
+    * ``NEXT_STEP``: a body whose episode ended (``terminated or truncated``) is
+      reset at the *next* ``step``, whose action for it is ignored; for that body
+      the step returns the reset observation and reset ``info``, reward 0 and
+      ``terminated = truncated = False``.
+    * ``SAME_STEP``: a body whose episode ends is reset within the same ``step``;
+      the step returns the reset observation and reset ``info``, and the ending
+      observation and ``info`` under ``info["final_obs"]`` (object array, ``None``
+      elsewhere) and ``info["final_info"]`` (dict of arrays), masked by
+      ``info["_final_obs"]`` / ``info["_final_info"]``.
+    * ``DISABLED``: no automatic reset; reset ended bodies with
+      ``reset(options={"reset_mask": ended})``. Stepping an ended body raises
+      ``gymnasium.error.ResetNeeded``.
+
+    Automatic resets draw from each body's generator and use
+    ``autoreset_options`` (default ``None``: the default start, like
+    ``SyncVectorEnv``, which calls ``env.reset()`` without options).
+
+    ## Episode end
+
+    ``terminated`` as in the single env. ``truncated`` when ``t ≥ max_time``, or
+    after ``max_episode_steps`` steps if given: ``gym.make_vec`` passes the
+    registered 120 000, as ``gym.make`` adds a ``TimeLimit`` of 120 000 steps to
+    the single env.
+
+    ## Info
+
+    The single env's keys, each an array over the bodies with its ``_key``
+    mask: float arrays ``(N,)`` for the scalars, ``disturbance`` ``(N, 6)``,
+    ``action_clipped`` bool ``(N,)``, ``failure`` object ``(N,)`` of strings.
+
+    ## Arguments
+
+    ``num_envs`` (``N`` ≥ 1); every keyword of the single env (``reference``,
+    ``mass``, ``inertia``, ``dt``, ``substeps``, ``disturbances``,
+    ``timing_law``, ``max_time``, ... -- one validated
+    :class:`~pf_gym.envs.task.TaskConfig` shared by the bodies); and
+
+    * ``max_episode_steps``: step limit per episode (``None``: only ``max_time``).
+    * ``autoreset_mode``: an ``AutoresetMode`` or its name: ``"next_step"``
+      (default), ``"same_step"``, ``"disabled"`` (or ``"NextStep"``, ...).
+    * ``autoreset_options``: reset options of the automatic resets (as for ``reset``).
+    * ``copy``: return a copy of the observation array (default ``True``); with
+      ``False`` the returned array is overwritten by the next step.
+    * ``threads``: split the bodies into this many contiguous chunks stepped in
+      parallel threads (the compiled step releases the GIL); results are
+      identical to ``threads=1``. Default 1.
+
+    ``reference``, ``mass``, ``inertia`` (3×3), ``dt``, ``timing_law`` and
+    ``config`` are attributes, so ``baselines.make(name, vec_env)`` works; ``state``
+    (N, 15) and ``time`` (N,) are the true states and clocks.
+    """
+
+    metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        *,
+        max_episode_steps: int | None = None,
+        autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
+        autoreset_options=None,
+        copy: bool = True,
+        threads: int = 1,
+        render_mode: str | None = None,
+        **kwargs,
+    ):
+        unknown = sorted(set(kwargs) - set(CONFIG_KEYWORDS))
+        if unknown:
+            accepted = ["num_envs", "max_episode_steps", "autoreset_mode", "autoreset_options", "copy", "threads",
+                        "render_mode", *CONFIG_KEYWORDS]  # fmt: skip
+            raise TypeError(f"PoseFollowingVectorEnv: unknown keyword argument(s) {unknown}; accepted: {accepted}")
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        if max_episode_steps is not None and (
+            isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, (int, np.integer)) or max_episode_steps < 1
+        ):
+            raise ValueError(f"max_episode_steps must be None or an integer >= 1, got {max_episode_steps!r}")
+        mode = _autoreset_mode(autoreset_mode)
+        if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
+            raise ValueError(f"threads must be an integer >= 1, got {threads!r}")
+        if render_mode is not None:
+            raise ValueError(
+                f"render_mode {render_mode!r} is not supported by the vector env; render single envs "
+                "(gym.make_vec(..., vectorization_mode='sync', render_mode=...))"
+            )
+        if not isinstance(copy, (bool, np.bool_)):
+            raise ValueError(f"copy must be True or False, got {copy!r}")
+
+        self.config = cfg = TaskConfig(**kwargs)
+        self.num_envs = n = int(num_envs)
+        self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
+        self.autoreset_mode = mode
+        self.metadata = {**type(self).metadata, "autoreset_mode": mode}
+        self.render_mode = None
+        self.copy = bool(copy)
+        self._autoreset_options = split_options(autoreset_options, n, "autoreset_options")
+        self.reference = cfg.ref
+        self.mass = cfg.mass
+        self.inertia = cfg.J.copy()
+        self.dt = cfg.dt
+        self.timing_law = cfg.timing_law
+
+        high = _inward_f32(cfg.action_high)
+        self.single_action_space = spaces.Box(-high, high, (NU,), np.float32)
+        low, high = observation_bounds(cfg)
+        self.single_observation_space = spaces.Box(low, high, (K.OBS_DIM,), np.float64)
+        self.action_space = batch_space(self.single_action_space, n)
+        self.observation_space = batch_space(self.single_observation_space, n)
+
+        self._batch = b = Batch(cfg, n)
+        self._u = np.zeros((n, NU))
+        self._rngs: list = [None] * n
+        self._seeds: list = [None] * n
+        self._steps = np.zeros(n, dtype=np.int64)
+        self._ended = np.zeros(n, dtype=bool)  # episode ended at the last step (reset pending)
+        self._any_ended = False
+        self._noise = False
+        self._started = False
+        self._spare_rng = np.random.default_rng(0)  # absorbs the noise draws of bodies being reset
+
+        self.threads = int(threads)
+        self._pool = None
+        self._chunks = []
+        k = min(self.threads, n // MIN_ROWS_PER_THREAD)
+        if k > 1:
+            self._chunks = self._chunk_batches(k)
+            self._pool = ThreadPoolExecutor(max_workers=k - 1, thread_name_prefix="pf_gym-vector")
+
+    # -- threaded step: the same Batch.step on contiguous row views ---------------------
+    def _chunk_batches(self, k: int) -> list:
+        b = self._batch
+        arrays = {name for name, v in vars(b).items() if isinstance(v, np.ndarray)}
+        unknown = sorted(arrays - set(BATCH_ROW_ARRAYS) - set(BATCH_SHARED_ARRAYS))
+        if unknown:  # a Batch array this module does not know: cannot tell how to split it
+            raise RuntimeError(f"threads > 1: Batch has arrays {unknown} not listed in BATCH_ROW_ARRAYS / BATCH_SHARED_ARRAYS")
+        bounds = np.linspace(0, b.n, k + 1).round().astype(int)
+        chunks = []
+        for lo, hi in zip(bounds[:-1], bounds[1:]):
+            sub = _copy.copy(b)
+            for name in BATCH_ROW_ARRAYS:
+                setattr(sub, name, getattr(b, name)[lo:hi])
+            sub.n = hi - lo
+            chunks.append((sub, slice(lo, hi)))
+        return chunks
+
+    def _kernel_step(self, u: np.ndarray) -> None:
+        if self._pool is None:
+            self._batch.step(u)
+            return
+        bad = np.flatnonzero(~np.isfinite(u).all(axis=1))
+        if bad.size:  # checked up front so that no chunk advances (as in the serial step)
+            raise ValueError(f"action must be finite; got {u[bad[0]].tolist()} (entry {bad[0]} of the batch)")
+        (first, rows0), rest = self._chunks[0], self._chunks[1:]
+        futures = [self._pool.submit(sub.step, u[rows]) for sub, rows in rest]
+        first.step(u[rows0])  # the calling thread steps the first chunk
+        for f in futures:
+            f.result()
+
+    # -- seeding ---------------------------------------------------------------------
+    @property
+    def np_random(self) -> tuple:
+        """The generators of the bodies (seeded from entropy if not yet seeded)."""
+        for i, rng in enumerate(self._rngs):
+            if rng is None:
+                self._rngs[i], self._seeds[i] = seeding.np_random()
+        return tuple(self._rngs)
+
+    @property
+    def np_random_seed(self) -> tuple:
+        """The seeds of the bodies' generators (``None`` where not yet seeded)."""
+        return tuple(self._seeds)
+
+    def _seed_list(self, seed) -> list:
+        n = self.num_envs
+        if seed is None:
+            return [None] * n
+        if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            return [int(seed) + i for i in range(n)]
+        if isinstance(seed, (list, tuple, np.ndarray)):
+            if len(seed) != n:
+                raise ValueError(f"seed as a list must have num_envs = {n} entries, got {len(seed)}")
+            for s in seed:
+                if s is not None and (isinstance(s, bool) or not isinstance(s, (int, np.integer))):
+                    raise ValueError(f"seed entries must be ints or None, got {s!r}")
+            return [None if s is None else int(s) for s in seed]
+        raise ValueError(f"seed must be None, an int or a list of {n} ints, got {seed!r}")
+
+    # -- state -----------------------------------------------------------------------
+    @property
+    def state(self) -> np.ndarray:
+        """True states ``(N, 15)`` ``[p, ṗ, q, ω, θ, θ̇]`` (a copy)."""
+        return self._batch.x.copy()
+
+    @property
+    def time(self) -> np.ndarray:
+        """Simulated time ``t`` (s) of each body since its last reset (a copy)."""
+        return self._batch.t.copy()
+
+    @property
+    def episode_mass(self) -> np.ndarray:
+        """Mass of each body this episode (after ``mass_randomization``)."""
+        return self._batch.mass.copy()
+
+    @property
+    def episode_inertia(self) -> np.ndarray:
+        """Inertia matrix ``(N, 3, 3)`` of each body this episode (after ``mass_randomization``)."""
+        return self._batch.J.copy()
+
+    # -- info --------------------------------------------------------------------------
+    def _infos(self, rows: np.ndarray | None = None) -> dict:
+        """Batched ``info`` from the kernel's ``aux``; with ``rows`` (bool mask) only those carry values."""
+        aux = self._batch.aux
+        n = self.num_envs
+        info = {}
+
+        def put(key, value):
+            if rows is not None:
+                value[~rows] = None if value.dtype == object else 0
+            info[key] = value
+            info["_" + key] = np.ones(n, dtype=bool) if rows is None else rows.copy()
+
+        for key, col in zip(INFO_SCALARS, _INFO_COLUMNS):
+            put(key, aux[:, col].copy())
+        put("disturbance", aux[:, K.A_DIST : K.A_DIST + 6].copy())
+        put("action_clipped", aux[:, K.A_CLIP] > 0.0)
+        put("failure", _FAILURE_NAMES[aux[:, K.A_FAIL].astype(np.intp)])
+        return info
+
+    def _obs(self) -> np.ndarray:
+        return self._batch.obs.copy() if self.copy else self._batch.obs
+
+    # -- API -----------------------------------------------------------------------------
+    def reset(self, *, seed=None, options=None):
+        """Reset all bodies (or those in ``options["reset_mask"]``); see the class docstring."""
+        n = self.num_envs
+        seeds = self._seed_list(seed)
+        mask = None
+        if isinstance(options, dict) and "reset_mask" in options:
+            options = dict(options)
+            mask = options.pop("reset_mask")
+            if not isinstance(mask, np.ndarray):
+                raise TypeError(f"options['reset_mask'] must be a numpy array, got {type(mask)}")
+            if mask.shape != (n,):
+                raise ValueError(f"options['reset_mask'] must have shape ({n},), got {mask.shape}")
+            if mask.dtype != np.bool_:
+                raise TypeError(f"options['reset_mask'] must have dtype bool, got {mask.dtype}")
+            if not mask.any():
+                raise ValueError("options['reset_mask'] must contain at least one True value")
+            if not self._started and not mask.all():
+                raise gym.error.ResetNeeded("the first reset must reset every body (no reset_mask, or an all-True one)")
+        opts = split_options(options, n)
+        rows = np.arange(n) if mask is None else np.flatnonzero(mask)
+        for i in rows:
+            if seeds[i] is not None or self._rngs[i] is None:
+                self._rngs[i], self._seeds[i] = seeding.np_random(seeds[i])
+        self._reset_rows(rows, [opts[i] for i in rows])
+        self._started = True
+        return self._obs(), self._infos(mask)
+
+    def _reset_rows(self, rows: np.ndarray, options_list: list) -> None:
+        b = self._batch
+        b.reset_rows(rows, [self._rngs[i] for i in rows], options_list)
+        self._noise = b.any_wrench_noise or b.any_obs_noise
+        self._steps[rows] = 0
+        self._ended[rows] = False
+        self._any_ended = bool(self._ended.any())
+
+    def step(self, actions):
+        """Advance every body by one control period (autoreset per ``metadata["autoreset_mode"]``)."""
+        if not self._started:
+            raise gym.error.ResetNeeded("call reset() before step()")
+        n = self.num_envs
+        if np.shape(actions) != (n, NU):
+            raise ValueError(f"actions must have shape (num_envs, {NU}) = ({n}, {NU}), got shape {np.shape(actions)}")
+        u = self._u
+        try:
+            u[...] = actions
+        except (TypeError, ValueError):
+            raise ValueError(f"actions must be real numbers of shape ({n}, {NU})") from None
+        mode = self.autoreset_mode
+        ended = self._ended.copy() if self._any_ended else None
+        if ended is not None:
+            if mode == AutoresetMode.DISABLED:
+                raise gym.error.ResetNeeded(
+                    f"bodies {np.flatnonzero(ended).tolist()} ended; with autoreset_mode=DISABLED reset them with "
+                    "reset(options={'reset_mask': mask})"
+                )
+            u[ended] = 0.0  # their actions are ignored (they are reset below)
+        b = self._batch
+        if self._noise:
+            rngs = self._rngs if ended is None else [self._spare_rng if e else g for e, g in zip(ended, self._rngs)]
+            b.draw_noise(rngs)
+        self._kernel_step(u)
+        self._steps += 1
+        terminated = b.aux[:, K.A_TERM] > 0.0
+        truncated = b.t >= b.t_truncate
+        if self.max_episode_steps is not None:
+            truncated |= self._steps >= self.max_episode_steps
+        reward = b.reward.copy()
+
+        if mode == AutoresetMode.NEXT_STEP:
+            if ended is not None:
+                rows = np.flatnonzero(ended)
+                self._reset_rows(rows, [self._autoreset_options[i] for i in rows])
+                reward[ended] = 0.0
+                terminated[ended] = False
+                truncated[ended] = False
+            self._ended = terminated | truncated
+            self._any_ended = bool(self._ended.any())
+            return self._obs(), reward, terminated, truncated, self._infos()
+
+        done = terminated | truncated
+        if mode == AutoresetMode.SAME_STEP and done.any():
+            rows = np.flatnonzero(done)
+            final_obs = np.full(n, None, dtype=object)
+            for i in rows:
+                final_obs[i] = b.obs[i].copy()
+            final_info = self._infos(done)
+            self._reset_rows(rows, [self._autoreset_options[i] for i in rows])
+            info = self._infos()
+            info.update(final_obs=final_obs, _final_obs=done.copy(), final_info=final_info, _final_info=done.copy())
+            return self._obs(), reward, terminated, truncated, info
+        if mode == AutoresetMode.DISABLED:
+            self._ended = done
+            self._any_ended = bool(done.any())
+        return self._obs(), reward, terminated, truncated, self._infos()
+
+    def close_extras(self, **kwargs) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
+            self._chunks = []
+
+    def __repr__(self) -> str:
+        return f"PoseFollowingVectorEnv(num_envs={self.num_envs}, autoreset_mode={self.autoreset_mode.value})"
