@@ -102,6 +102,9 @@ def observe_row(x, t, r, obs, aux, obs_noise):
         xo[k] += obs_noise[k]
         xo[3 + k] += obs_noise[3 + k]
         xo[10 + k] += obs_noise[9 + k]
+    noisy = False
+    for k in range(12):
+        noisy = noisy or obs_noise[k] != 0.0
     a = 0.5 * math.sqrt(obs_noise[6] ** 2 + obs_noise[7] ** 2 + obs_noise[8] ** 2)
     if a > 0.0:
         s = math.sin(a) / (2.0 * a)
@@ -118,8 +121,9 @@ def observe_row(x, t, r, obs, aux, obs_noise):
     for k in range(3):
         obs[NX + 9 + k] = wea[k]
         obs[NX + 13 + k] = web[k]
-    # errors of the TRUE state for info / metrics
-    er, ed, _, _, _, _ = body_error(x, r)
+    # errors of the TRUE state for info / metrics (the observed ones when there is no noise)
+    if noisy:
+        er, ed, _, _, _, _ = body_error(x, r)
     pe, ang, adist = error_scalars(er, ed)
     aux[A_T] = t
     aux[A_TH] = x[13]
@@ -184,9 +188,11 @@ def step_batch(x, t, u, ulo, uhi, mass, J, Jinv, timing, pulses, noise, obs_nois
                 clipped = 1.0
             ua[k] = v
         # --- disturbance at the start of the period
-        eval_into(tab, th0, h, xi[13], r)
         q = (xi[6], xi[7], xi[8], xi[9])
-        qd = (r[9], r[10], r[11], r[12])
+        qd = q
+        if pulses.shape[1] > 0:  # q_d(θ) is needed only for path-frame pulses
+            eval_into(tab, th0, h, xi[13], r)
+            qd = (r[9], r[10], r[11], r[12])
         fw = (noise[i, 0], noise[i, 1], noise[i, 2])
         tb = (noise[i, 3], noise[i, 4], noise[i, 5])
         for k in range(pulses.shape[1]):

@@ -18,6 +18,7 @@ from .._validate import finite_number
 from .._validate import positive_number as _positive
 from ..dynamics import NU, NX, inertia_matrix, make_state
 from ..references import Reference, make_reference
+from ..references import table as T
 from . import kernel as K
 
 DEFAULT_REWARD_WEIGHTS = {"progress": 1.0, "position": 1.0, "attitude": 0.5, "effort": 0.01}
@@ -148,6 +149,14 @@ def max_theta_dot(cfg: TaskConfig) -> float:
     return 2.0 * cfg.theta_ddot_limit * cfg.max_time
 
 
+def _reference_pose(cfg: TaskConfig, theta: float):
+    """``(p_d, q_d)`` at ``theta`` from the env's table: the reference exactly as the
+    kernels see it (a start "on the reference" has zero observed error), and ~100×
+    cheaper than the exact rotation-minimizing frame."""
+    r = cfg.table.evaluate(float(theta))
+    return r[T.P : T.P + 3].copy(), r[T.Q : T.Q + 4].copy()
+
+
 def initial_state(cfg: TaskConfig, rng: np.random.Generator, options: dict | None) -> np.ndarray:
     """The start state for ``reset(options=...)`` (documented in the env docstring).
 
@@ -194,16 +203,15 @@ def initial_state(cfg: TaskConfig, rng: np.random.Generator, options: dict | Non
         anchor = rng.uniform(lo, hi)
         d = rng.normal(size=3)
         d /= np.linalg.norm(d)
-        p = ref.position(anchor) + radius * rng.uniform() ** (1.0 / 3.0) * d
+        p = _reference_pose(cfg, anchor)[0] + radius * rng.uniform() ** (1.0 / 3.0) * d
         if max_angle >= math.pi:
             q = rng.normal(size=4)
             q /= np.linalg.norm(q)
         else:
             axis = rng.normal(size=3)
-            q = quat.mul(quat.from_axis_angle(axis, rng.uniform(0.0, max_angle)), ref.attitude(anchor))
+            q = quat.mul(quat.from_axis_angle(axis, rng.uniform(0.0, max_angle)), _reference_pose(cfg, anchor)[1])
     else:
-        p = ref.position(theta)
-        q = ref.attitude(theta)
+        p, q = _reference_pose(cfg, theta)
     p = _option_vec(options, "p", 3, p)
     v = _option_vec(options, "v", 3, np.zeros(3))
     q = _option_vec(options, "q", 4, np.asarray(q, dtype=np.float64))
@@ -220,7 +228,7 @@ def initial_state(cfg: TaskConfig, rng: np.random.Generator, options: dict | Non
             f"reset option 'theta_dot' must satisfy |theta_dot| <= theta_ddot_limit * max_time = {0.5 * max_theta_dot(cfg):g}, got {theta_dot!r}"
         )
     # the start must not already violate the divergence limits (Episode End)
-    dist = float(np.linalg.norm(p - ref.position(theta)))
+    dist = float(np.linalg.norm(p - _reference_pose(cfg, theta)[0]))
     for name, value, limit in (
         ("p", dist, cfg.max_position_error),
         ("v", float(np.linalg.norm(v)), cfg.max_speed),
