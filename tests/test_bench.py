@@ -419,3 +419,46 @@ def test_a_saved_row_can_be_rerun_from_results_json(tmp_path):
         again = rerun(tmp_path / "results.json", row["index"])
         assert again["int_position_error"] == row["int_position_error"]
         assert again["int_force"] == row["int_force"] and again["status"] == row["status"]
+
+
+class InterruptingController:
+    """Pose-following that raises KeyboardInterrupt (a Ctrl-C) on its ``after``-th batched call."""
+
+    def __init__(self, env, after):
+        self.inner = baselines.make("pose-following", env, profile="fast")
+        self.calls = 0
+        self.after = after
+
+    def reset(self):
+        self.inner.reset()
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        self.calls += 1
+        if self.calls == self.after:
+            raise KeyboardInterrupt
+        return self.inner.predict(obs, state, episode_start, deterministic)
+
+
+def test_ctrl_c_keeps_the_finished_chunks_and_saves_them(tmp_path, monkeypatch):
+    import csv
+    import json
+
+    from pf_gym.bench import runner
+    from pf_gym.bench.results import save_run
+
+    monkeypatch.setattr(runner, "MAX_BATCH", 2)  # 2 starts × 2 seeds of "pf" -> two chunks of two episodes
+    d = small()
+    d["variants"] = d["variants"][:1]
+    sc = from_dict(d)
+    env = sc.make_env(sc.variant("pf"))
+    steps = int(round(0.6 / 3e-3))
+    ctrl = InterruptingController(env, after=steps + 10)  # during the second chunk
+    res = run_scenario(sc, progress=False, controllers={"pf": ctrl})
+    assert res.interrupted
+    status = sorted(r["status"] for r in res.rows)
+    assert status == ["interrupted", "interrupted", "timeout", "timeout"]
+    save_run(res, tmp_path)
+    rows = list(csv.DictReader(open(tmp_path / "results.csv")))
+    assert sorted(r["status"] for r in rows) == status
+    saved = json.loads((tmp_path / "results.json").read_text())
+    assert len(saved["rows"]) == 4

@@ -44,11 +44,17 @@ class RunResult:
         return out
 
 
+#: the largest number of episodes run as one batch
+MAX_BATCH = 1024
+
+
 def plan(scenario: Scenario, workers: int = 1, chunks: int | None = None) -> list[dict]:
     """The tasks of a scenario: ``{"variant", "episodes": [(index, start, seed), ...]}``, costliest first.
 
     With several workers and fewer variants than ``2 · workers``, each variant's
-    episodes are split into chunks so that all workers have work.
+    episodes are split into chunks so that all workers have work; no chunk holds
+    more than :data:`MAX_BATCH` episodes, so that a Ctrl-C keeps the chunks
+    already finished (the batched kernel is as fast at 1024 bodies as at more).
     """
     tasks, index = [], 0
     variants = scenario.variants
@@ -59,7 +65,7 @@ def plan(scenario: Scenario, workers: int = 1, chunks: int | None = None) -> lis
         for start, seed in scenario.episodes(v):
             eps.append((index, start, seed))
             index += 1
-        k = min(chunks, len(eps))
+        k = min(max(chunks, math.ceil(len(eps) / MAX_BATCH)), len(eps))
         size = math.ceil(len(eps) / k)
         for c in range(0, len(eps), size):
             tasks.append({"variant": v.name, "episodes": eps[c : c + size]})
