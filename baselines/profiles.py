@@ -7,7 +7,7 @@ the squared transverse distance ``δ = d⊥²`` (eq. 11:
 ``U_θ = −kθ(θ̇ − θ_vd(δ))``). Built-in profiles also give the compact
 parameter row the compiled controllers evaluate (:meth:`~Profile.kernel_row`).
 
-Presets (``../shared`` numbers of the paper's authors)::
+Presets (the numbers of the paper's authors' runs)::
 
     slow         θ_vd = 0.075/4                   (the paper rounds it to 0.019)
     fast         θ_vd = 0.075

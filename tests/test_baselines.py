@@ -5,7 +5,7 @@ advanced with :func:`pf_gym.dynamics.integrate`, the errors are recomputed with
 the numpy reference implementation :func:`pf_gym.errors.state_to_error` (exact
 reference methods, not the interpolation table) and :mod:`pf_gym.dq` /
 :mod:`pf_gym.quat`, and the pose-parameter laws are typed in from the paper
-(Theorem 2, eq. 11) and REPRODUCTION.md. Closed loops run many starts at once
+(Theorem 2, eq. 11) and the authors' parameters. Closed loops run many starts at once
 through :class:`pf_gym.envs.task.Batch`, the compiled batch the env itself uses.
 """
 
@@ -30,7 +30,7 @@ from pf_gym.references.table import DW, NCH, W
 ENV_ID = "pf_gym/PoseFollowing-v0"
 ISO = (0.01, 0.01, 0.01)
 ANISO = (0.01, 0.02, 0.03)
-T_STUDY1 = 14.445  # REPRODUCTION.md, study 1
+T_STUDY1 = 14.445  # the authors' study 1
 # gains of the cancellation tests: (rotational, translational) = (2, 3) and (4, 5), all different
 GAINS = {"kp": (2.0, 3.0), "kv": (4.0, 5.0)}
 KP, KV = dq.dual_vector(2.0, 3.0), dq.dual_vector(4.0, 5.0)
@@ -47,12 +47,12 @@ def env_of(**kwargs):
 
 # --------------------------------------------------------------------------- independent formulas
 def vd_sinusoidal(theta):
-    """REPRODUCTION.md, study 2: θ_vd(θ) = 0.0375 + 0.01875·sin(8πθ), and its θ-derivative."""
+    """The authors' study 2: θ_vd(θ) = 0.0375 + 0.01875·sin(8πθ), and its θ-derivative."""
     return 0.0375 + 0.01875 * np.sin(8 * np.pi * theta), 0.01875 * 8 * np.pi * np.cos(8 * np.pi * theta)
 
 
 def vd_distance(delta, delta_max):
-    """REPRODUCTION.md, study 1: 0.075 for δ ≤ 0.01², 0.01 for δ ≥ δ_max, linear in between."""
+    """The authors' study 1: 0.075 for δ ≤ 0.01², 0.01 for δ ≥ δ_max, linear in between."""
     return np.interp(delta, [0.01**2, delta_max], [0.075, 0.01])
 
 
@@ -164,7 +164,7 @@ def test_pose_following_imposes_designed_error_dynamics(reference, law):
 
 def test_cancellation_needs_the_gyroscopic_term():
     """The same check fails for a controller that models J as isotropic: the property above
-    is sensitive to the sign and frame of the ω × Jω feedforward (REPRODUCTION.md pitfall)."""
+    is sensitive to the sign and frame of the ω × Jω feedforward (a known slip of the paper)."""
     ref = env_of(reference="sine", inertia=ANISO).unwrapped.reference
     wrong = baselines.make("pose-following", env_of(reference="sine", inertia=(0.02, 0.02, 0.02)), profile="fast")
     x = random_states(ref, np.random.default_rng(3), 16)

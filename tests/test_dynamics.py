@@ -5,7 +5,7 @@ an anisotropic (diagonal and full) inertia, exact solutions (the constant-force
 parabola, the θ polynomial), the integrator's fourth order, the unit norm of
 ``q``, and the dual-quaternion kinematics of the Appendix -- eq. (12a) and the
 twist derivative (12c)–(12d) with the corrected drift sign
-``a = −R J⁻¹ (ω × J ω)`` (REPRODUCTION.md) -- checked against finite
+``a = −R J⁻¹ (ω × J ω)`` (the paper's known slip in eq. 12d) -- checked against finite
 differences of the simulated trajectory.
 """
 

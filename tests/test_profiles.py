@@ -1,7 +1,7 @@
 """Velocity profiles θ_vd (baselines.profiles): values, derivatives, presets, errors.
 
 Derivatives are checked against central finite differences of ``value``; the
-presets against the numbers of REPRODUCTION.md, typed in here from the document.
+presets against the numbers of the paper's authors' runs, typed in here.
 """
 
 from __future__ import annotations
@@ -55,7 +55,7 @@ def test_distance_profile_is_piecewise_linear_in_delta():
 
 
 def test_presets_equal_reproduction_numbers():
-    """REPRODUCTION.md: slow 0.075/4, fast 0.075, sinusoidal 0.0375 + 0.01875 sin(8πθ);
+    """The authors' parameters: slow 0.075/4, fast 0.075, sinusoidal 0.0375 + 0.01875 sin(8πθ);
     δ-profiles 0.075 for δ ≤ 0.01², 0.01 for δ ≥ δ_max, linear between, with
     δ_max = 0.4² (progressive), 0.2² (medium), 0.05² (conservative)."""
     assert set(P.PRESETS) == {"slow", "fast", "sinusoidal", "progressive", "medium", "conservative"}

@@ -1,4 +1,4 @@
-"""The six claims of the paper (REPRODUCTION.md, "What the paper claims"), checked on a run's own numbers.
+"""The six claims of the paper (sections IV-A and IV-B), checked on a run's own numbers.
 
 Claims 1–4 are checked on a ``stability`` run (study 2), claims 5–6 on a
 ``tracking-vs-following`` run (study 1). Each check returns the claim, the

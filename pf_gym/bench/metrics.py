@@ -11,7 +11,7 @@ pulse is on at its start (the kernel's rule, :mod:`pf_gym.envs.kernel`).
 Metrics (one dict per episode; :data:`METRICS` lists the keys):
 
 * ``int_position_error`` ∫‖p_e‖dt and ``int_attitude_error``
-  ∫min(‖r_e−1‖, ‖r_e+1‖)dt -- the authors' metrics (REPRODUCTION.md);
+  ∫min(‖r_e−1‖, ‖r_e+1‖)dt -- the metrics the paper's authors printed;
 * ``int_transverse_distance`` ∫d⊥dt (the composite score's deviation term),
   ``max_transverse_distance``, ``rms_transverse_distance`` = (∫d⊥²dt / t)^½,
   and the same restricted to the disturbance window (``*_window``) and to

@@ -32,7 +32,7 @@ __all__ = [
     "SPATIAL_WAYPOINTS",
 ]
 
-#: Waypoints (x, y, z) [m] of the closed spatial curve of study 2 (REPRODUCTION.md).
+#: Waypoints (x, y, z) [m] of the closed spatial curve of study 2 (the authors' parameters).
 SPATIAL_WAYPOINTS = (
     (0.0, -3.0, 2.0), (1.0, -2.0, 2.0), (0.0, 0.0, 3.0), (1.0, 1.0, 5.0), (0.0, 1.0, 7.0),
     (-1.0, 1.0, 5.0), (0.0, 0.0, 3.0), (-1.0, -2.0, 2.0), (0.0, -3.0, 2.0),
@@ -48,7 +48,7 @@ def _spatial(*, points=SPATIAL_WAYPOINTS, up=(0.0, 0.0, 1.0), n_steps=20000):
     """Study 2: periodic C² cubic spline (chord-length θ ∈ [0, 1]) + rotation-minimising frame.
 
     The authors used the Euler–Rodrigues frame of a Pythagorean-hodograph
-    approximation; the RMF is the closest standard choice (REPRODUCTION.md).
+    approximation; the RMF is the closest standard choice (the authors' parameters).
     """
     return Reference(WaypointSpline(points, closed=True), RotationMinimizingFrame(up, n_steps), name="spatial")
 

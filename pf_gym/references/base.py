@@ -298,7 +298,7 @@ class Reference:
 
         Equivalently ``‖d − (d·e1) e1‖`` with ``d = p − p_d(θ)``; it does not depend
         on how e2, e3 are turned about e1. ``p`` (…, 3) broadcasts against θ (…).
-        REPRODUCTION.md, study 1: ``δ = d⊥²``.
+        In the authors' study 1 the velocity profile depends on ``δ = d⊥²``.
         """
         p = _as_points(p, "p")
         t = self._theta(theta)

@@ -45,7 +45,7 @@ def _stack(*cols):
 class SinePath(Path):
     """``p_d(θ) = [length_x θ, amplitude sin(frequency θ), 0]``, θ ∈ [0, 1] (study 1).
 
-    Defaults ``6, 0.5, 15`` are those of REPRODUCTION.md study 1 (a planar path in
+    Defaults ``6, 0.5, 15`` are those of the authors' study 1 (a planar path in
     the world x-y plane).
     """
 
