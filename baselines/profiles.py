@@ -19,6 +19,8 @@ Presets (the numbers of the paper's authors' runs)::
 
 from __future__ import annotations
 
+import abc
+
 from typing import Callable
 
 import numpy as np
@@ -29,16 +31,18 @@ from pf_gym._validate import finite_number as _finite
 KIND_CONSTANT, KIND_SINE, KIND_PWL = 0, 1, 2
 
 
-class Profile:
+class Profile(abc.ABC):
     """Base class: ``value(arg)`` and ``derivative(arg)``, vectorized over numpy arrays."""
 
     depends_on = "theta"
 
+    @abc.abstractmethod
     def value(self, arg):
-        raise NotImplementedError
+        """``θ_vd`` at ``arg`` (θ, or δ for a distance profile)."""
 
+    @abc.abstractmethod
     def derivative(self, arg):
-        raise NotImplementedError
+        """``dθ_vd/d(arg)``."""
 
     def kernel_row(self) -> np.ndarray | None:
         """Parameters for the compiled controllers, or ``None`` (evaluate in Python)."""

@@ -19,6 +19,8 @@ have shape ``θ.shape + (3,)`` (or ``(4,)``, ``(8,)``, ``(3, 3)``), float64.
 
 from __future__ import annotations
 
+import abc
+
 import copy
 import math
 
@@ -65,7 +67,7 @@ def _as_points(p, name: str = "p") -> np.ndarray:
 
 
 # --------------------------------------------------------------------------- paths and frames
-class Path:
+class Path(abc.ABC):
     """A C² (piecewise C³) curve ``p_d(θ)``, θ ∈ ``[theta0, thetaf]``, world frame, metres.
 
     Subclasses implement :meth:`p`, :meth:`dp`, :meth:`ddp`, :meth:`dddp` on already
@@ -83,17 +85,21 @@ class Path:
     def breakpoints(self) -> np.ndarray:
         return np.array([self.theta0, self.thetaf])
 
-    def p(self, theta):  # pragma: no cover - abstract
-        raise NotImplementedError
+    @abc.abstractmethod
+    def p(self, theta):
+        """``p_d(θ)`` (…, 3)."""
 
-    def dp(self, theta):  # pragma: no cover - abstract
-        raise NotImplementedError
+    @abc.abstractmethod
+    def dp(self, theta):
+        """``p_d′(θ)``."""
 
-    def ddp(self, theta):  # pragma: no cover - abstract
-        raise NotImplementedError
+    @abc.abstractmethod
+    def ddp(self, theta):
+        """``p_d″(θ)``."""
 
-    def dddp(self, theta):  # pragma: no cover - abstract
-        raise NotImplementedError
+    @abc.abstractmethod
+    def dddp(self, theta):
+        """``p_d‴(θ)``."""
 
     def grid(self, n: int, min_per_piece: int = 2) -> np.ndarray:
         """Increasing nodes, ~``n`` intervals, uniform within each piece between breakpoints."""
@@ -125,7 +131,7 @@ class Path:
             )
 
 
-class Frame:
+class Frame(abc.ABC):
     """A moving frame ``q_d(θ)`` attached to a path.
 
     A frame is a specification; :meth:`attach` returns a copy bound to a path
@@ -145,14 +151,17 @@ class Frame:
     def _setup(self) -> None:
         pass
 
-    def attitude(self, theta):  # pragma: no cover - abstract
-        raise NotImplementedError
+    @abc.abstractmethod
+    def attitude(self, theta):
+        """``q_d(θ)`` (…, 4), wxyz."""
 
-    def omega(self, theta):  # pragma: no cover - abstract
-        raise NotImplementedError
+    @abc.abstractmethod
+    def omega(self, theta):
+        """``ω_d(θ)`` (…, 3), world frame, per unit θ."""
 
-    def d_omega(self, theta):  # pragma: no cover - abstract
-        raise NotImplementedError
+    @abc.abstractmethod
+    def d_omega(self, theta):
+        """``ω_d′(θ)`` (…, 3)."""
 
 
 # --------------------------------------------------------------------------- the reference
