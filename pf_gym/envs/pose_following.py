@@ -10,7 +10,7 @@ from gymnasium import spaces
 
 from ..dynamics import NU
 from . import kernel as K
-from .task import Batch, TaskConfig, observation_bounds
+from .task import Batch, TaskConfig, action_high_f32, observation_bounds
 
 #: constructor keywords besides ``render_mode`` (the fields of :class:`~pf_gym.envs.task.TaskConfig`)
 CONFIG_KEYWORDS = tuple(f.name for f in dataclasses.fields(TaskConfig) if f.init)
@@ -223,7 +223,7 @@ class PoseFollowingEnv(gym.Env):
         self.inertia = cfg.J.copy()
         self.dt = cfg.dt
         self.timing_law = cfg.timing_law
-        self.action_space = spaces.Box(-_inward_f32(cfg.action_high), _inward_f32(cfg.action_high), (NU,), np.float32)
+        self.action_space = spaces.Box(-action_high_f32(cfg), action_high_f32(cfg), (NU,), np.float32)
         low, high = observation_bounds(cfg)
         self.observation_space = spaces.Box(low, high, (K.OBS_DIM,), np.float64)
         self._batch = Batch(cfg, 1)
@@ -339,9 +339,3 @@ class PoseFollowingEnv(gym.Env):
     def __setstate__(self, state):
         self.__dict__.update(state)
         self._bind_views()
-
-
-def _inward_f32(high: np.ndarray) -> np.ndarray:
-    """``high`` as float32, rounded towards zero so that the action space lies inside the clip bounds."""
-    h = high.astype(np.float32)
-    return np.where(h.astype(np.float64) > high, np.nextafter(h, np.float32(0)), h).astype(np.float32)

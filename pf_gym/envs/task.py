@@ -353,3 +353,10 @@ class Batch:
         )  # fmt: skip
         if bad >= 0:
             raise ValueError(f"action must be finite; got {np.asarray(actions)[bad].tolist()} (entry {bad} of the batch)")
+
+
+def action_high_f32(cfg: TaskConfig) -> np.ndarray:
+    """``cfg.action_high`` as float32, rounded towards zero so that the action space lies inside the clip bounds."""
+    high = cfg.action_high
+    h = high.astype(np.float32)
+    return np.where(h.astype(np.float64) > high, np.nextafter(h, np.float32(0)), h).astype(np.float32)

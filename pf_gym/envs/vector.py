@@ -23,8 +23,8 @@ from gymnasium.vector.utils import batch_space
 
 from ..dynamics import NU
 from . import kernel as K
-from .pose_following import CONFIG_KEYWORDS, FAILURES, INFO_SCALARS, _inward_f32
-from .task import RESET_OPTIONS, Batch, TaskConfig, observation_bounds
+from .pose_following import CONFIG_KEYWORDS, FAILURES, INFO_SCALARS
+from .task import RESET_OPTIONS, Batch, TaskConfig, action_high_f32, observation_bounds
 
 #: per-env shape of each reset option (a value with one more leading axis of length N is per env)
 OPTION_NDIM = {"p": 1, "v": 1, "q": 1, "w": 1, "theta": 0, "theta_dot": 0}
@@ -240,7 +240,7 @@ class PoseFollowingVectorEnv(VectorEnv):
         self.dt = cfg.dt
         self.timing_law = cfg.timing_law
 
-        high = _inward_f32(cfg.action_high)
+        high = action_high_f32(cfg)
         self.single_action_space = spaces.Box(-high, high, (NU,), np.float32)
         low, high = observation_bounds(cfg)
         self.single_observation_space = spaces.Box(low, high, (K.OBS_DIM,), np.float64)
