@@ -24,6 +24,7 @@ import numba as nb
 import numpy as np
 
 from pf_gym._numba import NJIT, matvec, qconj, qlog, qmul, qrot, qrot_inv, vadd, vcross, vscale, vsub
+from pf_gym.dynamics import state_parts
 from pf_gym.errors import ref_parts
 from pf_gym.references.table import NCH
 
@@ -41,11 +42,7 @@ def pd_law_batch(x, tab, th0, h, mass, J, kp, kv, ktheta, law, lam_switch, uext,
     for i in range(x.shape[0]):
         xi = x[i]
         eval_consistent(tab, th0, h, xi[13], r)
-        p = (xi[0], xi[1], xi[2])
-        v = (xi[3], xi[4], xi[5])
-        q = (xi[6], xi[7], xi[8], xi[9])
-        wb = (xi[10], xi[11], xi[12])
-        thd = xi[14]
+        p, v, q, wb, _, thd = state_parts(xi)
         pd, dpd, ddpd, qd, wd, dwd = ref_parts(r)
         u_th = theta_law(xi, r, law, ktheta, uext[i])
         ep = vsub(p, pd)

@@ -63,7 +63,7 @@ import numba as nb
 import numpy as np
 
 from pf_gym._numba import NJIT, dq_translation, dv_Ad, dv_cross, matvec, qlog, qrot, qrot_inv, vadd, vcross, vscale, vsub
-from pf_gym.dynamics import NX, _rhs
+from pf_gym.dynamics import NX, _rhs, state_parts
 from pf_gym.errors import body_error, ref_parts, ref_twists
 from pf_gym.references.table import DDP, DP, DW, NCH, W, eval_into
 
@@ -129,11 +129,7 @@ def theta_law(x, r, law, ktheta, uext):
 @nb.njit(**NJIT)
 def dq_law_body(x, r, mass, J, Jinv, kp, kv, ktheta, law, lam_switch, uext, out):
     """The pose-following law (module docstring) for one state row; writes ``[f, τ, θ̈]`` to ``out``."""
-    p = (x[0], x[1], x[2])
-    v = (x[3], x[4], x[5])
-    q = (x[6], x[7], x[8], x[9])
-    wb = (x[10], x[11], x[12])
-    thd = x[14]
+    p, v, q, wb, _, thd = state_parts(x)
     er, ed, wea, web, xa, xb = body_error(x, r)
     pd, dpd, ddpd, qd, wd, dwd = ref_parts(r)
     twd, dtwd = ref_twists(pd, dpd, ddpd, wd, dwd)
@@ -170,10 +166,8 @@ def dq_law_body(x, r, mass, J, Jinv, kp, kv, ktheta, law, lam_switch, uext, out)
 @nb.njit(**NJIT)
 def predict_half_step(x, u, mass, J, Jinv, dt, xm):
     """``xm = x + dt · ẋ(x, u)`` (explicit Euler, ``q`` renormalised) -- the lookahead predictor."""
-    v = (x[3], x[4], x[5])
-    q = (x[6], x[7], x[8], x[9])
-    w = (x[10], x[11], x[12])
-    dp, dv, dq, dw, dth, dthd = _rhs(v, q, w, x[14], (u[0], u[1], u[2]), (u[3], u[4], u[5]), u[6], 1.0 / mass, J, Jinv)
+    _, v, q, w, _, thd = state_parts(x)
+    dp, dv, dq, dw, dth, dthd = _rhs(v, q, w, thd, (u[0], u[1], u[2]), (u[3], u[4], u[5]), u[6], 1.0 / mass, J, Jinv)
     for k in range(3):
         xm[k] = x[k] + dt * dp[k]
         xm[3 + k] = x[3 + k] + dt * dv[k]

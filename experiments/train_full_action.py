@@ -25,37 +25,20 @@ import sys
 import time
 from dataclasses import asdict, dataclass, field
 
+from pf_gym.rl.training import TrainArgs
+
 HERE = os.path.dirname(os.path.abspath(__file__))
 
 
 @dataclass
-class Args:
+class Args(TrainArgs):
     """Train a full-action policy on pf_gym/PoseFollowing-v0 with Stable-Baselines3."""
 
-    algo: str = field(default="ppo", metadata={"help": "ppo or sac"})
     timesteps: int | None = field(default=None, metadata={"help": "training steps (control periods); default from the YAML"})
-    seed: int = field(default=0, metadata={"help": "seed of the model and of the training envs (seed + i)"})
-    n_envs: int | None = field(default=None, metadata={"help": "vectorized envs; default from the YAML"})
-    vec: str = field(default="dummy", metadata={"help": "dummy (one process) or subproc (one process per env)"})
     hyperparams: str = field(default=os.path.join(HERE, "hyperparams.yml"), metadata={"help": "rl-zoo style YAML"})
-    env_kwargs: list[str] = field(default_factory=list, metadata={"help": "env keywords key=value (YAML values)"})
     eval_freq: int = field(default=100_000, metadata={"help": "steps between held-out evaluations"})
     eval_episodes: int = field(default=5, metadata={"help": "episodes per evaluation"})
-    eval_seed: int = field(default=1_000_000, metadata={"help": "first held-out evaluation seed"})
-    run_dir: str = field(default="runs", metadata={"help": "parent directory of the run"})
     name: str | None = field(default=None, metadata={"help": "run name (default: full_<algo>_<seed>_<time>)"})
-    tensorboard: bool = field(default=False, metadata={"help": "log to <run>/tb (needs tensorboard)"})
-    progress: bool = field(default=True, metadata={"help": "show a progress bar"})
-
-    def __post_init__(self):
-        if self.algo not in ("ppo", "sac"):
-            raise ValueError(f"--algo must be ppo or sac, got {self.algo!r}")
-        if self.vec not in ("dummy", "subproc"):
-            raise ValueError(f"--vec must be dummy or subproc, got {self.vec!r}")
-        for name in ("timesteps", "n_envs"):
-            v = getattr(self, name)
-            if v is not None and v < 1:
-                raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {v}")
 
 
 def wrap(env):

@@ -20,27 +20,20 @@ from pathlib import Path
 STUDIES = ("tracking-vs-following", "stability")
 
 
-def _positive_int(name):
+def _int_at_least(name, lo):
+    """An argparse type: an integer >= ``lo``, else an error naming ``name``."""
+    kind = "positive" if lo == 1 else "non-negative"
+
     def parse(s):
         try:
             v = int(s)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a positive integer, got {s!r}") from None
-        if v < 1:
-            raise argparse.ArgumentTypeError(f"{name} must be a positive integer, got {s!r}")
+            v = lo - 1
+        if v < lo:
+            raise argparse.ArgumentTypeError(f"{name} must be a {kind} integer, got {s!r}")
         return v
 
     return parse
-
-
-def _nonneg_int(s):
-    try:
-        v = int(s)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--seed must be a non-negative integer, got {s!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"--seed must be a non-negative integer, got {s!r}")
-    return v
 
 
 def _positive_float(name):
@@ -59,10 +52,10 @@ def _positive_float(name):
 def _common(p):
     g = p.add_argument_group("common options")
     g.add_argument("--out", type=Path, default=None, help="output directory (default: runs/<UTC timestamp>)")
-    g.add_argument("--workers", type=_positive_int("--workers"), default=1, help="worker processes (default 1: in-process)")
+    g.add_argument("--workers", type=_int_at_least("--workers", 1), default=1, help="worker processes (default 1: in-process)")
     g.add_argument("--backend", choices=("process", "ray"), default="process", help="parallel backend (ray: pip install 'pf_gym[ray]')")
     g.add_argument("--address", default=None, help="Ray cluster address (with --backend ray; default: a local instance)")
-    g.add_argument("--seed", type=_nonneg_int, default=None, help="base seed (episodes use seed, seed+1, ...)")
+    g.add_argument("--seed", type=_int_at_least("--seed", 0), default=None, help="base seed (episodes use seed, seed+1, ...)")
     g.add_argument("--max-time", type=_positive_float("--max-time"), default=None, help="override the episodes' time limit (s)")
     g.add_argument("--quiet", action="store_true", help="no progress bars")
 
@@ -79,13 +72,13 @@ def build_parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bench", help="run controllers on a scenario", description="Run controllers on a scenario with common random numbers.")
     b.add_argument("--scenario", required=True, help="built-in scenario name or path to a .toml file")
     b.add_argument("--controllers", default=None, help="comma-separated variant names of the scenario or controller specs (default: all variants)")
-    b.add_argument("--seeds", type=_positive_int("--seeds"), default=None, help="episodes per start (default: the scenario's)")
+    b.add_argument("--seeds", type=_int_at_least("--seeds", 1), default=None, help="episodes per start (default: the scenario's)")
     b.add_argument("--no-figures", action="store_true", help="skip the figures")
     _common(b)
     m = sub.add_parser("montecarlo", help="success rate from random starts", description="Random starts from the env's sampler; "
                        "success = pose error below --tolerance and θ̇ at the profile before θf. Prints the success rate with a "
                        "95%% Wilson interval and saves the failures' seeds (failures.json).")  # fmt: skip
-    m.add_argument("--starts", type=_positive_int("--starts"), required=True, help="number of random starts")
+    m.add_argument("--starts", type=_int_at_least("--starts", 1), required=True, help="number of random starts")
     m.add_argument("--reference", default="spatial", help="reference name (default spatial)")
     m.add_argument("--profile", default="fast", help="velocity profile preset (default fast)")
     m.add_argument("--controller", default="pose-following", help="controller spec (default pose-following)")

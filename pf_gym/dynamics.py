@@ -77,6 +77,12 @@ def inertia_matrix(inertia, name: str = "inertia") -> np.ndarray:
 
 # --- compiled core -----------------------------------------------------------
 @nb.njit(inline="always")
+def state_parts(x):
+    """``(p, v, q, w, θ, θ̇)`` of one state row as tuples (the layout above), for the kernels."""
+    return (x[0], x[1], x[2]), (x[3], x[4], x[5]), (x[6], x[7], x[8], x[9]), (x[10], x[11], x[12]), x[13], x[14]
+
+
+@nb.njit(inline="always")
 def _rhs(v, q, w, thd, f, tau, thdd, minv, J, Jinv):
     dp = v
     dv = vscale(minv, f)
@@ -94,12 +100,7 @@ def _q_axpy(q, s, d):
 @nb.njit(**NJIT)
 def rk4_body(x, f, tau, thdd, mass, J, Jinv, dt, substeps):
     """Advance one state row ``x`` (15,) in place by ``dt`` with ``substeps`` RK4 steps."""
-    p = (x[0], x[1], x[2])
-    v = (x[3], x[4], x[5])
-    q = (x[6], x[7], x[8], x[9])
-    w = (x[10], x[11], x[12])
-    th = x[13]
-    thd = x[14]
+    p, v, q, w, th, thd = state_parts(x)
     minv = 1.0 / mass
     h = dt / substeps
     for _ in range(substeps):

@@ -24,7 +24,7 @@ import numpy as np
 
 from . import dq, quat
 from ._numba import NJIT, dq_from_pose, dq_mul, dq_translation, dv_Ad, qconj, qrot, vadd, vcross, vnorm, vscale, vsub
-from .dynamics import NX, P, Q, THETA, THETA_DOT, V, W
+from .dynamics import NX, P, Q, THETA, THETA_DOT, V, W, state_parts
 from .references import table as _tab
 
 __all__ = [
@@ -120,11 +120,7 @@ def body_error(x, r):
     Returns ``(qe_r, qe_d, we_a, we_b, X_a, X_b)`` with ``X = Ad_{q̂_e} ω̂_d`` (reused
     by the controllers' feedforward).
     """
-    p = (x[0], x[1], x[2])
-    v = (x[3], x[4], x[5])
-    q = (x[6], x[7], x[8], x[9])
-    wb = (x[10], x[11], x[12])
-    thd = x[14]
+    p, v, q, wb, _, thd = state_parts(x)
     pd, dpd, ddpd, qd, wd, dwd = ref_parts(r)
     ww = qrot(q, wb)
     tw_b = vadd(v, vcross(p, ww))

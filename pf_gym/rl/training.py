@@ -4,6 +4,7 @@ vectorized envs, callbacks, argument parsing. Stable-Baselines3 is imported lazi
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -170,3 +171,33 @@ def build_model(algo: str, env, hyper: dict, seed: int, tensorboard_log: str | N
             raise ImportError("--tensorboard needs the tensorboard package: pip install tensorboard") from None
     return cls(hyper.get("policy", "MlpPolicy"), env, seed=seed, device="cpu", verbose=0,
                tensorboard_log=tensorboard_log, **kwargs)  # fmt: skip
+
+
+@dataclass
+class TrainArgs:
+    """Arguments shared by the training scripts; each script subclasses it with its own defaults."""
+
+    algo: str = field(default="ppo", metadata={"help": "ppo or sac"})
+    timesteps: int | None = field(default=None, metadata={"help": "training steps; default from the YAML"})
+    seed: int = field(default=0, metadata={"help": "seed of the model and of the training envs (seed + i)"})
+    n_envs: int | None = field(default=None, metadata={"help": "vectorized envs; default from the YAML"})
+    vec: str = field(default="dummy", metadata={"help": "dummy (one process) or subproc (one process per env)"})
+    hyperparams: str = field(default="experiments/hyperparams.yml", metadata={"help": "rl-zoo style YAML"})
+    env_kwargs: list[str] = field(default_factory=list, metadata={"help": "env keywords key=value (YAML values)"})
+    eval_freq: int = field(default=25_000, metadata={"help": "steps between held-out evaluations"})
+    eval_episodes: int = field(default=20, metadata={"help": "episodes per evaluation"})
+    eval_seed: int = field(default=1_000_000, metadata={"help": "first held-out evaluation seed"})
+    run_dir: str = field(default="runs", metadata={"help": "parent directory of the run"})
+    name: str | None = field(default=None, metadata={"help": "run name (default: <kind>_<algo>_<seed>_<time>)"})
+    tensorboard: bool = field(default=False, metadata={"help": "log to <run>/tb (needs tensorboard)"})
+    progress: bool = field(default=True, metadata={"help": "show a progress bar"})
+
+    def __post_init__(self):
+        if self.algo not in ("ppo", "sac"):
+            raise ValueError(f"--algo must be ppo or sac, got {self.algo!r}")
+        if self.vec not in ("dummy", "subproc"):
+            raise ValueError(f"--vec must be dummy or subproc, got {self.vec!r}")
+        for name in ("timesteps", "n_envs"):
+            v = getattr(self, name)
+            if v is not None and v < 1:
+                raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {v}")
