@@ -26,10 +26,10 @@ import numpy as np
 from pf_gym._numba import NJIT, matvec, qconj, qlog, qmul, qrot, qrot_inv, vadd, vcross, vscale, vsub
 from pf_gym.dynamics import state_parts
 from pf_gym.errors import ref_parts
-from pf_gym.references.table import NCH
+from pf_gym.references.table import NCH, eval_consistent
 
 from .base import Controller, dual_gain
-from .pose_following import eval_consistent, first_non_finite, theta_law
+from .pose_following import first_non_finite, theta_law
 
 
 @nb.njit(**NJIT)

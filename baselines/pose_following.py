@@ -34,7 +34,7 @@ Reference rates: the env measures the error against the reference *table*
 (cubic-Hermite interpolants of ``p_d, p_d′, q_d, ω_d, …``), so the
 feedforward must use the θ-derivatives of the interpolants it is compared
 with: ``p_d″ = ∂θ`` of the ``p_d′`` interpolant and ``ω_d′ = ∂θ`` of the ``ω_d``
-interpolant (:func:`eval_consistent`), not the table's separately interpolated
+interpolant (:func:`pf_gym.references.table.eval_consistent`), not the table's separately interpolated
 ``p_d″``/``ω_d′`` channels. Away from spline knots both agree to ~1e-7 of
 scale; across a knot of "spatial", where ``ω_d′`` jumps, the ``ω_d′`` channel is
 smeared over a grid interval and its integral misses the change of ``ω_d`` by
@@ -65,38 +65,9 @@ import numpy as np
 from pf_gym._numba import NJIT, dq_translation, dv_Ad, dv_cross, matvec, qlog, qrot, qrot_inv, vadd, vcross, vscale, vsub
 from pf_gym.dynamics import NX, _rhs, state_parts
 from pf_gym.errors import body_error, ref_parts, ref_twists
-from pf_gym.references.table import DDP, DP, DW, NCH, W, eval_into
+from pf_gym.references.table import NCH, eval_consistent
 
 from .base import MODE_CLOCK, MODE_DISTANCE, MODE_THETA, Controller, dual_gain, env_model, positive
-
-
-@nb.njit(**NJIT)
-def eval_consistent(data, theta0, h, theta, out):
-    """Table evaluation whose ``p_d″`` and ``ω_d′`` are the θ-derivatives of its ``p_d′`` and ``ω_d`` interpolants.
-
-    See the module docstring ("Reference rates"): this keeps the feedforward
-    consistent with the interpolated reference the error is measured against.
-    """
-    eval_into(data, theta0, h, theta, out)
-    m = data.shape[0]
-    u = (theta - theta0) / h
-    if u <= 0.0 or u >= m - 1:
-        return  # at or beyond an end node, where the stored channels are the exact derivatives
-    i = int(u)
-    if i > m - 2:
-        i = m - 2
-    t = u - i
-    t2 = t * t
-    # d/dθ of the cubic Hermite basis (θ = θ0 + (i + t) h)
-    g00 = (6.0 * t2 - 6.0 * t) / h
-    g10 = 3.0 * t2 - 4.0 * t + 1.0
-    g01 = (-6.0 * t2 + 6.0 * t) / h
-    g11 = 3.0 * t2 - 2.0 * t
-    a = data[i]
-    b = data[i + 1]
-    for k in range(3):
-        out[DW + k] = g00 * a[W + k] + g10 * a[NCH + W + k] + g01 * b[W + k] + g11 * b[NCH + W + k]
-        out[DDP + k] = g00 * a[DP + k] + g10 * a[NCH + DP + k] + g01 * b[DP + k] + g11 * b[NCH + DP + k]
 
 
 @nb.njit(inline="always")

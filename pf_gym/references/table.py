@@ -32,7 +32,9 @@ whose k-th θ-derivative jumps by Δ is off by ``O(h^k Δ)``: the ``ω_d′`` ju
 smeared over that interval, ``p″`` and ``ω_d`` are off by ~``0.15 h Δ`` (about
 ``6e-4`` of their scale on "spatial"), ``p`` by less than ``1e-9``
 (``tests/test_table.py`` measures all of this).
-θ outside ``[θ0, θf]`` is clamped to the nearest end.
+θ outside ``[θ0, θf]`` is clamped to the nearest end. :func:`eval_consistent`
+returns ``p_d″`` and ``ω_d′`` as the θ-derivatives of the ``p_d′`` and ``ω_d``
+interpolants instead, which the controllers' feedforward uses.
 """
 
 from __future__ import annotations
@@ -73,6 +75,40 @@ def eval_into(data, theta0, h, theta, out):
     n = np.sqrt(out[Q] ** 2 + out[Q + 1] ** 2 + out[Q + 2] ** 2 + out[Q + 3] ** 2)
     for c in range(4):
         out[Q + c] /= n
+
+
+@nb.njit(**NJIT)
+def eval_consistent(data, theta0, h, theta, out):
+    """Table evaluation whose ``p_d″`` and ``ω_d′`` are the θ-derivatives of its ``p_d′`` and ``ω_d`` interpolants.
+
+    :func:`eval_into` interpolates every channel separately, so where the
+    source's ``p‴`` (hence ``ω_d′``) jumps -- a cubic spline's knots -- the
+    stored ``p_d″`` and ``ω_d′`` channels do not integrate to the ``p_d′`` and
+    ``ω_d`` channels over the interval that holds the jump. Controllers use this
+    evaluation for their feedforward, so that it stays consistent with the
+    interpolated reference their error is measured against (see
+    :mod:`baselines.pose_following`, "Reference rates").
+    """
+    eval_into(data, theta0, h, theta, out)
+    m = data.shape[0]
+    u = (theta - theta0) / h
+    if u <= 0.0 or u >= m - 1:
+        return  # at or beyond an end node, where the stored channels are the exact derivatives
+    i = int(u)
+    if i > m - 2:
+        i = m - 2
+    t = u - i
+    t2 = t * t
+    # d/dθ of the cubic Hermite basis (θ = θ0 + (i + t) h)
+    g00 = (6.0 * t2 - 6.0 * t) / h
+    g10 = 3.0 * t2 - 4.0 * t + 1.0
+    g01 = (-6.0 * t2 + 6.0 * t) / h
+    g11 = 3.0 * t2 - 2.0 * t
+    a = data[i]
+    b = data[i + 1]
+    for k in range(3):
+        out[DW + k] = g00 * a[W + k] + g10 * a[NCH + W + k] + g01 * b[W + k] + g11 * b[NCH + W + k]
+        out[DDP + k] = g00 * a[DP + k] + g10 * a[NCH + DP + k] + g01 * b[DP + k] + g11 * b[NCH + DP + k]
 
 
 @nb.njit(**NJIT)
