@@ -37,5 +37,17 @@ def make(name: str, env, **params):
         raise TypeError(f"baselines.make({name!r}): {e}") from None
 
 
-__all__ = ["make", "REGISTRY", "PoseFollowing", "PoseTracking", "DecoupledPD", "Profile", "Constant", "Sinusoidal",
-           "DistanceProfile", "CallableProfile", "PRESETS", "make_profile"]  # fmt: skip
+__all__ = [
+    "make",
+    "REGISTRY",
+    "PoseFollowing",
+    "PoseTracking",
+    "DecoupledPD",
+    "Profile",
+    "Constant",
+    "Sinusoidal",
+    "DistanceProfile",
+    "CallableProfile",
+    "PRESETS",
+    "make_profile",
+]

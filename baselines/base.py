@@ -13,7 +13,6 @@ Only the physical state ``obs[..., :15]`` is used.
 
 from __future__ import annotations
 
-
 import numpy as np
 
 from pf_gym._validate import positive_number as positive

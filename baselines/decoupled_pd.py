@@ -92,8 +92,9 @@ class DecoupledPD(Controller):
 
     def _kernel_call(self, x, law, uext, out):
         data, th0, h = self._tab
-        return pd_law_batch(x, data, th0, h, self.model["mass"], self._J, self.kp, self.kv, self.k_theta, law,
-                            self.lambda_switch, uext, out)  # fmt: skip
+        return pd_law_batch(
+            x, data, th0, h, self.model["mass"], self._J, self.kp, self.kv, self.k_theta, law, self.lambda_switch, uext, out
+        )
 
     def __repr__(self):
         return f"DecoupledPD(profile={self.profile!r})"

@@ -67,7 +67,7 @@ from pf_gym.dynamics import NX, _rhs, state_parts
 from pf_gym.errors import body_error, ref_parts, ref_twists
 from pf_gym.references.table import NCH, eval_consistent
 
-from .base import MODE_CLOCK, MODE_DISTANCE, MODE_THETA, Controller, dual_gain, env_model, positive
+from .base import MODE_CLOCK, MODE_DISTANCE, MODE_THETA, Controller, dual_gain, env_model
 
 
 @nb.njit(inline="always")
@@ -212,18 +212,23 @@ class PoseFollowing(Controller):
         docstring).
     """
 
-    def __init__(self, env, kp=3.0, kv=3.0, k_theta: float = 1.0, profile="fast", theta_law=None,
-                 lambda_switch: bool = True, lookahead: float = 0.0):  # fmt: skip
+    def __init__(
+        self,
+        env,
+        kp=3.0,
+        kv=3.0,
+        k_theta: float = 1.0,
+        profile="fast",
+        theta_law=None,
+        lambda_switch: bool = True,
+        lookahead: float = 0.0,
+    ):
         super().__init__(env, profile=profile, k_theta=k_theta, theta_law=theta_law)
         if self.model["timing_law"] is not None and not self.uses_clock:
-            raise ValueError(
-                "pose-following drives θ itself; make the env without timing_law (or use 'pose-tracking')"
-            )
+            raise ValueError("pose-following drives θ itself; make the env without timing_law (or use 'pose-tracking')")
         self.kp = dual_gain(kp, "kp")
         if not (self.kp[5] == self.kp[6] == self.kp[7]):
-            raise ValueError(
-                f"kp: the three translational (dual) gains must be equal (Theorem 1, condition i), got {kp!r}"
-            )
+            raise ValueError(f"kp: the three translational (dual) gains must be equal (Theorem 1, condition i), got {kp!r}")
         self.kv = dual_gain(kv, "kv")
         if not isinstance(lambda_switch, (bool, np.bool_)):
             raise ValueError(f"lambda_switch must be True or False, got {lambda_switch!r}")
@@ -238,8 +243,23 @@ class PoseFollowing(Controller):
 
     def _kernel_call(self, x, law, uext, out):
         data, th0, h = self._tab
-        return dq_law_batch(x, data, th0, h, self.model["mass"], self._J, self._Jinv, self.kp, self.kv, self.k_theta,
-                            law, self.lambda_switch, uext, self.lookahead * self.model["dt"], out)  # fmt: skip
+        return dq_law_batch(
+            x,
+            data,
+            th0,
+            h,
+            self.model["mass"],
+            self._J,
+            self._Jinv,
+            self.kp,
+            self.kv,
+            self.k_theta,
+            law,
+            self.lambda_switch,
+            uext,
+            self.lookahead * self.model["dt"],
+            out,
+        )
 
     def __repr__(self):
         return f"PoseFollowing(profile={self.profile!r}, lambda_switch={self.lambda_switch}, lookahead={self.lookahead})"

@@ -20,7 +20,6 @@ Presets (the numbers of the paper's authors' runs)::
 from __future__ import annotations
 
 import abc
-
 from typing import Callable
 
 import numpy as np
@@ -129,7 +128,9 @@ class DistanceProfile(Profile):
         return np.array([1.0, KIND_PWL, self.delta_near, self.v_near, self.delta_far, self.v_far])
 
     def __repr__(self):
-        return f"DistanceProfile(delta_far={self.delta_far}, v_near={self.v_near}, v_far={self.v_far}, delta_near={self.delta_near})"
+        return (
+            f"DistanceProfile(delta_far={self.delta_far}, v_near={self.v_near}, v_far={self.v_far}, delta_near={self.delta_near})"
+        )
 
 
 class CallableProfile(Profile):

@@ -55,8 +55,12 @@ def parse_args() -> Args:
         else:
             parser.add_argument(flag, type=type(f.default), default=f.default, help=helptext)
     ns = parser.parse_args()
-    return Args(**{f.name: (tuple(getattr(ns, f.name)) if isinstance(f.default, tuple) else getattr(ns, f.name))
-                   for f in dataclasses.fields(Args)})  # fmt: skip
+    return Args(
+        **{
+            f.name: (tuple(getattr(ns, f.name)) if isinstance(f.default, tuple) else getattr(ns, f.name))
+            for f in dataclasses.fields(Args)
+        }
+    )
 
 
 def _user_profile(theta):
@@ -143,8 +147,10 @@ def bench_convergence(args: Args) -> None:
     from pf_gym.envs import kernel as K
 
     print(f"\n## convergence on 'spatial' from {args.n_starts} random starts (radius 3 m, uniform attitudes), profile fast")
-    print(f"{'J':8s} {'dt':>6s} {'look':>5s} {'q_e,w<0':>7s} {'conv':>6s} {'max pe':>9s} {'max ae':>9s} "
-          f"{'max dθ̇':>9s} {'t_conv med':>10s} {'t_conv max':>10s} {'t_end max':>9s} {'wall s':>7s}")  # fmt: skip
+    print(
+        f"{'J':8s} {'dt':>6s} {'look':>5s} {'q_e,w<0':>7s} {'conv':>6s} {'max pe':>9s} {'max ae':>9s} "
+        f"{'max dθ̇':>9s} {'t_conv med':>10s} {'t_conv max':>10s} {'t_end max':>9s} {'wall s':>7s}"
+    )
     n = args.n_starts
     for inertia, label in (((0.01, 0.01, 0.01), "iso"), ((0.01, 0.02, 0.03), "aniso")):
         for dt, look in ((1e-3, 0.5), (1e-3, 0.0), (2e-3, 0.5)):
@@ -156,8 +162,9 @@ def bench_convergence(args: Args) -> None:
             done = np.zeros(n, bool)
             neg = None
             t0 = time.perf_counter()
-            for t, b in rollout(env, "pose-following", [{"random_start": {"radius": 3.0}}] * n, seed=args.seed,
-                                profile="fast", lookahead=look):  # fmt: skip
+            for t, b in rollout(
+                env, "pose-following", [{"random_start": {"radius": 3.0}}] * n, seed=args.seed, profile="fast", lookahead=look
+            ):
                 aux = b.aux
                 if neg is None:
                     neg = int(np.sum(b.obs[:, 15] < 0))
@@ -173,9 +180,11 @@ def bench_convergence(args: Args) -> None:
                     break
             wall = time.perf_counter() - t0
             conv = int(np.sum((last_bad < end) & (fail == 0)))
-            print(f"{label:8s} {dt:6.0e} {look:5.1f} {neg:7d} {conv:3d}/{n:<3d} {np.nanmax(final[:, 0]):9.2e} "
-                  f"{np.nanmax(final[:, 1]):9.2e} {np.nanmax(final[:, 2]):9.2e} {np.median(last_bad):10.2f} "
-                  f"{last_bad.max():10.2f} {np.nanmax(end):9.2f} {wall:7.2f}")  # fmt: skip
+            print(
+                f"{label:8s} {dt:6.0e} {look:5.1f} {neg:7d} {conv:3d}/{n:<3d} {np.nanmax(final[:, 0]):9.2e} "
+                f"{np.nanmax(final[:, 1]):9.2e} {np.nanmax(final[:, 2]):9.2e} {np.median(last_bad):10.2f} "
+                f"{last_bad.max():10.2f} {np.nanmax(end):9.2f} {wall:7.2f}"
+            )
 
 
 def residual(dt, lookahead):
@@ -185,8 +194,12 @@ def residual(dt, lookahead):
     env = gym.make(ENV_ID, reference="spatial", dt=dt)
     ref = env.unwrapped.reference
     v = 0.075
-    start = {"theta": 0.0, "theta_dot": v, "v": v * ref.d_position(0.0),
-             "w": v * quat.rotate(quat.conj(ref.attitude(0.0)), ref.omega(0.0))}  # fmt: skip
+    start = {
+        "theta": 0.0,
+        "theta_dot": v,
+        "v": v * ref.d_position(0.0),
+        "w": v * quat.rotate(quat.conj(ref.attitude(0.0)), ref.omega(0.0)),
+    }
     pe = ae = 0.0
     for _, b in rollout(env, "pose-following", [start], profile="fast", lookahead=lookahead):
         pe = max(pe, b.aux[0, K.A_PE])
@@ -197,8 +210,12 @@ def residual(dt, lookahead):
 
 def bench_residual(args: Args) -> None:
     print("\n## sampled-control residual on 'spatial', profile fast, from the moving reference pose")
-    print("   (largest position error ‖p_e‖ [m] / attitude error [rad] over the run; order = log(ratio)/log(dt ratio) against the previous dt)")
-    print(f"{'dt':>8s} | {'pe (look 0)':>11s} {'ae (look 0)':>11s} {'order':>5s} | {'pe (look .5)':>12s} {'ae (look .5)':>12s} {'order':>5s}")
+    print(
+        "   (largest position error ‖p_e‖ [m] / attitude error [rad] over the run; order = log(ratio)/log(dt ratio) against the previous dt)"
+    )
+    print(
+        f"{'dt':>8s} | {'pe (look 0)':>11s} {'ae (look 0)':>11s} {'order':>5s} | {'pe (look .5)':>12s} {'ae (look .5)':>12s} {'order':>5s}"
+    )
     prev = None
     for dt in args.dts:
         r0 = residual(dt, 0.0)

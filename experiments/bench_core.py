@@ -58,8 +58,12 @@ def _compiled_loops():
     @nb.njit(cache=False)
     def dq_mul_rows(a, b, out):
         for i in range(a.shape[0]):
-            r, d = dq_mul((a[i, 0], a[i, 1], a[i, 2], a[i, 3]), (a[i, 4], a[i, 5], a[i, 6], a[i, 7]),
-                          (b[i, 0], b[i, 1], b[i, 2], b[i, 3]), (b[i, 4], b[i, 5], b[i, 6], b[i, 7]))
+            r, d = dq_mul(
+                (a[i, 0], a[i, 1], a[i, 2], a[i, 3]),
+                (a[i, 4], a[i, 5], a[i, 6], a[i, 7]),
+                (b[i, 0], b[i, 1], b[i, 2], b[i, 3]),
+                (b[i, 4], b[i, 5], b[i, 6], b[i, 7]),
+            )
             out[i, 0], out[i, 1], out[i, 2], out[i, 3] = r
             out[i, 4], out[i, 5], out[i, 6], out[i, 7] = d
 
@@ -116,8 +120,14 @@ def main(argv=None) -> list[tuple[str, str, float]]:
 
     def states(k):
         q = rng.standard_normal((k, 4))
-        return make_state(p=rng.uniform(-2, 2, (k, 3)), v=rng.uniform(-1, 1, (k, 3)), q=q / np.linalg.norm(q, axis=1, keepdims=True),
-                          w=rng.uniform(-3, 3, (k, 3)), theta=rng.uniform(ref.theta0, ref.thetaf, k), theta_dot=rng.uniform(0, 1, k))
+        return make_state(
+            p=rng.uniform(-2, 2, (k, 3)),
+            v=rng.uniform(-1, 1, (k, 3)),
+            q=q / np.linalg.norm(q, axis=1, keepdims=True),
+            w=rng.uniform(-3, 3, (k, 3)),
+            theta=rng.uniform(ref.theta0, ref.thetaf, k),
+            theta_dot=rng.uniform(0, 1, k),
+        )
 
     xb = states(n)
     x1 = xb[0].copy()
@@ -143,16 +153,39 @@ def main(argv=None) -> list[tuple[str, str, float]]:
     rows = [
         ("RK4 step", "integrate(), single body", best_time(lambda: integrate(x1, u1, dt, inertia=J), 1, args.repeat)),
         ("RK4 step", f"integrate(), N={n}, per body", best_time(lambda: integrate(xb, ub, dt, inertia=J), n, args.repeat)),
-        ("RK4 step", "compiled rk4_body in a compiled loop", best_time(lambda: rk4_steps(x_loop, f1, tau1, u1[6], 1.0, J, Jinv, dt, steps), steps, args.repeat)),
-        ("RK4 step", f"compiled rk4_batch, N={n}, per body", best_time(lambda: rk4_batch(x_batch, ub, mb, Jb, Jinvb, dt, 1), n, args.repeat)),
+        (
+            "RK4 step",
+            "compiled rk4_body in a compiled loop",
+            best_time(lambda: rk4_steps(x_loop, f1, tau1, u1[6], 1.0, J, Jinv, dt, steps), steps, args.repeat),
+        ),
+        (
+            "RK4 step",
+            f"compiled rk4_batch, N={n}, per body",
+            best_time(lambda: rk4_batch(x_batch, ub, mb, Jb, Jinvb, dt, 1), n, args.repeat),
+        ),
         ("dq product", "dq.mul, single", best_time(lambda: dq.mul(qa1, qb1), 1, args.repeat)),
         ("dq product", f"dq.mul, N={n}, per product", best_time(lambda: dq.mul(qa, qb), n, args.repeat)),
-        ("dq product", f"compiled dq_mul in a loop, N={n}, per product", best_time(lambda: dq_mul_rows(qa, qb, qout), n, args.repeat)),
-        ("state → error", f"state_to_error ({args.reference}), single", best_time(lambda: state_to_error(x1, ref), 1, args.repeat)),
-        ("state → error", f"state_to_error ({args.reference}), N={n}, per body", best_time(lambda: state_to_error(xb, ref), n, args.repeat)),
+        (
+            "dq product",
+            f"compiled dq_mul in a loop, N={n}, per product",
+            best_time(lambda: dq_mul_rows(qa, qb, qout), n, args.repeat),
+        ),
+        (
+            "state → error",
+            f"state_to_error ({args.reference}), single",
+            best_time(lambda: state_to_error(x1, ref), 1, args.repeat),
+        ),
+        (
+            "state → error",
+            f"state_to_error ({args.reference}), N={n}, per body",
+            best_time(lambda: state_to_error(xb, ref), n, args.repeat),
+        ),
         ("state → error", "compiled body_error, single call from Python", best_time(lambda: body_error(x1, r1), 1, args.repeat)),
-        ("state → error", f"compiled eval_into + body_error loop, N={n}, per body",
-         best_time(lambda: errors_rows(xb, tab.data, tab.theta0, tab.h, eout), n, args.repeat)),
+        (
+            "state → error",
+            f"compiled eval_into + body_error loop, N={n}, per body",
+            best_time(lambda: errors_rows(xb, tab.data, tab.theta0, tab.h, eout), n, args.repeat),
+        ),
     ]
 
     # the compiled batch agrees with the numpy reference (so the timings compare like with like)
@@ -161,7 +194,9 @@ def main(argv=None) -> list[tuple[str, str, float]]:
 
     w1 = max(len(r[0]) for r in rows)
     w2 = max(len(r[1]) for r in rows)
-    print(f"pf_gym core micro-benchmarks (numba {nb.__version__}, {nb.config.NUMBA_NUM_THREADS} thread(s), best of {args.repeat})")
+    print(
+        f"pf_gym core micro-benchmarks (numba {nb.__version__}, {nb.config.NUMBA_NUM_THREADS} thread(s), best of {args.repeat})"
+    )
     print(f"{'operation':<{w1}}  {'variant':<{w2}}  {'time / op':>12}")
     print("-" * (w1 + w2 + 16))
     for op, variant, t in rows:

@@ -104,11 +104,15 @@ def main(argv=None) -> dict:
     env.close()
 
     print(f"steps/s over {args.repeats} x {args.steps} steps (best, median):")
-    print(f"  PoseFollowing-v0, zero action, gym.make : {results['pf_gym/PoseFollowing-v0'][0]:10.0f} {results['pf_gym/PoseFollowing-v0'][1]:10.0f}")
+    print(
+        f"  PoseFollowing-v0, zero action, gym.make : {results['pf_gym/PoseFollowing-v0'][0]:10.0f} {results['pf_gym/PoseFollowing-v0'][1]:10.0f}"
+    )
     print(f"  Pendulum-v1,      zero action, gym.make : {results['Pendulum-v1'][0]:10.0f} {results['Pendulum-v1'][1]:10.0f}")
     ratio = [a / b for a, b in zip(results["pf_gym/PoseFollowing-v0"], results["Pendulum-v1"])]
     print(f"  ratio PoseFollowing / Pendulum            : {ratio[0]:10.2f} {ratio[1]:10.2f}")
-    print(f"  PoseFollowing-v0 + baselines 'pose-following' (closed loop): {results['closed loop'][0]:10.0f} {results['closed loop'][1]:10.0f}")
+    print(
+        f"  PoseFollowing-v0 + baselines 'pose-following' (closed loop): {results['closed loop'][0]:10.0f} {results['closed loop'][1]:10.0f}"
+    )
     print("  bar (PoseFollowing >= Pendulum, medians):", "met" if ratio[1] >= 1.0 else "NOT met")
     results["ratio"] = tuple(ratio)
     return results

@@ -46,7 +46,6 @@ class Args:
 
 def _controllers(env, model_path):
     import baselines
-
     from pf_gym import rl
 
     ctrls = {"learned-theta": rl.load_controller("learned-theta", model_path, env)}
@@ -105,8 +104,10 @@ def table(results: dict) -> str:
             dm, dh = mean_ci(sc - learned)
             diff, better = f"{dm:+.2f} ± {dh:.2f}", f"{np.mean(learned < sc):.0%}"
         label = f"{name} (reference)" if name in REFERENCE_PROFILES else name
-        lines.append(f"| {label} | {s1['score']:.2f} ({s1['completion_time']:.2f}, {s1['int_transverse_distance']:.3f}) "
-                     f"| {m:.2f} ± {h:.2f} | {mt:.2f} ± {ht:.2f} | {mi:.3f} ± {hi:.3f} | {fails} | {diff} | {better} |")  # fmt: skip
+        lines.append(
+            f"| {label} | {s1['score']:.2f} ({s1['completion_time']:.2f}, {s1['int_transverse_distance']:.3f}) "
+            f"| {m:.2f} ± {h:.2f} | {mt:.2f} ± {ht:.2f} | {mi:.3f} ± {hi:.3f} | {fails} | {diff} | {better} |"
+        )
     return "\n".join(lines)
 
 
@@ -120,8 +121,10 @@ def main(argv=None) -> dict:
     t0 = time.time()
     results = evaluate(args)
     print(table(results))
-    print(f"\n(score = T + 10·∫d⊥dt + 100·failed, lower is better; mean ± 95 % CI; seeds {results['seeds']}; "
-          f"model {args.model or rl.shipped_model_path()}; {time.time() - t0:.0f} s)")  # fmt: skip
+    print(
+        f"\n(score = T + 10·∫d⊥dt + 100·failed, lower is better; mean ± 95 % CI; seeds {results['seeds']}; "
+        f"model {args.model or rl.shipped_model_path()}; {time.time() - t0:.0f} s)"
+    )
     if args.json_out:
         os.makedirs(os.path.dirname(os.path.abspath(args.json_out)), exist_ok=True)
         with open(args.json_out, "w") as fh:

@@ -17,9 +17,9 @@ Usage: ``python experiments/soak.py [--steps 1000000] [--reset-every 20000] [--s
 from __future__ import annotations
 
 import argparse
+import gc
 import os
 import time
-import gc
 
 import numpy as np
 
@@ -65,7 +65,9 @@ def main(argv=None) -> int:
     q_drift = re_drift = rd_drift = 0.0
     t0 = time.perf_counter()
     t_last = t0
-    print(f"{'steps':>9} {'|q|-1':>10} {'|r_e|-1':>10} {'r_e.d_e':>10} {'RSS MiB':>8} {'objects':>9} {'episodes':>8} {'fail':>5} {'steps/s':>9}")
+    print(
+        f"{'steps':>9} {'|q|-1':>10} {'|r_e|-1':>10} {'r_e.d_e':>10} {'RSS MiB':>8} {'objects':>9} {'episodes':>8} {'fail':>5} {'steps/s':>9}"
+    )
     rss0 = rss_mib()
     for k in range(1, args.steps + 1):
         action, _ = ctrl.predict(obs)
@@ -86,12 +88,16 @@ def main(argv=None) -> int:
         if k % args.report_every == 0:
             now = time.perf_counter()
             nobj = len(gc.get_objects())
-            print(f"{k:>9} {q_drift:>10.2e} {re_drift:>10.2e} {rd_drift:>10.2e} {rss_mib():>8.1f} {nobj:>9d} "
-                  f"{episodes:>8} {len(failures):>5} {args.report_every / (now - t_last):>9.0f}")  # fmt: skip
+            print(
+                f"{k:>9} {q_drift:>10.2e} {re_drift:>10.2e} {rd_drift:>10.2e} {rss_mib():>8.1f} {nobj:>9d} "
+                f"{episodes:>8} {len(failures):>5} {args.report_every / (now - t_last):>9.0f}"
+            )
             t_last = now
     total = time.perf_counter() - t0
-    print(f"\n{args.steps} steps in {total:.1f} s ({args.steps / total:.0f} steps/s); {episodes} episodes; "
-          f"RSS {rss0:.1f} -> {rss_mib():.1f} MiB; failures: {failures if failures else 'none'}")  # fmt: skip
+    print(
+        f"\n{args.steps} steps in {total:.1f} s ({args.steps / total:.0f} steps/s); {episodes} episodes; "
+        f"RSS {rss0:.1f} -> {rss_mib():.1f} MiB; failures: {failures if failures else 'none'}"
+    )
     return 1 if failures else 0
 
 

@@ -76,8 +76,15 @@ def main(argv=None) -> str:
 
     probe = gym.make(env_id, **env_kwargs)
     space = probe.unwrapped.action_space
-    meta = {"kind": "sb3", "algo": args.algo, "env_id": env_id, "env_kwargs": env_kwargs,
-            "obs_scale": list(rl.FULL_OBS_SCALE), "action_low": space.low.tolist(), "action_high": space.high.tolist()}  # fmt: skip
+    meta = {
+        "kind": "sb3",
+        "algo": args.algo,
+        "env_id": env_id,
+        "env_kwargs": env_kwargs,
+        "obs_scale": list(rl.FULL_OBS_SCALE),
+        "action_low": space.low.tolist(),
+        "action_high": space.high.tolist(),
+    }
     probe.close()
     venv = rl.make_vec_env(env_id, n_envs, args.seed, env_kwargs, vec=args.vec, wrapper=wrap)
     model = rl.build_model(args.algo, venv, hyper, args.seed, os.path.join(out, "tb") if args.tensorboard else None)
@@ -101,22 +108,31 @@ def main(argv=None) -> str:
     venv.close()
     rl.save_model(model, os.path.join(out, "model.zip"), dict(meta, timesteps=int(model.num_timesteps)))
     final = evaluate(model)
-    history.append({"timesteps": int(model.num_timesteps), "final": True,
-                    **{k: v for k, v in final.items() if k != "scores"}})  # fmt: skip
+    history.append({"timesteps": int(model.num_timesteps), "final": True, **{k: v for k, v in final.items() if k != "scores"}})
     if not os.path.exists(os.path.join(out, "best_model.zip")) or final["mean_score"] <= min(h["mean_score"] for h in history):
         rl.save_model(model, os.path.join(out, "best_model.zip"), dict(meta, best_timesteps=int(model.num_timesteps)))
     eval_env.close()
     command = "python " + " ".join([os.path.relpath(__file__)] + list(sys.argv[1:] if argv is None else argv))
-    config = {"args": asdict(args), "command": command, "hyperparams": hyper, "env_kwargs": env_kwargs,
-              "eval_env_kwargs": eval_kwargs, "timesteps": int(model.num_timesteps), "n_envs": n_envs,
-              "wall_time_s": round(wall, 1), "versions": rl.versions()}  # fmt: skip
+    config = {
+        "args": asdict(args),
+        "command": command,
+        "hyperparams": hyper,
+        "env_kwargs": env_kwargs,
+        "eval_env_kwargs": eval_kwargs,
+        "timesteps": int(model.num_timesteps),
+        "n_envs": n_envs,
+        "wall_time_s": round(wall, 1),
+        "versions": rl.versions(),
+    }
     with open(os.path.join(out, "config.json"), "w") as fh:
         json.dump(config, fh, indent=2, default=str)
     with open(os.path.join(out, "evaluation.json"), "w") as fh:
         json.dump({"eval_seeds": [seeds.start, seeds.stop], "history": history}, fh, indent=2)
     best = min(history, key=lambda h: h["mean_score"])
-    print(f"done in {wall:.0f} s; final score {final['mean_score']:.3f} ± {final['ci95']:.3f}, "
-          f"best {best['mean_score']:.3f} at {best['timesteps']} steps; saved in {out}")  # fmt: skip
+    print(
+        f"done in {wall:.0f} s; final score {final['mean_score']:.3f} ± {final['ci95']:.3f}, "
+        f"best {best['mean_score']:.3f} at {best['timesteps']} steps; saved in {out}"
+    )
     return out
 
 

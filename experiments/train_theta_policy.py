@@ -61,15 +61,27 @@ def main(argv=None) -> str:
     os.makedirs(out, exist_ok=True)
 
     probe = gym.make(env_id, **env_kwargs)
-    meta = {"kind": "learned-theta", "algo": args.algo, "env_id": env_id, "env_kwargs": env_kwargs,
-            "policy_config": probe.unwrapped.policy_config()}  # fmt: skip
+    meta = {
+        "kind": "learned-theta",
+        "algo": args.algo,
+        "env_id": env_id,
+        "env_kwargs": env_kwargs,
+        "policy_config": probe.unwrapped.policy_config(),
+    }
     probe.close()
     venv = rl.make_vec_env(env_id, n_envs, args.seed, env_kwargs, vec=args.vec)
     model = rl.build_model(args.algo, venv, hyper, args.seed, os.path.join(out, "tb") if args.tensorboard else None)
     seeds = range(args.eval_seed, args.eval_seed + args.eval_episodes)
     history: list = []
-    callbacks = [rl.seeded_eval_callback(lambda m: rl.evaluate_theta_model(m, eval_kwargs, seeds), args.eval_freq,
-                                         os.path.join(out, "best_model.zip"), meta, history)]  # fmt: skip
+    callbacks = [
+        rl.seeded_eval_callback(
+            lambda m: rl.evaluate_theta_model(m, eval_kwargs, seeds),
+            args.eval_freq,
+            os.path.join(out, "best_model.zip"),
+            meta,
+            history,
+        )
+    ]
     if args.progress:
         callbacks.append(rl.progress_callback(total))
     print(f"training {args.algo} on {env_id} for {total} steps ({n_envs} {args.vec} envs) -> {out}", flush=True)
@@ -79,21 +91,30 @@ def main(argv=None) -> str:
     venv.close()
     rl.save_model(model, os.path.join(out, "model.zip"), dict(meta, timesteps=int(model.num_timesteps)))
     final = rl.evaluate_theta_model(model, eval_kwargs, seeds)
-    history.append({"timesteps": int(model.num_timesteps), "final": True,
-                    **{k: v for k, v in final.items() if k != "scores"}})  # fmt: skip
+    history.append({"timesteps": int(model.num_timesteps), "final": True, **{k: v for k, v in final.items() if k != "scores"}})
     if not os.path.exists(os.path.join(out, "best_model.zip")) or final["mean_score"] <= min(h["mean_score"] for h in history):
         rl.save_model(model, os.path.join(out, "best_model.zip"), dict(meta, best_timesteps=int(model.num_timesteps)))
     command = "python " + " ".join([os.path.relpath(__file__)] + list(sys.argv[1:] if argv is None else argv))
-    config = {"args": asdict(args), "command": command, "hyperparams": hyper, "env_kwargs": env_kwargs,
-              "eval_env_kwargs": eval_kwargs, "timesteps": int(model.num_timesteps), "n_envs": n_envs,
-              "wall_time_s": round(wall, 1), "versions": rl.versions()}  # fmt: skip
+    config = {
+        "args": asdict(args),
+        "command": command,
+        "hyperparams": hyper,
+        "env_kwargs": env_kwargs,
+        "eval_env_kwargs": eval_kwargs,
+        "timesteps": int(model.num_timesteps),
+        "n_envs": n_envs,
+        "wall_time_s": round(wall, 1),
+        "versions": rl.versions(),
+    }
     with open(os.path.join(out, "config.json"), "w") as fh:
         json.dump(config, fh, indent=2, default=str)
     with open(os.path.join(out, "evaluation.json"), "w") as fh:
         json.dump({"eval_seeds": [seeds.start, seeds.stop], "history": history}, fh, indent=2)
     best = min(history, key=lambda h: h["mean_score"])
-    print(f"done in {wall:.0f} s; final score {final['mean_score']:.3f} ± {final['ci95']:.3f}, "
-          f"best {best['mean_score']:.3f} at {best['timesteps']} steps; saved in {out}")  # fmt: skip
+    print(
+        f"done in {wall:.0f} s; final score {final['mean_score']:.3f} ± {final['ci95']:.3f}, "
+        f"best {best['mean_score']:.3f} at {best['timesteps']} steps; saved in {out}"
+    )
     return out
 
 

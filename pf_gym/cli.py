@@ -53,7 +53,9 @@ def _common(p):
     g = p.add_argument_group("common options")
     g.add_argument("--out", type=Path, default=None, help="output directory (default: runs/<UTC timestamp>)")
     g.add_argument("--workers", type=_int_at_least("--workers", 1), default=1, help="worker processes (default 1: in-process)")
-    g.add_argument("--backend", choices=("process", "ray"), default="process", help="parallel backend (ray: pip install 'pf_gym[ray]')")
+    g.add_argument(
+        "--backend", choices=("process", "ray"), default="process", help="parallel backend (ray: pip install 'pf_gym[ray]')"
+    )
     g.add_argument("--address", default=None, help="Ray cluster address (with --backend ray; default: a local instance)")
     g.add_argument("--seed", type=_int_at_least("--seed", 0), default=None, help="base seed (episodes use seed, seed+1, ...)")
     g.add_argument("--max-time", type=_positive_float("--max-time"), default=None, help="override the episodes' time limit (s)")
@@ -61,31 +63,53 @@ def _common(p):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="pf-gym", description="Pose-following with dual quaternions: reproduce, benchmark, Monte-Carlo.")
+    p = argparse.ArgumentParser(
+        prog="pf-gym", description="Pose-following with dual quaternions: reproduce, benchmark, Monte-Carlo."
+    )
     sub = p.add_subparsers(dest="command", metavar="{reproduce,bench,montecarlo,speed}")
-    r = sub.add_parser("reproduce", help="reproduce the paper's case studies and check its claims",
-                       description="Run study 1 (tracking-vs-following), study 2 (stability) or both; save results, "
-                       "figures and the claims check. Exit status 1 if a claim fails.")  # fmt: skip
+    r = sub.add_parser(
+        "reproduce",
+        help="reproduce the paper's case studies and check its claims",
+        description="Run study 1 (tracking-vs-following), study 2 (stability) or both; save results, "
+        "figures and the claims check. Exit status 1 if a claim fails.",
+    )
     r.add_argument("study", choices=(*STUDIES, "all"), help="which study")
     r.add_argument("--no-figures", action="store_true", help="skip the figures")
     _common(r)
-    b = sub.add_parser("bench", help="run controllers on a scenario", description="Run controllers on a scenario with common random numbers.")
+    b = sub.add_parser(
+        "bench", help="run controllers on a scenario", description="Run controllers on a scenario with common random numbers."
+    )
     b.add_argument("--scenario", required=True, help="built-in scenario name or path to a .toml file")
-    b.add_argument("--controllers", default=None, help="comma-separated variant names of the scenario or controller specs (default: all variants)")
+    b.add_argument(
+        "--controllers",
+        default=None,
+        help="comma-separated variant names of the scenario or controller specs (default: all variants)",
+    )
     b.add_argument("--seeds", type=_int_at_least("--seeds", 1), default=None, help="episodes per start (default: the scenario's)")
     b.add_argument("--no-figures", action="store_true", help="skip the figures")
     _common(b)
-    m = sub.add_parser("montecarlo", help="success rate from random starts", description="Random starts from the env's sampler; "
-                       "success = pose error below --tolerance and θ̇ at the profile before θf. Prints the success rate with a "
-                       "95%% Wilson interval and saves the failures' seeds (failures.json).")  # fmt: skip
+    m = sub.add_parser(
+        "montecarlo",
+        help="success rate from random starts",
+        description="Random starts from the env's sampler; "
+        "success = pose error below --tolerance and θ̇ at the profile before θf. Prints the success rate with a "
+        "95%% Wilson interval and saves the failures' seeds (failures.json).",
+    )
     m.add_argument("--starts", type=_int_at_least("--starts", 1), required=True, help="number of random starts")
     m.add_argument("--reference", default="spatial", help="reference name (default spatial)")
     m.add_argument("--profile", default="fast", help="velocity profile preset (default fast)")
     m.add_argument("--controller", default="pose-following", help="controller spec (default pose-following)")
     m.add_argument("--radius", type=_positive_float("--radius"), default=3.0, help="start-position ball radius, m (default 3)")
     m.add_argument("--dt", type=_positive_float("--dt"), default=1e-3, help="control period, s (default 1e-3)")
-    m.add_argument("--tolerance", type=_positive_float("--tolerance"), default=1e-3, help="pose-error bound (m and rad, default 1e-3)")
-    m.add_argument("--theta-dot-tolerance", type=_positive_float("--theta-dot-tolerance"), default=1e-3, help="|θ̇ − θ_vd| bound (default 1e-3)")
+    m.add_argument(
+        "--tolerance", type=_positive_float("--tolerance"), default=1e-3, help="pose-error bound (m and rad, default 1e-3)"
+    )
+    m.add_argument(
+        "--theta-dot-tolerance",
+        type=_positive_float("--theta-dot-tolerance"),
+        default=1e-3,
+        help="|θ̇ − θ_vd| bound (default 1e-3)",
+    )
     _common(m)
     s = sub.add_parser("speed", help="speed benchmarks (pf_gym.bench.speed)", add_help=False)
     s.add_argument("args", nargs=argparse.REMAINDER)
@@ -110,8 +134,15 @@ def _run(sc, args, desc=None, success=None):
     from .bench.runner import run_scenario
 
     try:
-        return run_scenario(sc, workers=args.workers, backend=args.backend, address=args.address, progress=not args.quiet,
-                            success=success, desc=desc)  # fmt: skip
+        return run_scenario(
+            sc,
+            workers=args.workers,
+            backend=args.backend,
+            address=args.address,
+            progress=not args.quiet,
+            success=success,
+            desc=desc,
+        )
     except ValueError as e:
         raise UsageError(str(e)) from None
 
@@ -186,8 +217,10 @@ def cmd_bench(args) -> int:
             try:
                 kind, arg = CT.parse_spec(n)
             except ValueError:
-                raise UsageError(f"--controllers: unknown controller {n!r}; valid: the scenario's variants "
-                                 f"{sorted(known)} or the specs {CT.valid_specs()}") from None  # fmt: skip
+                raise UsageError(
+                    f"--controllers: unknown controller {n!r}; valid: the scenario's variants "
+                    f"{sorted(known)} or the specs {CT.valid_specs()}"
+                ) from None
             # a saved model must exist before any episode runs (SB3 appends ".zip" when missing)
             if kind in CT.LEARNED_KINDS and arg is not None and not (os.path.isfile(arg) or os.path.isfile(arg + ".zip")):
                 raise UsageError(f"--controllers: {n!r}: no saved model at {arg!r}")
@@ -218,9 +251,16 @@ def cmd_montecarlo(args) -> int:
     from .bench.results import save_run
 
     try:
-        sc = MC.montecarlo_scenario(args.starts, reference=args.reference, profile=args.profile, controller=args.controller,
-                                    seed=0 if args.seed is None else args.seed, radius=args.radius, dt=args.dt,
-                                    max_time=args.max_time or 120.0)  # fmt: skip
+        sc = MC.montecarlo_scenario(
+            args.starts,
+            reference=args.reference,
+            profile=args.profile,
+            controller=args.controller,
+            seed=0 if args.seed is None else args.seed,
+            radius=args.radius,
+            dt=args.dt,
+            max_time=args.max_time or 120.0,
+        )
     except ValueError as e:
         raise UsageError(str(e)) from None
     out = _out_dir(args)
@@ -232,11 +272,18 @@ def cmd_montecarlo(args) -> int:
         print(f"interrupted before any start finished; nothing to report in {out}", file=sys.stderr)
         return 130
     lo, hi = summary["wilson95"]
-    _say(args, f"\nmontecarlo: {summary['successes']}/{summary['starts']} starts converge "
-               f"(‖p_e‖, φ_e < {args.tolerance:g} and |θ̇ − θ_vd| < {args.theta_dot_tolerance:g} before θf)")  # fmt: skip
+    _say(
+        args,
+        f"\nmontecarlo: {summary['successes']}/{summary['starts']} starts converge "
+        f"(‖p_e‖, φ_e < {args.tolerance:g} and |θ̇ − θ_vd| < {args.theta_dot_tolerance:g} before θf)",
+    )
     med = summary["median_time_to_success"]
-    _say(args, f"success rate {summary['success_rate']:.4f}, 95% Wilson interval [{lo:.4f}, {hi:.4f}]; median time to success "
-               + ("n/a" if med is None else f"{med:.2f} s") + f"; {res.wall_time:.1f} s wall")  # fmt: skip
+    _say(
+        args,
+        f"success rate {summary['success_rate']:.4f}, 95% Wilson interval [{lo:.4f}, {hi:.4f}]; median time to success "
+        + ("n/a" if med is None else f"{med:.2f} s")
+        + f"; {res.wall_time:.1f} s wall",
+    )
     _say(args, f"{len(summary['failures'])} failures' seeds in {out / 'failures.json'}")
     if res.interrupted:
         print(f"interrupted: the finished episodes are saved in {out}", file=sys.stderr)

@@ -257,7 +257,11 @@ def study1_disturbance() -> WrenchPulse:
     0.01 N·m about world z while θ ∈ (0.38, 0.43)."""
     s = 1.0 / np.sqrt(2.0)
     return WrenchPulse(
-        force=(4.0 * s, 4.0 * s, 0.0), force_frame="path", torque=(0.0, 0.0, 0.01), torque_frame="world", theta_window=(0.38, 0.43)
+        force=(4.0 * s, 4.0 * s, 0.0),
+        force_frame="path",
+        torque=(0.0, 0.0, 0.01),
+        torque_frame="world",
+        theta_window=(0.38, 0.43),
     )
 
 

@@ -127,10 +127,7 @@ def check_unit(x, name: str = "q̂", tol: float = 1e-6) -> np.ndarray:
     n = norm(x)
     bad = (np.abs(n[..., 0] - 1.0) > tol) | (np.abs(n[..., 1]) > tol)
     if np.any(bad):
-        raise ValueError(
-            f"{name} must be a unit dual quaternion (‖r‖ = 1 and r·d = 0 within {tol:g}); "
-            f"got dual norm {n!r}"
-        )
+        raise ValueError(f"{name} must be a unit dual quaternion (‖r‖ = 1 and r·d = 0 within {tol:g}); got dual norm {n!r}")
     return x
 
 

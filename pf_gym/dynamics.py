@@ -55,7 +55,14 @@ def make_state(p=(0, 0, 0), v=(0, 0, 0), q=(1, 0, 0, 0), w=(0, 0, 0), theta=0.0,
 def split_state(x) -> dict:
     """Named views ``p, v, q, w, theta, theta_dot`` of a state (batch)."""
     x = np.asarray(x)
-    return {"p": x[..., P], "v": x[..., V], "q": x[..., Q], "w": x[..., W], "theta": x[..., THETA], "theta_dot": x[..., THETA_DOT]}
+    return {
+        "p": x[..., P],
+        "v": x[..., V],
+        "q": x[..., Q],
+        "w": x[..., W],
+        "theta": x[..., THETA],
+        "theta_dot": x[..., THETA_DOT],
+    }
 
 
 def inertia_matrix(inertia, name: str = "inertia") -> np.ndarray:

@@ -24,7 +24,7 @@ import numpy as np
 
 from . import dq, quat
 from ._numba import NJIT, dq_from_pose, dq_mul, dq_translation, dv_Ad, qconj, qrot, vadd, vcross, vnorm, vscale, vsub
-from .dynamics import NX, P, Q, THETA, THETA_DOT, V, W, state_parts
+from .dynamics import NX, THETA, THETA_DOT, P, Q, V, W, state_parts
 from .references import table as _tab
 
 __all__ = [

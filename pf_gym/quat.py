@@ -104,10 +104,7 @@ def check_unit(q, name: str = "q", tol: float = 1e-6) -> np.ndarray:
     q = as_array(q, name, 4)
     err = np.abs(norm(q) - 1.0)
     if np.any(err > tol):
-        raise ValueError(
-            f"{name} must be a unit quaternion [w, x, y, z] (|‖q‖ − 1| ≤ {tol:g}); "
-            f"got ‖q‖ = {norm(q)!r}"
-        )
+        raise ValueError(f"{name} must be a unit quaternion [w, x, y, z] (|‖q‖ − 1| ≤ {tol:g}); got ‖q‖ = {norm(q)!r}")
     return q
 
 

@@ -7,9 +7,9 @@ wrong, so a message that does not say *what* was wrong fails the test.
 
 from __future__ import annotations
 
+import gymnasium as gym
 import numpy as np
 import pytest
-import gymnasium as gym
 
 import baselines
 import pf_gym  # noqa: F401
@@ -93,8 +93,11 @@ PROFILE_CASES = [
 ]
 
 
-@pytest.mark.parametrize("label, fn, exc, culprit", CONFIG_CASES + REFERENCE_CASES + PROFILE_CASES,
-                         ids=[c[0] for c in CONFIG_CASES + REFERENCE_CASES + PROFILE_CASES])  # fmt: skip
+@pytest.mark.parametrize(
+    "label, fn, exc, culprit",
+    CONFIG_CASES + REFERENCE_CASES + PROFILE_CASES,
+    ids=[c[0] for c in CONFIG_CASES + REFERENCE_CASES + PROFILE_CASES],
+)
 def test_construction_errors_name_the_culprit(label, fn, exc, culprit):
     with pytest.raises(exc) as ei:
         fn()
@@ -132,7 +135,12 @@ CONTROLLER_CASES = [
     ("negative kp", lambda e: baselines.make("pose-following", e, kp=-3.0), ValueError, "kp"),
     ("kp of wrong length", lambda e: baselines.make("pose-following", e, kp=(1, 2, 3)), ValueError, "kp"),
     ("zero k_theta", lambda e: baselines.make("pose-following", e, k_theta=0.0), ValueError, "k_theta"),
-    ("non-boolean lambda_switch", lambda e: baselines.make("pose-following", e, lambda_switch="yes"), ValueError, "lambda_switch"),
+    (
+        "non-boolean lambda_switch",
+        lambda e: baselines.make("pose-following", e, lambda_switch="yes"),
+        ValueError,
+        "lambda_switch",
+    ),
     ("lookahead above 1", lambda e: baselines.make("pose-following", e, lookahead=2.0), ValueError, "lookahead"),
     ("pose-tracking without timing law", lambda e: baselines.make("pose-tracking", e), ValueError, "timing_law"),
     ("controller for a foreign env", lambda e: baselines.make("pose-following", gym.make("Pendulum-v1")), ValueError, "env"),
@@ -157,7 +165,11 @@ CLI_CASES = [
     ("zero workers", ["reproduce", "all", "--workers", "0"], "--workers"),
     ("unknown Monte-Carlo reference", ["montecarlo", "--starts", "2", "--reference", "circle"], "circle"),
     ("unknown Monte-Carlo profile", ["montecarlo", "--starts", "2", "--profile", "turbo"], "turbo"),
-    ("missing saved model", ["bench", "--scenario", "stability", "--controllers", "learned-theta:/no/such/model.zip", "--seeds", "1"], "/no/such/model.zip"),
+    (
+        "missing saved model",
+        ["bench", "--scenario", "stability", "--controllers", "learned-theta:/no/such/model.zip", "--seeds", "1"],
+        "/no/such/model.zip",
+    ),
 ]
 
 
@@ -174,4 +186,3 @@ def test_scenario_file_with_unknown_key_names_it(tmp_path, capsys):
     bad.write_text('name = "x"\nkind = "comparison"\nbogus_key = 1\n')
     assert cli_main(["bench", "--scenario", str(bad), "--seeds", "1", "--out", str(tmp_path / "o"), "--quiet"]) == 2
     assert "bogus_key" in capsys.readouterr().err
-

@@ -287,8 +287,9 @@ def test_pose_following_converges_from_random_starts(inertia):
     |θ̇ − θ_vd| below 1e-4, and stays there, before θ reaches θf."""
     env = env_of(reference="spatial", inertia=inertia)
     n = 64
-    r = converge_batch(env, "pose-following", [{"random_start": {"radius": 3.0}}] * n, lambda th: 0.075,
-                       profile="fast", lookahead=0.5)  # fmt: skip
+    r = converge_batch(
+        env, "pose-following", [{"random_start": {"radius": 3.0}}] * n, lambda th: 0.075, profile="fast", lookahead=0.5
+    )
     assert 0.25 * n < np.sum(r["scalar0"] < 0) < 0.75 * n
     assert np.all(np.isfinite(r["end"])), "every start must reach θf"
     assert np.all(r["failure"] == 0)
@@ -296,17 +297,17 @@ def test_pose_following_converges_from_random_starts(inertia):
     assert np.all(r["final"][:, :2] < 1e-3) and np.all(r["final"][:, 2] < 1e-4)
 
 
-@pytest.mark.parametrize(
-    "name, dt, params", [("pose-tracking", 1e-3, {"lookahead": 0.5}), ("decoupled-pd", 5e-4, {})]
-)
+@pytest.mark.parametrize("name, dt, params", [("pose-tracking", 1e-3, {"lookahead": 0.5}), ("decoupled-pd", 5e-4, {})])
 def test_time_reference_controllers_converge(name, dt, params):
     """Pose-tracking [22] and decoupled PD on the clock θ(t) = t/T (study 1's "sine", T = 14.445 s):
     from the reference pose and from a start 0.7 m / 115° off it, the pose error falls below 1e-3
     and stays there; θ follows the clock exactly (the controllers' θ̈ is ignored)."""
     env = env_of(reference="sine", dt=dt, timing_law=T_STUDY1)
     ref = env.unwrapped.reference
-    perturbed = {"p": ref.position(0.0) + np.array([0.3, -0.4, 0.5]),
-                 "q": quat.mul(quat.from_axis_angle(np.array([1.0, 1.0, 0.0]), 2.0), ref.attitude(0.0))}  # fmt: skip
+    perturbed = {
+        "p": ref.position(0.0) + np.array([0.3, -0.4, 0.5]),
+        "q": quat.mul(quat.from_axis_angle(np.array([1.0, 1.0, 0.0]), 2.0), ref.attitude(0.0)),
+    }
     r = converge_batch(env, name, [{}, perturbed], lambda th: 1.0 / T_STUDY1, **params)
     assert np.all(r["failure"] == 0)
     np.testing.assert_allclose(r["end"], T_STUDY1 * (1 - 1e-3), atol=2 * dt)  # θ = t/T ends at θf − tol
@@ -329,8 +330,11 @@ def test_lambda_switch_ablation():
     env = env_of(reference="spatial")
     ref = env.unwrapped.reference
     th0 = 0.05
-    start = {"theta": th0, "p": ref.position(th0) + np.array([1.0, -1.0, 0.5]),
-             "q": quat.mul(quat.from_axis_angle(np.array([0.3, 1.0, 0.2]), np.deg2rad(250.0)), ref.attitude(th0))}  # fmt: skip
+    start = {
+        "theta": th0,
+        "p": ref.position(th0) + np.array([1.0, -1.0, 0.5]),
+        "q": quat.mul(quat.from_axis_angle(np.array([0.3, 1.0, 0.2]), np.deg2rad(250.0)), ref.attitude(th0)),
+    }
     out = {}
     for switch in (True, False):
         x, obs_end = _episode(env, "pose-following", start, profile="fast", lambda_switch=switch, lookahead=0.5)
@@ -350,8 +354,7 @@ def test_theorem2_sinusoidal_profile():
     env = env_of(reference="spatial", dt=1e-3)
     k = 2.0
     ts, es = [], []
-    for t, b in rollout(env, "pose-following", [{"random_start": {"radius": 2.0}}], seed=4,
-                        profile="sinusoidal", k_theta=k):  # fmt: skip
+    for t, b in rollout(env, "pose-following", [{"random_start": {"radius": 2.0}}], seed=4, profile="sinusoidal", k_theta=k):
         ts.append(t)
         es.append(b.x[0, 14] - vd_sinusoidal(b.x[0, 13])[0])
         if t >= 8.0:
@@ -391,8 +394,12 @@ def residual(dt, lookahead, reference="spatial"):
     env = env_of(reference=reference, dt=dt)
     ref = env.unwrapped.reference
     v = 0.075
-    start = {"theta": 0.0, "theta_dot": v, "v": v * ref.d_position(0.0),
-             "w": v * quat.rotate(quat.conj(ref.attitude(0.0)), ref.omega(0.0))}  # fmt: skip
+    start = {
+        "theta": 0.0,
+        "theta_dot": v,
+        "v": v * ref.d_position(0.0),
+        "w": v * quat.rotate(quat.conj(ref.attitude(0.0)), ref.omega(0.0)),
+    }
     worst = 0.0
     for _, b in rollout(env, "pose-following", [start], profile="fast", lookahead=lookahead):
         worst = max(worst, b.aux[0, K.A_PE])

@@ -126,11 +126,15 @@ def test_scenario_files_unknown_name_and_user_file(tmp_path):
     with pytest.raises(ValueError, match="does not exist"):
         load_scenario(str(tmp_path / "missing.toml"))
     bad = tmp_path / "bad.toml"
-    bad.write_text('name = "x"\n[[variants]]\nname = "a"\ncontroller = "pose-following"\nparams = { profile = "fast" }\n[env]\nmass = "heavy"\n')
+    bad.write_text(
+        'name = "x"\n[[variants]]\nname = "a"\ncontroller = "pose-following"\nparams = { profile = "fast" }\n[env]\nmass = "heavy"\n'
+    )
     with pytest.raises(ValueError, match=r"bad.toml.*mass"):
         load_scenario(str(bad))
     good = tmp_path / "mine.toml"
-    good.write_text('name = "mine"\n[env]\nreference = "line"\nmax_time = 1.0\n[[variants]]\nname = "a"\ncontroller = "pose-following"\n')
+    good.write_text(
+        'name = "mine"\n[env]\nreference = "line"\nmax_time = 1.0\n[[variants]]\nname = "a"\ncontroller = "pose-following"\n'
+    )
     sc = load_scenario(str(good))
     assert sc.name == "mine" and sc.episodes(sc.variants[0]) == [("on-path", 0)]
     assert from_dict(sc.to_dict()).to_dict() == sc.to_dict()
@@ -145,8 +149,17 @@ def test_metrics_on_a_synthetic_trajectory_match_closed_forms():
     pulses[0, 0, :3] = (1, 0.2, 0.4)
     pulses[0, 0, 11] = 1.0
     ulo, uhi = -np.array([100.0] * 3 + [1.0] * 3 + [10.0]), np.array([100.0] * 3 + [1.0] * 3 + [10.0])
-    acc = Accumulator(1, theta_end=1.0, theta_goal=0.999, early_time=3.0, convergence_threshold=1e-2,
-                      profile=Constant(0.05), pulses=pulses, ulo=ulo, uhi=uhi)  # fmt: skip
+    acc = Accumulator(
+        1,
+        theta_end=1.0,
+        theta_goal=0.999,
+        early_time=3.0,
+        convergence_threshold=1e-2,
+        profile=Constant(0.05),
+        pulses=pulses,
+        ulo=ulo,
+        uhi=uhi,
+    )
     x = np.zeros((1, NX))
     aux = np.zeros((1, K.NAUX))
     u = np.array([[3.0, 4.0, 0.0, 2.0, -2.0, 0.5, 0.0]])  # torque clipped to (1, -1, 0.5)
@@ -232,8 +245,10 @@ def test_batched_episodes_equal_the_env_stepped_through_its_api():
 
 def test_common_random_numbers_two_controllers_meet_identical_disturbance_draws():
     d = small()
-    d["env"]["disturbances"] = [{"type": "wrench_noise", "force_std": 0.5, "torque_std": 0.01},
-                                {"type": "random_pulse", "window": "time", "start": [0.0, 0.2], "duration": [0.1, 0.3]}]  # fmt: skip
+    d["env"]["disturbances"] = [
+        {"type": "wrench_noise", "force_std": 0.5, "torque_std": 0.01},
+        {"type": "random_pulse", "window": "time", "start": [0.0, 0.2], "duration": [0.1, 0.3]},
+    ]
     res = run_scenario(from_dict(d), progress=False)
     by = {}
     for r in res.rows:
@@ -320,8 +335,9 @@ def test_non_finite_actions_end_only_their_episode():
 def test_success_criterion_stops_episodes_as_converged():
     env = PoseFollowingEnv(reference="line", dt=1e-2, max_time=30.0)
     ctrl = baselines.make("pose-following", env, profile=0.02)
-    res = run_batch(env, ctrl, [{"p": [0.0, 0.3, 0.0]}, {"p": [0.0, 0.0, 0.0]}], [0, 1], record_every=0,
-                    success=(1e-3, 1e-3, 1e-3))  # fmt: skip
+    res = run_batch(
+        env, ctrl, [{"p": [0.0, 0.3, 0.0]}, {"p": [0.0, 0.0, 0.0]}], [0, 1], record_every=0, success=(1e-3, 1e-3, 1e-3)
+    )
     for r in res:
         assert r["status"] == "converged" and r["final_position_error"] < 1e-3
         assert abs(r["final_theta_dot"] - 0.02) < 1e-3 and r["duration"] < 30.0
@@ -396,8 +412,15 @@ def test_summarize_and_wilson_interval():
 
 def test_pulse_window_of_the_accumulator_is_the_kernels():
     """The window rule of the metrics equals the kernel's: a study-1 run records force exactly there."""
-    d = small(env={"reference": "sine", "dt": 3e-3, "max_time": 8.0, "disturbances": [copy.deepcopy(
-        {"type": "pulse", "force": [0, 4, 0], "theta_window": [0.1, 0.15]})]}, run={"seeds": 1, "record_every": 1})  # fmt: skip
+    d = small(
+        env={
+            "reference": "sine",
+            "dt": 3e-3,
+            "max_time": 8.0,
+            "disturbances": [copy.deepcopy({"type": "pulse", "force": [0, 4, 0], "theta_window": [0.1, 0.15]})],
+        },
+        run={"seeds": 1, "record_every": 1},
+    )
     d["starts"] = [{"name": "s0", "theta": 0.0}]
     d["variants"] = d["variants"][:1]
     res = run_scenario(from_dict(d), progress=False)

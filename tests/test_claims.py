@@ -17,23 +17,61 @@ def stability_rows():
     theta_conv = {"slow": 0.1, "sinusoidal": 0.2, "fast": 0.3}
     for v, th in theta_conv.items():
         for k, start in enumerate("abcd"):
-            rows.append({"variant": v, "start": start, "failed": False, "failure": "", "final_position_error": 2e-4,
-                         "final_attitude_error": 1e-4, "final_qe_scalar": -1.0 if start in "bd" else 1.0,
-                         "theta_converged": th + 0.01 * k, "theta_dot_error_final": 1e-6,
-                         "start_qe_scalar": -0.4 if start in "bd" else 0.5, "path_length": 20.0, "total_rotation": 11.0})  # fmt: skip
+            rows.append(
+                {
+                    "variant": v,
+                    "start": start,
+                    "failed": False,
+                    "failure": "",
+                    "final_position_error": 2e-4,
+                    "final_attitude_error": 1e-4,
+                    "final_qe_scalar": -1.0 if start in "bd" else 1.0,
+                    "theta_converged": th + 0.01 * k,
+                    "theta_dot_error_final": 1e-6,
+                    "start_qe_scalar": -0.4 if start in "bd" else 0.5,
+                    "path_length": 20.0,
+                    "total_rotation": 11.0,
+                }
+            )
     rows.append({**rows[-1], "variant": "no-lambda-switch", "final_qe_scalar": 1.0, "path_length": 30.0, "total_rotation": 14.0})
     return rows
 
 
 def tracking_rows():
-    base = {"failed": False, "failure": "", "start": "rest", "max_transverse_distance_window": 0.4, "max_transverse_distance_after": 0.5}
-    rows = [{**base, "variant": "tracking", "int_position_error": 0.62, "theta_dot_min": 1 / T, "theta_dot_max": 1 / T,
-             "theta_dot_min_disturbed": 1 / T, "max_position_error_early": 0.15, "final_position_error": 4e-3,
-             "theta_dot_error_final": None}]  # fmt: skip
+    base = {
+        "failed": False,
+        "failure": "",
+        "start": "rest",
+        "max_transverse_distance_window": 0.4,
+        "max_transverse_distance_after": 0.5,
+    }
+    rows = [
+        {
+            **base,
+            "variant": "tracking",
+            "int_position_error": 0.62,
+            "theta_dot_min": 1 / T,
+            "theta_dot_max": 1 / T,
+            "theta_dot_min_disturbed": 1 / T,
+            "max_position_error_early": 0.15,
+            "final_position_error": 4e-3,
+            "theta_dot_error_final": None,
+        }
+    ]
     for v, ipe, vmin in (("progressive", 0.38, 0.030), ("medium", 0.40, 0.020), ("conservative", 0.45, 0.0135)):
-        rows.append({**base, "variant": v, "int_position_error": ipe, "theta_dot_min": 1e-4, "theta_dot_max": 0.075,
-                     "theta_dot_min_disturbed": vmin, "max_position_error_early": 7e-4, "final_position_error": 5e-3,
-                     "theta_dot_error_final": 3e-5})  # fmt: skip
+        rows.append(
+            {
+                **base,
+                "variant": v,
+                "int_position_error": ipe,
+                "theta_dot_min": 1e-4,
+                "theta_dot_max": 0.075,
+                "theta_dot_min_disturbed": vmin,
+                "max_position_error_early": 7e-4,
+                "final_position_error": 5e-3,
+                "theta_dot_error_final": 3e-5,
+            }
+        )
     return rows
 
 
@@ -107,7 +145,9 @@ def test_all_six_claims_pass_on_real_runs():
     from pf_gym.bench.runner import run_scenario
     from pf_gym.bench.scenarios import load_scenario
 
-    results = {name: run_scenario(load_scenario(name), progress=False, workers=2) for name in ("tracking-vs-following", "stability")}
+    results = {
+        name: run_scenario(load_scenario(name), progress=False, workers=2) for name in ("tracking-vs-following", "stability")
+    }
     claims = check(results["tracking-vs-following"]) + check(results["stability"])
     assert [c["id"] for c in claims] == [5, 6, 1, 2, 3, 4]
     failed = [(c["id"], c["evidence"]) for c in claims if not c["passed"]]

@@ -33,7 +33,10 @@ def test_help_on_every_command(cmd, capsys):
     [
         (["bench", "--scenario", "stability", "--seeds", "0"], "--seeds must be a positive integer"),
         (["bench", "--scenario", "nowhere"], "--scenario: unknown scenario 'nowhere'; valid names: ['stability'"),
-        (["bench", "--scenario", "stability", "--controllers", "fast,lqr"], "--controllers: unknown controller 'lqr'; valid: the scenario's variants"),
+        (
+            ["bench", "--scenario", "stability", "--controllers", "fast,lqr"],
+            "--controllers: unknown controller 'lqr'; valid: the scenario's variants",
+        ),
         (["bench", "--scenario", "stability", "--workers", "-1"], "--workers must be a positive integer"),
         (["reproduce", "everything"], "invalid choice: 'everything'"),
         (["montecarlo", "--starts", "10", "--profile", "warp"], "unknown profile 'warp'"),
@@ -54,12 +57,29 @@ def test_no_command_prints_help(capsys):
 
 def test_bench_smoke(tmp_path, capsys):
     out = tmp_path / "bench"
-    rc, stdout, _ = run(["bench", "--scenario", "tracking-vs-following", "--controllers", "progressive,tracking,decoupled-pd",
-                         "--seeds", "2", "--max-time", "1.5", "--out", str(out), "--quiet"], capsys)  # fmt: skip
+    rc, stdout, _ = run(
+        [
+            "bench",
+            "--scenario",
+            "tracking-vs-following",
+            "--controllers",
+            "progressive,tracking,decoupled-pd",
+            "--seeds",
+            "2",
+            "--max-time",
+            "1.5",
+            "--out",
+            str(out),
+            "--quiet",
+        ],
+        capsys,
+    )
     assert rc == 1  # every episode times out at 1.5 s
     with open(out / "results.csv", newline="") as f:
         rows = list(csv.DictReader(f))
-    assert [(r["variant"], r["seed"]) for r in rows] == [(v, s) for v in ("progressive", "tracking", "decoupled-pd") for s in ("0", "1")]
+    assert [(r["variant"], r["seed"]) for r in rows] == [
+        (v, s) for v in ("progressive", "tracking", "decoupled-pd") for s in ("0", "1")
+    ]
     assert all(r["status"] == "timeout" and float(r["duration"]) == pytest.approx(1.5) for r in rows)
     doc = json.loads((out / "results.json").read_text())
     assert doc["provenance"]["pf_gym_version"] and "git_commit" in doc["provenance"]
@@ -78,8 +98,10 @@ def test_reproduce_smoke_each_study_writes_the_claims(tmp_path, capsys):
     claims = json.loads((out / "claims.json").read_text())
     assert [c["id"] for c in claims] == [5, 6, 1, 2, 3, 4]
     assert all(set(c) == {"id", "claim", "evidence", "passed"} for c in claims)
-    for study, n_claims, figs in (("tracking-vs-following", 2, ["fig2_tracking_vs_following.png"]),
-                                  ("stability", 4, ["fig1a_motions.png", "fig1b_theta_dot.png", "fig1c_lambda_ablation.png"])):  # fmt: skip
+    for study, n_claims, figs in (
+        ("tracking-vs-following", 2, ["fig2_tracking_vs_following.png"]),
+        ("stability", 4, ["fig1a_motions.png", "fig1b_theta_dot.png", "fig1c_lambda_ablation.png"]),
+    ):
         d = out / study
         assert len(json.loads((d / "claims.json").read_text())) == n_claims
         assert "| # | claim" in (d / "claims.md").read_text()
@@ -129,6 +151,22 @@ def test_python_dash_m_entry_point():
 def test_ray_backend_if_installed(tmp_path, capsys):
     pytest.importorskip("ray")
     out = tmp_path / "ray"
-    rc, _, _ = run(["bench", "--scenario", "tracking-vs-following", "--controllers", "progressive", "--max-time", "0.3",
-                    "--backend", "ray", "--out", str(out), "--quiet", "--no-figures"], capsys)  # fmt: skip
+    rc, _, _ = run(
+        [
+            "bench",
+            "--scenario",
+            "tracking-vs-following",
+            "--controllers",
+            "progressive",
+            "--max-time",
+            "0.3",
+            "--backend",
+            "ray",
+            "--out",
+            str(out),
+            "--quiet",
+            "--no-figures",
+        ],
+        capsys,
+    )
     assert rc == 1 and json.loads((out / "results.json").read_text())["run"]["backend"] == "ray"

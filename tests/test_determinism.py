@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import pickle
 
+import gymnasium as gym
 import numpy as np
 import pytest
-import gymnasium as gym
 
 import baselines
 import pf_gym  # noqa: F401

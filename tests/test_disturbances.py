@@ -249,7 +249,9 @@ def test_observation_noise_has_the_configured_std_and_leaves_the_dynamics_alone(
 # --------------------------------------------------------------------------- randomization
 def test_mass_randomization_scales_stay_in_range_and_vary_across_seeds():
     m0, J0, dt = 1.5, 0.01, 1e-3
-    env = make(mass=m0, inertia=(J0, J0, J0), disturbances=[D.MassRandomization(mass_range=(0.8, 1.25), inertia_range=(0.5, 2.0))])
+    env = make(
+        mass=m0, inertia=(J0, J0, J0), disturbances=[D.MassRandomization(mass_range=(0.8, 1.25), inertia_range=(0.5, 2.0))]
+    )
     masses, inertias = [], []
     for seed in range(12):
         xs, _, _ = run(env, 10, action=np.array([1.0, 0, 0, 0, 0, 0.01, 0]), seed=seed)
@@ -269,8 +271,14 @@ def test_mass_randomization_scales_stay_in_range_and_vary_across_seeds():
 
 @pytest.mark.parametrize("planar", [False, True])
 def test_random_pulse_draws_window_direction_and_size_in_range(planar):
-    spec = D.RandomPulse(start=(0.05, 0.1), duration=(0.02, 0.04), force_magnitude=(1.0, 2.0),
-                         torque_magnitude=(0.001, 0.002), window="time", planar=planar)  # fmt: skip
+    spec = D.RandomPulse(
+        start=(0.05, 0.1),
+        duration=(0.02, 0.04),
+        force_magnitude=(1.0, 2.0),
+        torque_magnitude=(0.001, 0.002),
+        window="time",
+        planar=planar,
+    )
     env = make(disturbances=[spec], inertia=(0.01, 0.01, 0.01))
     starts, forces = [], []
     for seed in range(8):

@@ -95,13 +95,10 @@ def test_epsilon_is_central_and_shifts_real_part(x):
 def test_real_quaternions_embed(a, b):
     z = np.zeros(4)
     # (a + ε0)(b + ε0) = ab, with ab from the independent Hamilton table
-    np.testing.assert_allclose(dq.mul(dq.make(a, z), dq.make(b, z)),
-                               np.concatenate([S.quat_mul_ref(a, b), z]), rtol=0, atol=ATOL)
+    np.testing.assert_allclose(dq.mul(dq.make(a, z), dq.make(b, z)), np.concatenate([S.quat_mul_ref(a, b), z]), rtol=0, atol=ATOL)
     # a (ε b) = ε (ab),  (ε a) b = ε (ab),  (ε a)(ε b) = 0
-    np.testing.assert_allclose(dq.mul(dq.make(a, z), dq.make(z, b)),
-                               np.concatenate([z, S.quat_mul_ref(a, b)]), rtol=0, atol=ATOL)
-    np.testing.assert_allclose(dq.mul(dq.make(z, a), dq.make(b, z)),
-                               np.concatenate([z, S.quat_mul_ref(a, b)]), rtol=0, atol=ATOL)
+    np.testing.assert_allclose(dq.mul(dq.make(a, z), dq.make(z, b)), np.concatenate([z, S.quat_mul_ref(a, b)]), rtol=0, atol=ATOL)
+    np.testing.assert_allclose(dq.mul(dq.make(z, a), dq.make(b, z)), np.concatenate([z, S.quat_mul_ref(a, b)]), rtol=0, atol=ATOL)
     np.testing.assert_allclose(dq.mul(dq.make(z, a), dq.make(z, b)), np.zeros(8), rtol=0, atol=0)
 
 
@@ -197,8 +194,7 @@ def test_to_matrix_and_point_action_match_independent_matrix(p, axis, theta, y):
 
 
 @HSET
-@given(S.positions(), S.unit_vecs(), S.angles(0, 2 * np.pi),
-       S.positions(), S.unit_vecs(), S.angles(0, 2 * np.pi), S.vec3(10.0))
+@given(S.positions(), S.unit_vecs(), S.angles(0, 2 * np.pi), S.positions(), S.unit_vecs(), S.angles(0, 2 * np.pi), S.vec3(10.0))
 def test_composition_matches_homogeneous_product(p1, a1, t1, p2, a2, t2, y):
     x1, m1 = dq_ref(p1, a1, t1)
     x2, m2 = dq_ref(p2, a2, t2)
@@ -329,8 +325,7 @@ def test_Ad_composition_and_inverse(x1, x2, v):
 @HSET
 @given(unit_dqs(), S.dual_vectors(2.0), S.dual_vectors(2.0))
 def test_Ad_is_lie_algebra_homomorphism(x, a, b):
-    np.testing.assert_allclose(dq.Ad(x, dq.cross(a, b)), dq.cross(dq.Ad(x, a), dq.Ad(x, b)),
-                               rtol=0, atol=1e-10)
+    np.testing.assert_allclose(dq.Ad(x, dq.cross(a, b)), dq.cross(dq.Ad(x, a), dq.Ad(x, b)), rtol=0, atol=1e-10)
 
 
 @HSET
@@ -372,7 +367,7 @@ def test_cross_is_half_commutator(a, b):
 @HSET
 @given(S.dual_vectors(2.0), S.dual_vectors(2.0), S.dual_vectors(2.0))
 def test_cross_jacobi_identity(a, b, c):
-    j = (dq.cross(a, dq.cross(b, c)) + dq.cross(b, dq.cross(c, a)) + dq.cross(c, dq.cross(a, b)))
+    j = dq.cross(a, dq.cross(b, c)) + dq.cross(b, dq.cross(c, a)) + dq.cross(c, dq.cross(a, b))
     np.testing.assert_allclose(j, 0.0, rtol=0, atol=1e-12 * 10)
 
 
@@ -437,8 +432,9 @@ def test_normalize_fixes_units_and_scales(x, c):
     np.testing.assert_allclose(dq.normalize(c * x), x, rtol=0, atol=1e-11)
 
 
-@pytest.mark.parametrize("bad", [np.zeros(8), np.concatenate([np.zeros(4), [1.0, 2.0, 3.0, 4.0]]),
-                                 np.array([np.nan, 0, 0, 0, 0, 0, 0, 0])])
+@pytest.mark.parametrize(
+    "bad", [np.zeros(8), np.concatenate([np.zeros(4), [1.0, 2.0, 3.0, 4.0]]), np.array([np.nan, 0, 0, 0, 0, 0, 0, 0])]
+)
 def test_normalize_rejects_zero_real_part(bad):
     with pytest.raises(ValueError, match="x_zero"):
         dq.normalize(bad, name="x_zero")
@@ -574,8 +570,7 @@ def _make(kind, shape, rng):
     if kind == "T":
         out = np.empty(shape + (4, 4))
         for idx in np.ndindex(shape):
-            out[idx] = S.homogeneous(S.rodrigues(rng.standard_normal(3), rng.uniform(0, np.pi)),
-                                     rng.uniform(-10, 10, 3))
+            out[idx] = S.homogeneous(S.rodrigues(rng.standard_normal(3), rng.uniform(0, np.pi)), rng.uniform(-10, 10, 3))
         return out
     raise AssertionError(kind)
 

@@ -21,10 +21,10 @@ from pf_gym import dq
 from pf_gym.dynamics import (
     NU,
     NX,
-    P,
-    Q,
     THETA,
     THETA_DOT,
+    P,
+    Q,
     V,
     W,
     inertia_matrix,

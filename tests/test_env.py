@@ -25,8 +25,18 @@ from pf_gym.envs.pose_following import PoseFollowingEnv
 from pf_gym.references import make_reference
 
 ENV_ID = "pf_gym/PoseFollowing-v0"
-INFO_KEYS = {"t", "theta", "theta_dot", "position_error", "attitude_error", "transverse_distance",
-             "int_position_error", "int_attitude_error", "disturbance", "action_clipped"}  # fmt: skip
+INFO_KEYS = {
+    "t",
+    "theta",
+    "theta_dot",
+    "position_error",
+    "attitude_error",
+    "transverse_distance",
+    "int_position_error",
+    "int_attitude_error",
+    "disturbance",
+    "action_clipped",
+}
 #: the one recommendation both checkers make for an action space in physical units
 NORMALIZE = "symmetric and normalized"
 #: render_mode="human" on a machine without a display (documented: warns, shows nothing)
@@ -141,7 +151,9 @@ def _randomized_env(**kw):
         ENV_ID,
         reference=SINE,
         disturbances=[
-            RandomPulse(window="time", start=(0.0, 0.1), duration=(0.05, 0.1), force_magnitude=(1, 3), torque_magnitude=(0, 0.01)),
+            RandomPulse(
+                window="time", start=(0.0, 0.1), duration=(0.05, 0.1), force_magnitude=(1, 3), torque_magnitude=(0, 0.01)
+            ),
             WrenchNoise(force_std=0.2, torque_std=0.002),
             ObservationNoise(position_std=0.01, velocity_std=0.01, attitude_std=0.01, angular_velocity_std=0.01),
             {"type": "mass_randomization", "mass_range": (0.8, 1.2), "inertia_range": (0.8, 1.2)},
@@ -321,7 +333,11 @@ def test_env_pickles_and_continues_identically():
         ({"refrence": "sine"}, TypeError, ["refrence", "reference"]),
         ({"disturbances": [{"type": "gust"}]}, ValueError, ["gust", "pulse"]),
         ({"disturbances": [{"type": "wind", "speed": 3}]}, ValueError, ["speed", "force"]),
-        ({"disturbances": [{"type": "pulse", "force_frame": "tool", "time_window": (0, 1)}]}, ValueError, ["force_frame", "tool"]),
+        (
+            {"disturbances": [{"type": "pulse", "force_frame": "tool", "time_window": (0, 1)}]},
+            ValueError,
+            ["force_frame", "tool"],
+        ),
         ({"mass": -1.0}, ValueError, ["mass"]),
         ({"inertia": [[1, 0, 0], [0, -1, 0], [0, 0, 1]]}, ValueError, ["inertia", "positive definite"]),
         ({"inertia": [[1, 0.5, 0], [0, 1, 0], [0, 0, 1]]}, ValueError, ["inertia", "symmetric"]),
@@ -334,7 +350,6 @@ def test_env_pickles_and_continues_identically():
         ({"reward_weights": {"effort": "x"}}, ValueError, ["reward_weights['effort']"]),
         ({"table_nodes": 2.5}, ValueError, ["table_nodes"]),
         ({"disturbances": "wind"}, ValueError, ["disturbances"]),
-
     ],
 )
 def test_invalid_configuration_names_the_culprit(kwargs, exc, words):
@@ -404,7 +419,14 @@ def test_step_before_reset_is_an_error():
 # --------------------------------------------------------------------------- episode end
 @pytest.mark.parametrize("force, failure", [(1e9, "speed"), (1e308, "non-finite")])
 def test_divergence_terminates_with_a_finite_observation(force, failure):
-    env = gym.make(ENV_ID, reference=SINE, disturbances=[{"type": "wind", "force": [force, 0.0, 0.0]}, {"type": "pulse", "torque": [0, 0, force], "torque_frame": "body", "time_window": (0, 1)}])  # fmt: skip
+    env = gym.make(
+        ENV_ID,
+        reference=SINE,
+        disturbances=[
+            {"type": "wind", "force": [force, 0.0, 0.0]},
+            {"type": "pulse", "torque": [0, 0, force], "torque_frame": "body", "time_window": (0, 1)},
+        ],
+    )
     env.reset(seed=0)
     x0 = env.unwrapped.state
     obs, r, term, trunc, info = env.step(np.zeros(7))
@@ -450,7 +472,9 @@ def test_registered_time_limit_matches_the_default_max_time():
 
 # --------------------------------------------------------------------------- rendering
 def test_rgb_array_frames_change_between_steps():
-    env = gym.make(ENV_ID, reference=SINE, render_mode="rgb_array", disturbances=[WrenchPulse(force=(3, 3, 0), time_window=(0.01, 1))])  # fmt: skip
+    env = gym.make(
+        ENV_ID, reference=SINE, render_mode="rgb_array", disturbances=[WrenchPulse(force=(3, 3, 0), time_window=(0.01, 1))]
+    )
     env.reset(seed=0, options={"random_start": {"radius": 0.5}})
     f0 = env.render()
     assert f0.ndim == 3 and f0.shape[2] == 3 and f0.dtype == np.uint8 and f0.shape[0] >= 200

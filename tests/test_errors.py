@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from pf_gym import dq, quat
-from pf_gym.dynamics import P, Q, THETA, THETA_DOT, integrate, make_state
+from pf_gym.dynamics import THETA, THETA_DOT, P, Q, integrate, make_state
 from pf_gym.errors import (
     attitude_distance,
     attitude_error,
@@ -137,8 +137,14 @@ def test_error_kinematics_15a_and_16_along_a_trajectory(name):
     mass = 1.2
     kw = dict(mass=mass, inertia=J_ANISO)
     u = np.r_[mass * np.array([0.8, -1.1, 0.5]), 0.01, -0.02, 0.015, 0.3]  # θ̈ = 0.3
-    x = make_state(p=(0.4, -0.3, 0.6), v=(0.5, 0.2, -0.1), q=quat.from_axis_angle([1.0, 2.0, -1.0], 2.0),
-                   w=(2.0, -1.0, 1.5), theta=0.2, theta_dot=0.25)
+    x = make_state(
+        p=(0.4, -0.3, 0.6),
+        v=(0.5, 0.2, -0.1),
+        q=quat.from_axis_angle([1.0, 2.0, -1.0], 2.0),
+        w=(2.0, -1.0, 1.5),
+        theta=0.2,
+        theta_dot=0.25,
+    )
     delta = 5e-4
 
     def qe_of(y):

@@ -156,12 +156,12 @@ def test_inlined_inside_compiled_code_matches_numpy():
 def exact_channels(ref, theta) -> np.ndarray:
     """A table-evaluation vector built from the reference's exact methods."""
     r = np.empty(T.NCH)
-    r[T.P:T.P + 3] = ref.position(theta)
-    r[T.DP:T.DP + 3] = ref.d_position(theta)
-    r[T.DDP:T.DDP + 3] = ref.dd_position(theta)
-    r[T.Q:T.Q + 4] = ref.attitude(theta)
-    r[T.W:T.W + 3] = ref.omega(theta)
-    r[T.DW:T.DW + 3] = ref.d_omega(theta)
+    r[T.P : T.P + 3] = ref.position(theta)
+    r[T.DP : T.DP + 3] = ref.d_position(theta)
+    r[T.DDP : T.DDP + 3] = ref.dd_position(theta)
+    r[T.Q : T.Q + 4] = ref.attitude(theta)
+    r[T.W : T.W + 3] = ref.omega(theta)
+    r[T.DW : T.DW + 3] = ref.d_omega(theta)
     r[T.S] = ref.arc_length(theta)
     return r
 

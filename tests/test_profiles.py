@@ -20,8 +20,12 @@ def central_difference(f, x, h=1e-6):
 
 @pytest.mark.parametrize(
     "profile",
-    [P.Constant(0.05), P.Sinusoidal(0.0375, 0.01875, 8 * np.pi), P.Sinusoidal(1.0, -0.5, 3.0, 0.7),
-     P.CallableProfile(lambda th: 0.05 + 0.02 * th**2)],  # fmt: skip
+    [
+        P.Constant(0.05),
+        P.Sinusoidal(0.0375, 0.01875, 8 * np.pi),
+        P.Sinusoidal(1.0, -0.5, 3.0, 0.7),
+        P.CallableProfile(lambda th: 0.05 + 0.02 * th**2),
+    ],
     ids=["constant", "study2-sinusoidal", "phased-sinusoidal", "callable"],
 )
 def test_theta_profile_derivative_matches_finite_differences(profile):
@@ -85,7 +89,9 @@ def test_kernel_rows_encode_the_profiles():
     (their evaluation is cross-checked in test_baselines.py)."""
     np.testing.assert_array_equal(P.Constant(0.075).kernel_row(), [0, P.KIND_CONSTANT, 0.075, 0, 0, 0])
     np.testing.assert_array_equal(P.Sinusoidal(0.3, 0.1, 2.0, 0.5).kernel_row(), [0, P.KIND_SINE, 0.3, 0.1, 2.0, 0.5])
-    np.testing.assert_array_equal(P.DistanceProfile(0.04, 0.075, 0.01, 1e-4).kernel_row(), [1, P.KIND_PWL, 1e-4, 0.075, 0.04, 0.01])
+    np.testing.assert_array_equal(
+        P.DistanceProfile(0.04, 0.075, 0.01, 1e-4).kernel_row(), [1, P.KIND_PWL, 1e-4, 0.075, 0.04, 0.01]
+    )
     assert P.CallableProfile(np.cos).kernel_row() is None
 
 

@@ -39,8 +39,7 @@ AXES = [
     np.array([1.0, -2.0, 0.5]) / np.linalg.norm([1.0, -2.0, 0.5]),
     np.array([-0.3, 0.1, -0.9]) / np.linalg.norm([-0.3, 0.1, -0.9]),
 ]
-SPECIAL_ANGLES = [0.0, 1e-12, 1e-10, 1e-8, 1e-6, 0.5, np.pi / 2, 2.0, np.pi - 1e-6,
-                  np.pi - 1e-9, np.pi - 1e-12, np.pi]
+SPECIAL_ANGLES = [0.0, 1e-12, 1e-10, 1e-8, 1e-6, 0.5, np.pi / 2, 2.0, np.pi - 1e-6, np.pi - 1e-9, np.pi - 1e-12, np.pi]
 
 
 # ---------------------------------------------------------------------------
@@ -70,8 +69,7 @@ def test_mul_matches_multiplication_table(a, b):
 @HSET
 @given(S.unit_quats(), S.unit_quats(), S.unit_quats())
 def test_mul_associative(a, b, c):
-    np.testing.assert_allclose(quat.mul(quat.mul(a, b), c), quat.mul(a, quat.mul(b, c)),
-                               rtol=0, atol=ATOL)
+    np.testing.assert_allclose(quat.mul(quat.mul(a, b), c), quat.mul(a, quat.mul(b, c)), rtol=0, atol=ATOL)
 
 
 @HSET
@@ -83,8 +81,7 @@ def test_product_of_units_is_unit(a, b):
 @HSET
 @given(S.gauss_vecs(4), S.gauss_vecs(4))
 def test_norm_is_multiplicative(a, b):
-    np.testing.assert_allclose(quat.norm(quat.mul(a, b)),
-                               np.linalg.norm(a) * np.linalg.norm(b), rtol=1e-13)
+    np.testing.assert_allclose(quat.norm(quat.mul(a, b)), np.linalg.norm(a) * np.linalg.norm(b), rtol=1e-13)
 
 
 @HSET
@@ -97,8 +94,7 @@ def test_q_times_conj_is_identity(q):
 @HSET
 @given(S.gauss_vecs(4), S.gauss_vecs(4))
 def test_conj_reverses_products(a, b):
-    np.testing.assert_allclose(quat.conj(quat.mul(a, b)), quat.mul(quat.conj(b), quat.conj(a)),
-                               rtol=0, atol=ATOL)
+    np.testing.assert_allclose(quat.conj(quat.mul(a, b)), quat.mul(quat.conj(b), quat.conj(a)), rtol=0, atol=ATOL)
 
 
 def test_conj_values_and_identity():
@@ -153,17 +149,14 @@ def test_rotate_body_to_world_convention():
 @HSET
 @given(S.unit_quats(), S.unit_quats())
 def test_to_matrix_is_homomorphism(q1, q2):
-    np.testing.assert_allclose(quat.to_matrix(quat.mul(q1, q2)),
-                               quat.to_matrix(q1) @ quat.to_matrix(q2), rtol=0, atol=ATOL)
-    np.testing.assert_allclose(quat.to_matrix(quat.mul(q1, q2)),
-                               S.rot_ref(q1) @ S.rot_ref(q2), rtol=0, atol=ATOL)
+    np.testing.assert_allclose(quat.to_matrix(quat.mul(q1, q2)), quat.to_matrix(q1) @ quat.to_matrix(q2), rtol=0, atol=ATOL)
+    np.testing.assert_allclose(quat.to_matrix(quat.mul(q1, q2)), S.rot_ref(q1) @ S.rot_ref(q2), rtol=0, atol=ATOL)
 
 
 @HSET
 @given(S.unit_quats(), S.unit_quats(), S.vec3(10.0))
 def test_rotate_composition(q1, q2, v):
-    np.testing.assert_allclose(quat.rotate(quat.mul(q1, q2), v),
-                               quat.rotate(q1, quat.rotate(q2, v)), rtol=0, atol=1e-11)
+    np.testing.assert_allclose(quat.rotate(quat.mul(q1, q2), v), quat.rotate(q1, quat.rotate(q2, v)), rtol=0, atol=1e-11)
 
 
 @HSET
@@ -240,13 +233,11 @@ def test_log_exp_inverse_random(axis, half):
 @given(S.unit_vecs(), S.angles(0.0, 2 * np.pi - 1e-3))
 def test_log_value(axis, theta):
     # log q = ½ φ n with φ the angle of q itself (φ ∈ [0, 2π)), no hemisphere switch
-    np.testing.assert_allclose(quat.log(S.quat_ref(axis, theta)), 0.5 * theta * axis,
-                               rtol=0, atol=1e-11)
+    np.testing.assert_allclose(quat.log(S.quat_ref(axis, theta)), 0.5 * theta * axis, rtol=0, atol=1e-11)
 
 
 # angle -> (atol, rtol): small angles also checked relative to their size
-NEAR_SINGULAR = [0.0, 1e-12, 1e-10, 1.9e-8, 2.1e-8, 1e-6, np.pi - 1e-9, np.pi, np.pi + 1e-9,
-                 2 * np.pi - 1e-6]
+NEAR_SINGULAR = [0.0, 1e-12, 1e-10, 1.9e-8, 2.1e-8, 1e-6, np.pi - 1e-9, np.pi, np.pi + 1e-9, 2 * np.pi - 1e-6]
 
 
 @pytest.mark.parametrize("theta", NEAR_SINGULAR)
@@ -339,8 +330,9 @@ def test_normalize(q, c):
     np.testing.assert_allclose(np.linalg.norm(n), 1.0, rtol=0, atol=ATOL)
 
 
-@pytest.mark.parametrize("bad", [np.zeros(4), np.array([0.0, 1e-14, 0.0, 0.0]),
-                                 np.array([np.nan, 0.0, 0.0, 1.0]), np.array([np.inf, 0.0, 0.0, 0.0])])
+@pytest.mark.parametrize(
+    "bad", [np.zeros(4), np.array([0.0, 1e-14, 0.0, 0.0]), np.array([np.nan, 0.0, 0.0, 1.0]), np.array([np.inf, 0.0, 0.0, 0.0])]
+)
 def test_normalize_rejects_zero_and_nonfinite(bad):
     with pytest.raises(ValueError, match="q_zero"):
         quat.normalize(bad, name="q_zero")

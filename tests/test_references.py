@@ -17,6 +17,7 @@ from hypothesis import strategies as st
 from pf_gym import dq, quat
 from pf_gym.references import (
     REFERENCES,
+    SPATIAL_WAYPOINTS,
     AttitudeFunction,
     CallablePath,
     Helix,
@@ -28,7 +29,6 @@ from pf_gym.references import (
     WaypointSpline,
     make_reference,
 )
-from pf_gym.references import SPATIAL_WAYPOINTS
 
 BUILTINS = ["sine", "spatial", "helix", "line"]
 _CACHE: dict = {}
@@ -121,8 +121,7 @@ def test_position_derivatives_match_finite_differences(name):
     ref = ref_of(name)
     t = smooth_grid(ref)
     h = 1e-4
-    for f, df in ((ref.position, ref.d_position), (ref.d_position, ref.dd_position),
-                  (ref.dd_position, ref.ddd_position)):
+    for f, df in ((ref.position, ref.d_position), (ref.d_position, ref.dd_position), (ref.dd_position, ref.ddd_position)):
         exact = df(t)
         scale = max(np.max(np.abs(exact)), 1.0)
         assert np.max(np.abs(fd4(f, t, h) - exact)) <= 1e-7 * scale
@@ -411,8 +410,10 @@ def test_transverse_distance():
     ref = ref_of("sine")
     # broadcasting: one point against many θ
     assert ref.transverse_distance([0.0, 0.0, 0.0], np.linspace(0, 1, 7)).shape == (7,)
-    np.testing.assert_allclose(ref.transverse_distance([3.0, 0.0, 0.4], 0.5),
-                               np.abs((np.array([3.0, 0, 0.4]) - ref.position(0.5)) @ ref.frame(0.5)[:, 1:]).__pow__(2).sum() ** 0.5)
+    np.testing.assert_allclose(
+        ref.transverse_distance([3.0, 0.0, 0.4], 0.5),
+        np.abs((np.array([3.0, 0, 0.4]) - ref.position(0.5)) @ ref.frame(0.5)[:, 1:]).__pow__(2).sum() ** 0.5,
+    )
 
 
 # --------------------------------------------------------------------------- user callables

@@ -107,9 +107,7 @@ def test_slow_but_nonzero_path_speed_has_finite_frame():
 
 @pytest.mark.parametrize("force", [1e6, 1e12, 1e300])
 def test_huge_disturbance_fails_cleanly(force):
-    env = PoseFollowingEnv(
-        reference="line", disturbances=[{"type": "pulse", "force": (force, 0, 0), "time_window": (0.0, 1.0)}]
-    )
+    env = PoseFollowingEnv(reference="line", disturbances=[{"type": "pulse", "force": (force, 0, 0), "time_window": (0.0, 1.0)}])
     obs, _ = env.reset(seed=0)
     for _ in range(2000):
         obs, r, term, trunc, info = env.step(np.zeros(7))

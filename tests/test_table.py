@@ -88,7 +88,9 @@ def test_spatial_spline_interpolation_away_from_and_at_knots():
     knots = np.asarray(ref.path.breakpoints)[1:-1]
     assert knots.size > 0
     rng = np.random.default_rng(1)
-    theta = np.concatenate([rng.uniform(ref.theta0, ref.thetaf, 20000), (knots[:, None] + rng.uniform(-2, 2, (1, 400)) * h).ravel()])
+    theta = np.concatenate(
+        [rng.uniform(ref.theta0, ref.thetaf, 20000), (knots[:, None] + rng.uniform(-2, 2, (1, 400)) * h).ravel()]
+    )
     theta = np.clip(theta, ref.theta0, ref.thetaf)
     dist = np.min(np.abs(theta[:, None] - knots[None, :]), axis=1) / h
     near = dist <= 1.0
@@ -111,7 +113,9 @@ def test_spatial_spline_interpolation_away_from_and_at_knots():
         "s": h**3 * jump_p3,
     }
     for c, b in near_bounds.items():
-        assert errs[c][near].max() <= KNOT_FACTOR * b, f"spatial/{c} near knots: {errs[c][near].max():.3g} > {KNOT_FACTOR * b:.3g}"
+        assert errs[c][near].max() <= KNOT_FACTOR * b, (
+            f"spatial/{c} near knots: {errs[c][near].max():.3g} > {KNOT_FACTOR * b:.3g}"
+        )
     assert errs["dw"][near].max() <= 1.5 * jump_dw
     # the continuous channels are still accurate in absolute terms near a knot
     assert errs["p"][near].max() < 1e-8 and errs["q"][near].max() < 1e-6
@@ -148,7 +152,7 @@ def test_attitude_channel_has_unit_norm(name):
     ref = ref_of(name)
     tab = ref.table(513)  # coarse: the raw Hermite interpolant would be visibly off the unit sphere
     theta = np.random.default_rng(3).uniform(ref.theta0, ref.thetaf, 5000)
-    q = tab.evaluate(theta)[:, T.Q:T.Q + 4]
+    q = tab.evaluate(theta)[:, T.Q : T.Q + 4]
     np.testing.assert_allclose(np.linalg.norm(q, axis=-1), 1.0, rtol=0, atol=4e-16)
 
 

@@ -19,8 +19,8 @@ import pytest
 
 import baselines
 import pf_gym  # noqa: F401
-from pf_gym import dq, quat
 from pf_gym import disturbances as D
+from pf_gym import dq, quat
 from pf_gym.envs import theta_features as TP
 
 SINE = dict(reference="sine", dt=3e-3)
@@ -172,8 +172,7 @@ def test_features_match_a_numpy_computation_on_the_exact_reference(seed):
 
 def test_disturbance_estimate_recovers_the_applied_wrench():
     """For J ∝ I and the nominal mass, the estimate is the mean applied disturbance (world force, body torque)."""
-    dist = [D.Wind(force=(0.3, -0.2, 0.1)),
-            D.WrenchPulse(force=(2.0, 1.0, 0.0), torque=(0.0, 0.0, 0.01), time_window=(0.5, 0.8))]  # fmt: skip
+    dist = [D.Wind(force=(0.3, -0.2, 0.1)), D.WrenchPulse(force=(2.0, 1.0, 0.0), torque=(0.0, 0.0, 0.01), time_window=(0.5, 0.8))]
     env = harness_env(dist)
     obs, _ = env.reset(seed=0)
     loop = TP.InnerLoop(env)
@@ -211,14 +210,20 @@ def smoke_model(tmp_path_factory):
 
     env_kwargs = dict(SINE, max_time=20.0)
     venv = rl.make_vec_env(rl.THETA_ENV_ID, 2, 0, env_kwargs)
-    model = PPO("MlpPolicy", venv, n_steps=64, batch_size=64, n_epochs=2, seed=0, device="cpu",
-                policy_kwargs={"net_arch": [16, 16]})  # fmt: skip
+    model = PPO(
+        "MlpPolicy", venv, n_steps=64, batch_size=64, n_epochs=2, seed=0, device="cpu", policy_kwargs={"net_arch": [16, 16]}
+    )
     model.learn(256)
     assert model.num_timesteps >= 256
     path = str(tmp_path_factory.mktemp("model") / "smoke.zip")
     probe = gym.make(rl.THETA_ENV_ID, **env_kwargs).unwrapped
-    meta = {"kind": "learned-theta", "algo": "ppo", "env_id": rl.THETA_ENV_ID, "env_kwargs": env_kwargs,
-            "policy_config": probe.policy_config()}  # fmt: skip
+    meta = {
+        "kind": "learned-theta",
+        "algo": "ppo",
+        "env_id": rl.THETA_ENV_ID,
+        "env_kwargs": env_kwargs,
+        "policy_config": probe.policy_config(),
+    }
     rl.save_model(model, path, meta)
     return model, path, env_kwargs
 
@@ -306,12 +311,18 @@ def test_sb3_controller_maps_the_normalized_action_to_physical_units(tmp_path):
     env = harness_env(())
     scale = np.asarray(rl.FULL_OBS_SCALE)
     rescaled = gym.wrappers.RescaleAction(env, np.float32(-1.0), np.float32(1.0))
-    wrapped = gym.wrappers.TransformObservation(rescaled, lambda o: o / scale,
-                                                gym.spaces.Box(-np.inf, np.inf, scale.shape, np.float64))  # fmt: skip
+    wrapped = gym.wrappers.TransformObservation(
+        rescaled, lambda o: o / scale, gym.spaces.Box(-np.inf, np.inf, scale.shape, np.float64)
+    )
     model = PPO("MlpPolicy", wrapped, n_steps=32, batch_size=32, seed=0, device="cpu", policy_kwargs={"net_arch": [8]})
     space = env.unwrapped.action_space
-    meta = {"kind": "sb3", "algo": "ppo", "obs_scale": list(scale), "action_low": space.low.tolist(),
-            "action_high": space.high.tolist()}  # fmt: skip
+    meta = {
+        "kind": "sb3",
+        "algo": "ppo",
+        "obs_scale": list(scale),
+        "action_low": space.low.tolist(),
+        "action_high": space.high.tolist(),
+    }
     path = rl.save_model(model, str(tmp_path / "full"), meta)
     ctrl = rl.load_controller("sb3", path, env)
     obs, _ = env.reset(seed=0)
@@ -354,7 +365,8 @@ except ImportError as e:
     assert "pip install pf_gym[rl]" in str(e), e
     print("ok")
 """
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
-                         env={**os.environ, "NUMBA_NUM_THREADS": "1"})  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, env={**os.environ, "NUMBA_NUM_THREADS": "1"}
+    )
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip().endswith("ok")

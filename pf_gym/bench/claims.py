@@ -57,18 +57,32 @@ def check_stability(rows: list, claims: dict | None = None) -> list[dict]:
     runs = [r for p in s["profiles"] for r in prof[p]]
     out = []
     # 1 -- convergence from every start
-    ok = [r for r in runs if not r["failed"] and r["final_position_error"] < tol and r["final_attitude_error"] < tol
-          and abs(abs(r["final_qe_scalar"]) - 1.0) < tol]  # fmt: skip
+    ok = [
+        r
+        for r in runs
+        if not r["failed"]
+        and r["final_position_error"] < tol
+        and r["final_attitude_error"] < tol
+        and abs(abs(r["final_qe_scalar"]) - 1.0) < tol
+    ]
     if runs and all(r.get("final_position_error") is not None for r in runs):
         worst_p = max(r["final_position_error"] for r in runs)
         worst_a = max(r["final_attitude_error"] for r in runs)
         plus = sum(r["final_qe_scalar"] > 0 for r in runs)
-        ev = (f"{len(ok)}/{len(runs)} runs ({len(s['profiles'])} profiles × starts) end with ‖p_e‖ < {tol:g} m and φ_e < {tol:g} rad; "
-              f"worst ‖p_e‖ = {worst_p:.2e} m, worst φ_e = {worst_a:.2e} rad; q̂_e → +Î in {plus}, −Î in {len(runs) - plus}")
+        ev = (
+            f"{len(ok)}/{len(runs)} runs ({len(s['profiles'])} profiles × starts) end with ‖p_e‖ < {tol:g} m and φ_e < {tol:g} rad; "
+            f"worst ‖p_e‖ = {worst_p:.2e} m, worst φ_e = {worst_a:.2e} rad; q̂_e → +Î in {plus}, −Î in {len(runs) - plus}"
+        )
     else:
         ev = f"{len(ok)}/{len(runs)} runs converged (some failed: {[r['failure'] for r in runs if r['failed']]})"
-    out.append(_claim(1, "From every start, pose-following with velocity assignment converges to the reference pose (q̂_e → ±Î).",
-                      ev, runs and len(ok) == len(runs)))  # fmt: skip
+    out.append(
+        _claim(
+            1,
+            "From every start, pose-following with velocity assignment converges to the reference pose (q̂_e → ±Î).",
+            ev,
+            runs and len(ok) == len(runs),
+        )
+    )
     # 2 -- slower profiles converge at a smaller θ
     starts = sorted({r["start"] for r in runs}, key=str)
     per, good = [], True
@@ -77,15 +91,30 @@ def check_stability(rows: list, claims: dict | None = None) -> list[dict]:
         ordered = all(a is not None and b is not None and a < b for a, b in zip(th, th[1:]))
         good &= ordered
         per.append(f"{st}: " + " < ".join(_fmt(t) for t in th) + ("" if ordered else " ✗"))
-    out.append(_claim(2, "Slower velocity profiles converge to the path earlier, at a smaller θ, than faster ones.",
-                      f"θ where the pose error last drops below the convergence threshold ({' < '.join(s['profiles'])}): " + "; ".join(per),
-                      bool(starts) and good))  # fmt: skip
+    out.append(
+        _claim(
+            2,
+            "Slower velocity profiles converge to the path earlier, at a smaller θ, than faster ones.",
+            f"θ where the pose error last drops below the convergence threshold ({' < '.join(s['profiles'])}): " + "; ".join(per),
+            bool(starts) and good,
+        )
+    )
     # 3 -- θ̇ converges to the profile
-    worst = {p: max((r["theta_dot_error_final"] for r in prof[p] if r["theta_dot_error_final"] is not None), default=None) for p in s["profiles"]}
+    worst = {
+        p: max((r["theta_dot_error_final"] for r in prof[p] if r["theta_dot_error_final"] is not None), default=None)
+        for p in s["profiles"]
+    }
     good = all(w is not None and w < ttol for w in worst.values()) and all(not r["failed"] for r in runs)
-    out.append(_claim(3, "θ̇ converges to the assigned profile, for the slow, fast and sinusoidal profiles alike.",
-                      "final |θ̇ − θ_vd(θ)|, worst over starts: " + ", ".join(f"{p} {_fmt(w, '{:.1e}')}" for p, w in worst.items())
-                      + f" (bound {ttol:g})", good))  # fmt: skip
+    out.append(
+        _claim(
+            3,
+            "θ̇ converges to the assigned profile, for the slow, fast and sinusoidal profiles alike.",
+            "final |θ̇ − θ_vd(θ)|, worst over starts: "
+            + ", ".join(f"{p} {_fmt(w, '{:.1e}')}" for p, w in worst.items())
+            + f" (bound {ttol:g})",
+            good,
+        )
+    )
     # 4 -- λ-switch ablation
     abl = _rows(rows, s["ablation"])
     ref_runs = {r["start"]: r for r in _rows(rows, s["ablation_reference"])}
@@ -97,13 +126,28 @@ def check_stability(rows: list, claims: dict | None = None) -> list[dict]:
             ev.append(f"start {a['start']}: missing or failed run")
             continue
         neg = r["start_qe_scalar"] < 0
-        c = (neg and a["final_qe_scalar"] > 1 - tol and r["final_qe_scalar"] < -(1 - tol) and a["final_position_error"] < tol
-             and a["path_length"] > r["path_length"] and a["total_rotation"] > r["total_rotation"])  # fmt: skip
+        c = (
+            neg
+            and a["final_qe_scalar"] > 1 - tol
+            and r["final_qe_scalar"] < -(1 - tol)
+            and a["final_position_error"] < tol
+            and a["path_length"] > r["path_length"]
+            and a["total_rotation"] > r["total_rotation"]
+        )
         good &= c
-        ev.append(f"start {a['start']} (q_e,w(0) = {r['start_qe_scalar']:+.3f}): final q_e,w {a['final_qe_scalar']:+.4f} without vs "
-                  f"{r['final_qe_scalar']:+.4f} with the switch; path {a['path_length']:.2f} vs {r['path_length']:.2f} m; "
-                  f"∫‖ω‖dt {a['total_rotation']:.2f} vs {r['total_rotation']:.2f} rad")
-    out.append(_claim(4, "Without the λ switch the motion converges only to +Î and is longer and larger.", "; ".join(ev) or "no ablation run", good))
+        ev.append(
+            f"start {a['start']} (q_e,w(0) = {r['start_qe_scalar']:+.3f}): final q_e,w {a['final_qe_scalar']:+.4f} without vs "
+            f"{r['final_qe_scalar']:+.4f} with the switch; path {a['path_length']:.2f} vs {r['path_length']:.2f} m; "
+            f"∫‖ω‖dt {a['total_rotation']:.2f} vs {r['total_rotation']:.2f} rad"
+        )
+    out.append(
+        _claim(
+            4,
+            "Without the λ switch the motion converges only to +Î and is longer and larger.",
+            "; ".join(ev) or "no ablation run",
+            good,
+        )
+    )
     return out
 
 
@@ -115,8 +159,10 @@ def check_tracking_vs_following(rows: list, claims: dict | None = None, timing_l
     out = []
     if not tr or any(not v for v in fol.values()) or any(r["failed"] for r in tr + [r for v in fol.values() for r in v]):
         failed = [f"{r['variant']}: {r['failure']}" for r in rows if r["failed"]]
-        for cid, text in ((5, "Under the disturbance, pose-tracking accumulates a larger pose error; following slows down and recovers."),
-                          (6, "From rest, tracking lags with a visible pose error; following starts with almost none.")):  # fmt: skip
+        for cid, text in (
+            (5, "Under the disturbance, pose-tracking accumulates a larger pose error; following slows down and recovers."),
+            (6, "From rest, tracking lags with a visible pose error; following starts with almost none."),
+        ):
             out.append(_claim(cid, text, f"missing or failed runs: {failed or 'variants missing'}", False))
         return out
     t, f = tr[0], {k: v[0] for k, v in fol.items()}
@@ -126,34 +172,63 @@ def check_tracking_vs_following(rows: list, claims: dict | None = None, timing_l
     vmin = [f[k]["theta_dot_min_disturbed"] for k in s["following"]]
     slowed = all(v is not None and v < 0.5 * 0.075 for v in vmin)
     deeper = all(a is not None and b is not None and a > b for a, b in zip(vmin, vmin[1:]))
-    recovered = all(r["final_position_error"] < s["recovered_tolerance"] and r["theta_dot_error_final"] is not None
-                    and r["theta_dot_error_final"] < s["theta_dot_tolerance"] for r in f.values())  # fmt: skip
+    recovered = all(
+        r["final_position_error"] < s["recovered_tolerance"]
+        and r["theta_dot_error_final"] is not None
+        and r["theta_dot_error_final"] < s["theta_dot_tolerance"]
+        for r in f.values()
+    )
     T = timing_law
     constant = T is not None and abs(t["theta_dot_min"] - 1 / T) < 1e-9 and abs(t["theta_dot_max"] - 1 / T) < 1e-9
-    ev = (f"∫‖p_e‖dt: tracking {t['int_position_error']:.3f} vs following "
-          + ", ".join(f"{k} {v:.3f}" for k, v in ipe_f.items()) + f" (required > {s['clear_margin']:g}×); "
-          f"min θ̇ during/after the window: " + " > ".join(f"{k} {_fmt(v, '{:.4f}')}" for k, v in zip(s["following"], vmin))
-          + " (nominal 0.075); after it: final ‖p_e‖ " + ", ".join(f"{k} {r['final_position_error']:.1e}" for k, r in f.items())
-          + f" m, final |θ̇ − θ_vd| ≤ {max(r['theta_dot_error_final'] for r in f.values()):.1e}; "
-          f"tracking θ̇ ∈ [{t['theta_dot_min']:.6f}, {t['theta_dot_max']:.6f}] = 1/T = {_fmt(None if T is None else 1 / T, '{:.6f}')}; "
-          "peak d⊥ in/after the window (no ordering required): "
-          + ", ".join(f"{r['variant']} {_fmt(r['max_transverse_distance_window'])}/{_fmt(r['max_transverse_distance_after'])}"
-                      for r in [t, *f.values()]))  # fmt: skip
-    parts = {"tracking ∫‖p_e‖ clearly larger": larger, "following slows down": slowed, "more conservative → lower min θ̇": deeper,
-             "following converges back": recovered, "tracking keeps θ̇ = 1/T": constant}  # fmt: skip
+    ev = (
+        f"∫‖p_e‖dt: tracking {t['int_position_error']:.3f} vs following "
+        + ", ".join(f"{k} {v:.3f}" for k, v in ipe_f.items())
+        + f" (required > {s['clear_margin']:g}×); "
+        f"min θ̇ during/after the window: "
+        + " > ".join(f"{k} {_fmt(v, '{:.4f}')}" for k, v in zip(s["following"], vmin))
+        + " (nominal 0.075); after it: final ‖p_e‖ "
+        + ", ".join(f"{k} {r['final_position_error']:.1e}" for k, r in f.items())
+        + f" m, final |θ̇ − θ_vd| ≤ {max(r['theta_dot_error_final'] for r in f.values()):.1e}; "
+        f"tracking θ̇ ∈ [{t['theta_dot_min']:.6f}, {t['theta_dot_max']:.6f}] = 1/T = {_fmt(None if T is None else 1 / T, '{:.6f}')}; "
+        "peak d⊥ in/after the window (no ordering required): "
+        + ", ".join(
+            f"{r['variant']} {_fmt(r['max_transverse_distance_window'])}/{_fmt(r['max_transverse_distance_after'])}"
+            for r in [t, *f.values()]
+        )
+    )
+    parts = {
+        "tracking ∫‖p_e‖ clearly larger": larger,
+        "following slows down": slowed,
+        "more conservative → lower min θ̇": deeper,
+        "following converges back": recovered,
+        "tracking keeps θ̇ = 1/T": constant,
+    }
     failed = [k for k, v in parts.items() if not v]
-    out.append(_claim(5, "Under the disturbance pose-tracking accumulates a clearly larger ∫‖p_e‖dt than every following variant; "
-                      "the following variants slow down (deeper for more conservative profiles) and converge back; tracking keeps θ̇ = 1/T.",
-                      ev + (f" — failed: {failed}" if failed else ""), not failed))  # fmt: skip
+    out.append(
+        _claim(
+            5,
+            "Under the disturbance pose-tracking accumulates a clearly larger ∫‖p_e‖dt than every following variant; "
+            "the following variants slow down (deeper for more conservative profiles) and converge back; tracking keeps θ̇ = 1/T.",
+            ev + (f" — failed: {failed}" if failed else ""),
+            not failed,
+        )
+    )
     # 6 -- from rest
     early = s.get("early_time_label", "the first seconds")
     te = t["max_position_error_early"]
     fe = {k: r["max_position_error_early"] for k, r in f.items()}
     good = te >= s["visible_error"] and all(v <= s["almost_none_ratio"] * te for v in fe.values())
-    out.append(_claim(6, "From rest, tracking lags behind its time reference with a visible pose error in the first seconds; "
-                      "following starts with almost none.",
-                      f"max ‖p_e‖ over {early}: tracking {te:.3g} m (visible: ≥ {s['visible_error']:g}), following "
-                      + ", ".join(f"{k} {v:.2g}" for k, v in fe.items()) + f" (≤ {s['almost_none_ratio']:g}× tracking's)", good))  # fmt: skip
+    out.append(
+        _claim(
+            6,
+            "From rest, tracking lags behind its time reference with a visible pose error in the first seconds; "
+            "following starts with almost none.",
+            f"max ‖p_e‖ over {early}: tracking {te:.3g} m (visible: ≥ {s['visible_error']:g}), following "
+            + ", ".join(f"{k} {v:.2g}" for k, v in fe.items())
+            + f" (≤ {s['almost_none_ratio']:g}× tracking's)",
+            good,
+        )
+    )
     return out
 
 

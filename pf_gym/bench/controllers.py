@@ -62,9 +62,7 @@ def resolve(spec, env, **params):
     try:
         rl = importlib.import_module("pf_gym.rl")
     except ModuleNotFoundError as e:
-        raise ValueError(
-            f"controller {spec!r} needs pf_gym.rl and stable-baselines3 (pip install 'pf_gym[rl]'): {e}"
-        ) from None
+        raise ValueError(f"controller {spec!r} needs pf_gym.rl and stable-baselines3 (pip install 'pf_gym[rl]'): {e}") from None
     return rl.load_controller(kind, arg, env)
 
 

@@ -26,17 +26,41 @@ from gymnasium.utils import seeding
 from ..dynamics import NU
 from ..envs import kernel as K
 from ..envs.task import Batch
-from .score import composite_score
 from .controllers import profile_of
 from .metrics import Accumulator
+from .score import composite_score
 
 #: trajectory columns (name, width); the action and disturbance are those applied over the period ending at ``t``
-TRAJ_COLUMNS = (("t", 1), ("state", 15), ("action", NU), ("qe", 8), ("position_error", 1), ("attitude_error", 1),
-                ("transverse_distance", 1), ("disturbance", 6), ("theta_vd", 1))  # fmt: skip
+TRAJ_COLUMNS = (
+    ("t", 1),
+    ("state", 15),
+    ("action", NU),
+    ("qe", 8),
+    ("position_error", 1),
+    ("attitude_error", 1),
+    ("transverse_distance", 1),
+    ("disturbance", 6),
+    ("theta_vd", 1),
+)
 TRAJ_WIDTH = sum(w for _, w in TRAJ_COLUMNS)
 #: per-row arrays of a Batch (compaction slices exactly these); other arrays are shared by all rows
-_BATCH_ROWS = ("x", "t", "u", "mass", "J", "Jinv", "timing", "pulses", "noise", "obs_noise", "wrench_std", "obs_std",
-               "obs", "aux", "reward")  # fmt: skip
+_BATCH_ROWS = (
+    "x",
+    "t",
+    "u",
+    "mass",
+    "J",
+    "Jinv",
+    "timing",
+    "pulses",
+    "noise",
+    "obs_noise",
+    "wrench_std",
+    "obs_std",
+    "obs",
+    "aux",
+    "reward",
+)
 _BATCH_SHARED = ("ulo", "uhi", "cfgv", "obs_lo", "obs_hi")
 STATUSES = ("completed", "converged", "timeout", "diverged", "error", "interrupted")
 FAILED = ("timeout", "diverged", "error", "interrupted")
@@ -148,8 +172,18 @@ class _Predictor:
         return True
 
 
-def run_batch(env, controller, options: list, seeds: list, *, record_every: int = 10, early_time: float = 3.0,
-              convergence_threshold: float = 1e-2, success=None, report=None) -> list[dict]:  # fmt: skip
+def run_batch(
+    env,
+    controller,
+    options: list,
+    seeds: list,
+    *,
+    record_every: int = 10,
+    early_time: float = 3.0,
+    convergence_threshold: float = 1e-2,
+    success=None,
+    report=None,
+) -> list[dict]:
     """Run ``len(seeds)`` episodes of ``controller`` in ``env``'s task as one batch.
 
     ``options[i]`` are the reset options of episode ``i``. ``success =
@@ -177,13 +211,27 @@ def run_batch(env, controller, options: list, seeds: list, *, record_every: int 
     ids = np.arange(n)
     out: list = [None] * n
     pred = _Predictor(controller, n)
-    acc = Accumulator(n, theta_end=ref.thetaf, theta_goal=theta_goal, early_time=early_time,
-                      convergence_threshold=convergence_threshold, profile=profile, pulses=b.pulses, ulo=b.ulo,
-                      uhi=b.uhi)  # fmt: skip
+    acc = Accumulator(
+        n,
+        theta_end=ref.thetaf,
+        theta_goal=theta_goal,
+        early_time=early_time,
+        convergence_threshold=convergence_threshold,
+        profile=profile,
+        pulses=b.pulses,
+        ulo=b.ulo,
+        uhi=b.uhi,
+    )
     acc.begin(b.t, b.x, b.aux, b.obs[:, 15])
-    start_info = [{"start_theta": float(b.x[i, 13]), "start_position_error": float(b.aux[i, K.A_PE]),
-                   "start_attitude_error": float(b.aux[i, K.A_AE]), "start_qe_scalar": float(b.obs[i, 15])}
-                  for i in range(n)]  # fmt: skip
+    start_info = [
+        {
+            "start_theta": float(b.x[i, 13]),
+            "start_position_error": float(b.aux[i, K.A_PE]),
+            "start_attitude_error": float(b.aux[i, K.A_AE]),
+            "start_qe_scalar": float(b.obs[i, 15]),
+        }
+        for i in range(n)
+    ]
     rec_ids, rec_rows = [], []
     u_applied = np.zeros((n, NU))
 
@@ -206,9 +254,15 @@ def run_batch(env, controller, options: list, seeds: list, *, record_every: int 
             failed = status[j] in FAILED
             ctime = m["completion_time"] if (completed and m["completion_time"] is not None) else max_time
             ok = math.isfinite(m["int_transverse_distance"])
-            out[i] = {"status": status[j], "failed": failed, "failure": failures[j], **start_info[i], **m,
-                      "completion_time": m["completion_time"] if completed else None,
-                      "score": composite_score(ctime, m["int_transverse_distance"], failed) if ok else None}  # fmt: skip
+            out[i] = {
+                "status": status[j],
+                "failed": failed,
+                "failure": failures[j],
+                **start_info[i],
+                **m,
+                "completion_time": m["completion_time"] if completed else None,
+                "score": composite_score(ctime, m["int_transverse_distance"], failed) if ok else None,
+            }
             if report is not None:
                 report(max(0.0, max_time - m["duration"]))
         active[rows] = False
@@ -260,7 +314,12 @@ def run_batch(env, controller, options: list, seeds: list, *, record_every: int 
                     elif conv is not None and conv[r]:
                         st.append("converged"), why.append("")
                     else:
-                        st.append("timeout"), why.append(f"theta did not reach {ref.thetaf} - {cfg.theta_tolerance} within max_time = {max_time} s")
+                        (
+                            st.append("timeout"),
+                            why.append(
+                                f"theta did not reach {ref.thetaf} - {cfg.theta_tolerance} within max_time = {max_time} s"
+                            ),
+                        )
                 finish(rows, st, why)
                 if n_active and n_active <= 0.75 * b.n and _can_compact(b) and pred.keep(active):
                     keep = active.copy()
@@ -311,8 +370,20 @@ def _record_rows(b: Batch, u, tde, rows) -> np.ndarray:
     aux = b.aux[rows]
     u = np.clip(u[rows], b.ulo, b.uhi)
     vd = np.full(rows.size, np.nan) if tde is None else b.x[rows, 14] - tde[rows]
-    return np.concatenate([b.t[rows, None], b.x[rows], u, b.obs[rows, 15:23], aux[:, K.A_PE, None], aux[:, K.A_AE, None],
-                           aux[:, K.A_DT, None], aux[:, K.A_DIST:K.A_DIST + 6], vd[:, None]], axis=1)  # fmt: skip
+    return np.concatenate(
+        [
+            b.t[rows, None],
+            b.x[rows],
+            u,
+            b.obs[rows, 15:23],
+            aux[:, K.A_PE, None],
+            aux[:, K.A_AE, None],
+            aux[:, K.A_DT, None],
+            aux[:, K.A_DIST : K.A_DIST + 6],
+            vd[:, None],
+        ],
+        axis=1,
+    )
 
 
 def _split_records(rec_ids, rec_rows, n) -> list:

@@ -16,7 +16,18 @@ from .. import quat
 from .claims import settings
 from .scenarios import cached_reference
 
-COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink", "tab:gray", "tab:olive", "tab:cyan")
+COLORS = (
+    "tab:blue",
+    "tab:orange",
+    "tab:green",
+    "tab:red",
+    "tab:purple",
+    "tab:brown",
+    "tab:pink",
+    "tab:gray",
+    "tab:olive",
+    "tab:cyan",
+)
 
 
 def _figure(w, h):
@@ -29,8 +40,9 @@ def _figure(w, h):
 
 
 def _save(fig, path: Path) -> Path:
-    from .io import atomic_write_bytes
     import io as _io
+
+    from .io import atomic_write_bytes
 
     buf = _io.BytesIO()
     fig.savefig(buf, format="png")
@@ -38,7 +50,9 @@ def _save(fig, path: Path) -> Path:
 
 
 def _episodes(result, variant):
-    return [(r, result.trajectories[r["index"]]) for r in result.rows if r["variant"] == variant and r["index"] in result.trajectories]
+    return [
+        (r, result.trajectories[r["index"]]) for r in result.rows if r["variant"] == variant and r["index"] in result.trajectories
+    ]
 
 
 def _reference(result):
@@ -104,7 +118,9 @@ def stability_figures(result, out_dir) -> list[Path]:
             ax.view_init(elev=22, azim=-60)
             if j == 0:
                 ax.legend(loc="upper left", fontsize=8)
-        fig.suptitle("Motions from each start until they reach the path (θ_conv + 1 s); body axes x/y/z in red/green/blue", fontsize=11)
+        fig.suptitle(
+            "Motions from each start until they reach the path (θ_conv + 1 s); body axes x/y/z in red/green/blue", fontsize=11
+        )
         paths.append(_save(fig, out_dir / "fig1a_motions.png"))
         # (b) θ̇ against the profile
         fig = _figure(5.0 * len(profiles), 4.0)
@@ -136,7 +152,10 @@ def stability_figures(result, out_dir) -> list[Path]:
         gs = fig.add_gridspec(3, 2, width_ratios=(1.25, 1))
         ax = fig.add_subplot(gs[:, 0], projection="3d")
         _ref3d(ax, ref)
-        for tr, c, lab in ((trr, "tab:blue", f"{labels.get(rr['variant'])} (λ switch)"), (ta, "tab:red", labels.get(ra["variant"]))):
+        for tr, c, lab in (
+            (trr, "tab:blue", f"{labels.get(rr['variant'])} (λ switch)"),
+            (ta, "tab:red", labels.get(ra["variant"])),
+        ):
             xyz = tr["state"][:, :3]
             ax.plot(xyz[:, 0], xyz[:, 1], xyz[:, 2], color=c, lw=1.5, label=lab)
             _frames3d(ax, tr, n=9, t_max=8.0)
@@ -179,7 +198,15 @@ def comparison_figure(result, out_dir, name: str = "fig2_tracking_vs_following.p
     top.plot(pr[:, 0], pr[:, 1], "k-", lw=2.5, alpha=0.35, label="reference")
     for lo, hi in wins:
         pw = ref.position(np.linspace(lo, hi, 50))
-        top.plot(pw[:, 0], pw[:, 1], color="gold", lw=7, alpha=0.8, solid_capstyle="butt", label=f"disturbance window θ ∈ ({lo:g}, {hi:g})")
+        top.plot(
+            pw[:, 0],
+            pw[:, 1],
+            color="gold",
+            lw=7,
+            alpha=0.8,
+            solid_capstyle="butt",
+            label=f"disturbance window θ ∈ ({lo:g}, {hi:g})",
+        )
     a_th, a_d = fig.add_subplot(gs[1, 0]), fig.add_subplot(gs[1, 1])
     a_q1, a_q2 = fig.add_subplot(gs[2, 0]), fig.add_subplot(gs[2, 1])
     qmax_xy = 0.0
@@ -241,7 +268,9 @@ def comparison_figure(result, out_dir, name: str = "fig2_tracking_vs_following.p
     for a in (a_th, a_d, a_q1, a_q2):
         a.grid(alpha=0.3)
     a_th.legend(fontsize=7, loc="center right")
-    fig.suptitle(f"{sc.name}: " + ("pose-tracking vs pose-following under the disturbance" if quaternions else "comparison"), fontsize=11)
+    fig.suptitle(
+        f"{sc.name}: " + ("pose-tracking vs pose-following under the disturbance" if quaternions else "comparison"), fontsize=11
+    )
     return [_save(fig, Path(out_dir) / name)]
 
 

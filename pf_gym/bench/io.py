@@ -79,7 +79,9 @@ def write_csv(path, rows: list) -> Path:
 
 def write_trajectories(path, trajectories: dict) -> Path:
     """``trajectories.npz``: array ``ep{index}_{column}`` for every recorded episode and column."""
-    arrays = {f"ep{i}_{k}": np.asarray(v) for i, tr in trajectories.items() for k, v in tr.items() if k not in ("theta", "theta_dot")}
+    arrays = {
+        f"ep{i}_{k}": np.asarray(v) for i, tr in trajectories.items() for k, v in tr.items() if k not in ("theta", "theta_dot")
+    }
     buf = io.BytesIO()
     np.savez_compressed(buf, **arrays)
     return atomic_write_bytes(path, buf.getvalue())

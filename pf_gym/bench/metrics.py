@@ -46,20 +46,81 @@ from .._numba import NJIT
 from ..envs.kernel import A_AD, A_AE, A_DT, A_PE
 
 METRICS = (
-    "int_position_error", "int_attitude_error", "int_transverse_distance", "max_transverse_distance",
-    "rms_transverse_distance", "max_transverse_distance_window", "rms_transverse_distance_window",
-    "max_transverse_distance_after", "rms_transverse_distance_after", "window_duration", "completion_time",
-    "progress", "theta_end", "int_force", "int_torque", "theta_dot_error_rms", "theta_dot_error_final",
-    "theta_dot_min", "theta_dot_max", "theta_dot_min_disturbed", "max_position_error", "max_position_error_early",
-    "int_position_error_early", "theta_converged", "time_converged", "path_length", "total_rotation",
-    "final_position_error", "final_attitude_error", "final_qe_scalar", "final_theta_dot", "duration",
-)  # fmt: skip
+    "int_position_error",
+    "int_attitude_error",
+    "int_transverse_distance",
+    "max_transverse_distance",
+    "rms_transverse_distance",
+    "max_transverse_distance_window",
+    "rms_transverse_distance_window",
+    "max_transverse_distance_after",
+    "rms_transverse_distance_after",
+    "window_duration",
+    "completion_time",
+    "progress",
+    "theta_end",
+    "int_force",
+    "int_torque",
+    "theta_dot_error_rms",
+    "theta_dot_error_final",
+    "theta_dot_min",
+    "theta_dot_max",
+    "theta_dot_min_disturbed",
+    "max_position_error",
+    "max_position_error_early",
+    "int_position_error_early",
+    "theta_converged",
+    "time_converged",
+    "path_length",
+    "total_rotation",
+    "final_position_error",
+    "final_attitude_error",
+    "final_qe_scalar",
+    "final_theta_dot",
+    "duration",
+)
 
 # columns of the accumulator state S (n, NS)
-_S = ("t", "theta", "theta_dot", "pe", "ae", "ad", "dperp", "speed", "omega", "tde", "ipe", "iae", "idp", "idp2",
-      "maxdp", "idp2_w", "maxdp_w", "dur_w", "idp2_a", "maxdp_a", "dur_a", "phase", "ifrc", "itrq", "thd_min",
-      "thd_max", "thd_min_d", "maxpe", "maxpe_e", "ipe_e", "conv_th", "conv_t", "plen", "rot", "itde2", "qe0",
-      "theta_start", "t_done")  # fmt: skip
+_S = (
+    "t",
+    "theta",
+    "theta_dot",
+    "pe",
+    "ae",
+    "ad",
+    "dperp",
+    "speed",
+    "omega",
+    "tde",
+    "ipe",
+    "iae",
+    "idp",
+    "idp2",
+    "maxdp",
+    "idp2_w",
+    "maxdp_w",
+    "dur_w",
+    "idp2_a",
+    "maxdp_a",
+    "dur_a",
+    "phase",
+    "ifrc",
+    "itrq",
+    "thd_min",
+    "thd_max",
+    "thd_min_d",
+    "maxpe",
+    "maxpe_e",
+    "ipe_e",
+    "conv_th",
+    "conv_t",
+    "plen",
+    "rot",
+    "itde2",
+    "qe0",
+    "theta_start",
+    "t_done",
+)
 C = {k: i for i, k in enumerate(_S)}
 NS = len(_S)
 # θ_vd source: 0..1 = the law row of a built-in profile (mode 0 θ, 1 δ), -1 = given array, -2 = none
@@ -192,8 +253,19 @@ class Accumulator:
     :meth:`result` for one row's metrics.
     """
 
-    def __init__(self, n: int, *, theta_end: float, theta_goal: float | None = None, early_time: float = 3.0,
-                 convergence_threshold: float = 1e-2, profile=None, pulses=None, ulo=None, uhi=None):  # fmt: skip
+    def __init__(
+        self,
+        n: int,
+        *,
+        theta_end: float,
+        theta_goal: float | None = None,
+        early_time: float = 3.0,
+        convergence_threshold: float = 1e-2,
+        profile=None,
+        pulses=None,
+        ulo=None,
+        uhi=None,
+    ):
         self.n = n
         self.theta_end = float(theta_end)
         self.theta_goal = float(theta_end if theta_goal is None else theta_goal)
@@ -220,14 +292,37 @@ class Accumulator:
 
     def begin(self, t, x, aux, qe_scalar) -> None:
         """Values at reset: times ``t`` (n,), states ``x`` (n, 15), kernel ``aux`` (n, NAUX), scalar part of q̂_e (n,)."""
-        acc_begin(self.S, np.asarray(t, dtype=float), x, aux, np.ascontiguousarray(qe_scalar), self.law, self.mode,
-                  self._vd(x, aux), self.thr)  # fmt: skip
+        acc_begin(
+            self.S,
+            np.asarray(t, dtype=float),
+            x,
+            aux,
+            np.ascontiguousarray(qe_scalar),
+            self.law,
+            self.mode,
+            self._vd(x, aux),
+            self.thr,
+        )
 
     def update(self, dt: float, x, aux, qe_scalar, u) -> None:
         """A control period of ``dt`` ended: post-period ``x``, ``aux``, ``qe_scalar``; ``u`` (n, 7) the action held."""
-        acc_update(self.S, float(dt), x, aux, np.ascontiguousarray(qe_scalar), np.ascontiguousarray(u, dtype=float),
-                   self.ulo, self.uhi, self.pulses, self.law, self.mode, self._vd(x, aux), self.early_time, self.thr,
-                   self.theta_goal)  # fmt: skip
+        acc_update(
+            self.S,
+            float(dt),
+            x,
+            aux,
+            np.ascontiguousarray(qe_scalar),
+            np.ascontiguousarray(u, dtype=float),
+            self.ulo,
+            self.uhi,
+            self.pulses,
+            self.law,
+            self.mode,
+            self._vd(x, aux),
+            self.early_time,
+            self.thr,
+            self.theta_goal,
+        )
 
     def theta_dot_error(self) -> np.ndarray | None:
         """Current θ̇ − θ_vd of every row (``None`` without a profile)."""

@@ -16,8 +16,17 @@ from .scenarios import from_dict
 from .stats import wilson_interval
 
 
-def montecarlo_scenario(starts: int, *, reference: str = "spatial", profile: str = "fast", controller: str = "pose-following",
-                        seed: int = 0, radius: float = 3.0, dt: float = 1e-3, max_time: float = 120.0):  # fmt: skip
+def montecarlo_scenario(
+    starts: int,
+    *,
+    reference: str = "spatial",
+    profile: str = "fast",
+    controller: str = "pose-following",
+    seed: int = 0,
+    radius: float = 3.0,
+    dt: float = 1e-3,
+    max_time: float = 120.0,
+):
     """The scenario of ``starts`` random starts (one variant, ``starts`` seeds from ``seed``)."""
     params = {"profile": profile} if controller in ("pose-following", "decoupled-pd") else {}
     data = {

@@ -81,7 +81,12 @@ def episodes_table(rows: list, kind: str) -> str:
     cols = COLUMNS.get(kind, COLUMNS["generic"])
     body = []
     for r in rows:
-        cells = [r["variant"], r.get("start", ""), r.get("seed", ""), r["status"] + (f" ({r['failure']})" if r.get("failure") else "")]
+        cells = [
+            r["variant"],
+            r.get("start", ""),
+            r.get("seed", ""),
+            r["status"] + (f" ({r['failure']})" if r.get("failure") else ""),
+        ]
         for k, _, f in cols:
             v = r.get(k)
             cells.append("—" if v is None else f.format(v))
@@ -92,7 +97,18 @@ def episodes_table(rows: list, kind: str) -> str:
 def metrics_markdown(result, title: str | None = None) -> str:
     sc = result.scenario
     labels = {v.name: v.display for v in sc.variants}
-    parts = [f"# {title or sc.name}", "", sc.description, "",
-             "Values: one episode, or mean ± half-width of the 95 % confidence interval (Student t) over episodes.", "",
-             metrics_table(result.rows, sc.kind, labels), "", "## Episodes", "", episodes_table(result.rows, sc.kind), ""]  # fmt: skip
+    parts = [
+        f"# {title or sc.name}",
+        "",
+        sc.description,
+        "",
+        "Values: one episode, or mean ± half-width of the 95 % confidence interval (Student t) over episodes.",
+        "",
+        metrics_table(result.rows, sc.kind, labels),
+        "",
+        "## Episodes",
+        "",
+        episodes_table(result.rows, sc.kind),
+        "",
+    ]
     return "\n".join(parts)

@@ -55,9 +55,14 @@ def resolved_controller(variant) -> dict:
     if kind != "baseline":
         return {"spec": variant.controller}
     sig = inspect.signature(baselines.REGISTRY[name].__init__)
-    params = {k: p.default for k, p in sig.parameters.items() if k not in ("self", "env") and p.default is not inspect.Parameter.empty}
+    params = {
+        k: p.default for k, p in sig.parameters.items() if k not in ("self", "env") and p.default is not inspect.Parameter.empty
+    }
     params.update(variant.params)
-    return {"spec": variant.controller, "params": {k: (v if isinstance(v, (int, float, str, bool, type(None), list)) else repr(v)) for k, v in params.items()}}
+    return {
+        "spec": variant.controller,
+        "params": {k: (v if isinstance(v, (int, float, str, bool, type(None), list)) else repr(v)) for k, v in params.items()},
+    }
 
 
 def save_run(result, out_dir, *, claims=None, figures: bool = True, argv=None, extra: dict | None = None) -> dict:
@@ -74,9 +79,14 @@ def save_run(result, out_dir, *, claims=None, figures: bool = True, argv=None, e
         "source": sc.source,
         "resolved": {v.name: {"env": resolved_env(sc, v), "controller": resolved_controller(v)} for v in sc.variants},
         "seeds": sc.run.seed_list,
-        "run": {"wall_time_s": result.wall_time, "workers": result.workers, "backend": result.backend,
-                "interrupted": result.interrupted, "episodes": len(rows),
-                "failed": sum(bool(r.get("failed")) for r in rows)},  # fmt: skip
+        "run": {
+            "wall_time_s": result.wall_time,
+            "workers": result.workers,
+            "backend": result.backend,
+            "interrupted": result.interrupted,
+            "episodes": len(rows),
+            "failed": sum(bool(r.get("failed")) for r in rows),
+        },
         "aggregate": aggregate(rows),
         "rows": rows,
         "rerun": "pf_gym.bench.results.rerun('results.json', index) runs row `index` again "
@@ -103,8 +113,8 @@ def save_run(result, out_dir, *, claims=None, figures: bool = True, argv=None, e
 
 def rerun(results_json, index: int, record_every: int | None = None) -> dict:
     """Run row ``index`` of a saved ``results.json`` again; returns its new result dict."""
-    from .episodes import run_batch
     from .controllers import resolve
+    from .episodes import run_batch
     from .scenarios import from_dict
 
     doc = json.loads(Path(results_json).read_text(encoding="utf-8")) if not isinstance(results_json, dict) else results_json
@@ -114,5 +124,12 @@ def rerun(results_json, index: int, record_every: int | None = None) -> dict:
     env = sc.make_env(v)
     ctrl = resolve(v.controller, env, **v.params)
     opts = sc.start(row["start"]).options(env.config.ref)
-    return run_batch(env, ctrl, [opts], [row["seed"]], record_every=sc.run.record_every if record_every is None else record_every,
-                     early_time=sc.run.early_time, convergence_threshold=sc.run.convergence_threshold)[0]  # fmt: skip
+    return run_batch(
+        env,
+        ctrl,
+        [opts],
+        [row["seed"]],
+        record_every=sc.run.record_every if record_every is None else record_every,
+        early_time=sc.run.early_time,
+        convergence_threshold=sc.run.convergence_threshold,
+    )[0]

@@ -87,12 +87,22 @@ def run_task(scenario, task: dict, *, controller=None, success=None, report=None
         env = sc.make_env(v)
         from .controllers import resolve
 
-        ctrl = resolve(controller if controller is not None else v.controller, env, **({} if controller is not None else v.params))
+        ctrl = resolve(
+            controller if controller is not None else v.controller, env, **({} if controller is not None else v.params)
+        )
         ref = env.config.ref
         options = [sc.start(s).options(ref) for _, s, _ in eps]
-        res = run_batch(env, ctrl, options, [seed for _, _, seed in eps], record_every=sc.run.record_every,
-                        early_time=sc.run.early_time, convergence_threshold=sc.run.convergence_threshold,
-                        success=success, report=report)  # fmt: skip
+        res = run_batch(
+            env,
+            ctrl,
+            options,
+            [seed for _, _, seed in eps],
+            record_every=sc.run.record_every,
+            early_time=sc.run.early_time,
+            convergence_threshold=sc.run.convergence_threshold,
+            success=success,
+            report=report,
+        )
     except Interrupted as e:
         raise Interrupted(_label(sc, task, e.results)) from None
     except KeyboardInterrupt:
@@ -106,8 +116,11 @@ def run_task(scenario, task: dict, *, controller=None, success=None, report=None
 
 
 def _label(sc, task, res):
-    return [(index, {"index": index, "scenario": sc.name, "variant": task["variant"], "start": start, "seed": seed, **r})
-            for (index, start, seed), r in zip(task["episodes"], res) if r is not None]  # fmt: skip
+    return [
+        (index, {"index": index, "scenario": sc.name, "variant": task["variant"], "start": start, "seed": seed, **r})
+        for (index, start, seed), r in zip(task["episodes"], res)
+        if r is not None
+    ]
 
 
 # --------------------------------------------------------------------------- process pool
@@ -130,8 +143,17 @@ def _ray_task(scenario_dict, task, success):
     return run_task(scenario_dict, task, success=success)
 
 
-def run_scenario(scenario: Scenario, *, workers: int = 1, backend: str = "process", address: str | None = None,
-                 progress: bool = True, controllers: dict | None = None, success=None, desc: str | None = None) -> RunResult:  # fmt: skip
+def run_scenario(
+    scenario: Scenario,
+    *,
+    workers: int = 1,
+    backend: str = "process",
+    address: str | None = None,
+    progress: bool = True,
+    controllers: dict | None = None,
+    success=None,
+    desc: str | None = None,
+) -> RunResult:
     """Run every episode of ``scenario`` (see the module docstring).
 
     ``controllers`` maps variant names to controller objects (user policies) --
@@ -157,8 +179,14 @@ def run_scenario(scenario: Scenario, *, workers: int = 1, backend: str = "proces
     interrupted = False
     sd = scenario.to_dict()
     tqdm.monitor_interval = 0  # no monitor thread (it would be forked into the workers)
-    bar = tqdm(total=total, unit="sim-s", desc=desc or scenario.name, disable=not progress, leave=False,
-               bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} sim-s [{elapsed}<{remaining}]")  # fmt: skip
+    bar = tqdm(
+        total=total,
+        unit="sim-s",
+        desc=desc or scenario.name,
+        disable=not progress,
+        leave=False,
+        bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} sim-s [{elapsed}<{remaining}]",
+    )
     try:
         if remote and backend == "ray":
             _run_ray(sd, remote, success, address, bar, results)
@@ -176,8 +204,9 @@ def run_scenario(scenario: Scenario, *, workers: int = 1, backend: str = "proces
         bar.close()
     rows = [results[i] for i in sorted(results)]
     trajs = {r["index"]: r.pop("trajectory", None) for r in rows}
-    return RunResult(scenario, rows, {k: v for k, v in trajs.items() if v is not None}, interrupted,
-                     time.perf_counter() - t0, workers, backend)  # fmt: skip
+    return RunResult(
+        scenario, rows, {k: v for k, v in trajs.items() if v is not None}, interrupted, time.perf_counter() - t0, workers, backend
+    )
 
 
 def _run_pool(sd, tasks, success, workers, bar, results) -> None:
@@ -198,7 +227,14 @@ def _run_pool(sd, tasks, success, workers, bar, results) -> None:
                     t = futs[f]
                     msg, tb = format_exception(e)
                     for (i, start, seed), r in zip(t["episodes"], error_rows(len(t["episodes"]), msg, tb)):
-                        results[i] = {"index": i, "scenario": sd["name"], "variant": t["variant"], "start": start, "seed": seed, **r}
+                        results[i] = {
+                            "index": i,
+                            "scenario": sd["name"],
+                            "variant": t["variant"],
+                            "start": start,
+                            "seed": seed,
+                            **r,
+                        }
         _drain(q, bar)
         ex.shutdown(wait=True)
     except KeyboardInterrupt:
@@ -235,8 +271,12 @@ def _run_ray(sd, tasks, success, address, bar, results) -> None:
     except ModuleNotFoundError:
         raise ValueError("--backend ray needs Ray: pip install 'pf_gym[ray]'") from None
     if not ray.is_initialized():
-        ray.init(address=address, include_dashboard=False, log_to_driver=False,
-                 runtime_env={"env_vars": {"NUMBA_NUM_THREADS": os.environ.get("NUMBA_NUM_THREADS", "1")}})  # fmt: skip
+        ray.init(
+            address=address,
+            include_dashboard=False,
+            log_to_driver=False,
+            runtime_env={"env_vars": {"NUMBA_NUM_THREADS": os.environ.get("NUMBA_NUM_THREADS", "1")}},
+        )
     remote = ray.remote(_ray_task)
     refs = {remote.remote(sd, t, success): t for t in tasks}
     pending = list(refs)

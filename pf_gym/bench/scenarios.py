@@ -76,8 +76,15 @@ ENV_KEYS = tuple(f.name for f in dataclasses.fields(TaskConfig) if f.init)
 #: claim settings accepted per kind (defaults in pf_gym.bench.claims)
 CLAIM_KEYS = {
     "generic": (),
-    "tracking-vs-following": ("tracking", "following", "clear_margin", "visible_error", "almost_none_ratio",
-                              "recovered_tolerance", "theta_dot_tolerance"),
+    "tracking-vs-following": (
+        "tracking",
+        "following",
+        "clear_margin",
+        "visible_error",
+        "almost_none_ratio",
+        "recovered_tolerance",
+        "theta_dot_tolerance",
+    ),
     "stability": ("profiles", "ablation", "ablation_reference", "final_tolerance", "theta_dot_tolerance"),
 }
 
@@ -134,8 +141,10 @@ class Start:
             q = quat.normalize(np.asarray(s["q"], dtype=float), f"start {self.name!r}: q")
         elif "attitude_ypr_deg" in s:
             yaw, pitch, roll = np.radians(s["attitude_ypr_deg"])
-            r = quat.mul(quat.mul(quat.from_axis_angle([0, 0, 1], yaw), quat.from_axis_angle([0, 1, 0], pitch)),
-                         quat.from_axis_angle([1, 0, 0], roll))  # fmt: skip
+            r = quat.mul(
+                quat.mul(quat.from_axis_angle([0, 0, 1], yaw), quat.from_axis_angle([0, 1, 0], pitch)),
+                quat.from_axis_angle([1, 0, 0], roll),
+            )
             q = quat.mul(ref.attitude(theta), r)
         if "qe_scalar_sign" in s:
             if theta is None:
@@ -229,8 +238,15 @@ class Scenario:
         return [(n, seed) for n in names for seed in self.run.seed_list]
 
     # -- derived scenarios
-    def replace(self, *, seeds: int | None = None, seed: int | None = None, variants=None, max_time: float | None = None,
-                record_every: int | None = None) -> "Scenario":  # fmt: skip
+    def replace(
+        self,
+        *,
+        seeds: int | None = None,
+        seed: int | None = None,
+        variants=None,
+        max_time: float | None = None,
+        record_every: int | None = None,
+    ) -> "Scenario":
         """A copy with other seeds / variants / horizon (validated again)."""
         d = self.to_dict()
         if seeds is not None:

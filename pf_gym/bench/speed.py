@@ -84,11 +84,18 @@ class Row:
 def parse_args(argv=None) -> Args:
     d = Args()
     ap = argparse.ArgumentParser(prog="pf-gym speed", description=__doc__.splitlines()[0])
-    ap.add_argument("--sizes", default=",".join(map(str, d.sizes)), help="comma-separated N of the vector-env rows (default %(default)s)")
+    ap.add_argument(
+        "--sizes", default=",".join(map(str, d.sizes)), help="comma-separated N of the vector-env rows (default %(default)s)"
+    )
     ap.add_argument("--seconds", type=float, default=d.seconds, help="timed seconds per block (default %(default)s)")
     ap.add_argument("--repeats", type=int, default=d.repeats, help="timed blocks per row, best reported (default %(default)s)")
     ap.add_argument("--steps", type=int, default=None, help="env-steps per block instead of --seconds")
-    ap.add_argument("--threads", type=int, default=d.threads, help="also time the vector env with this many threads (sizes >= 2 x pf_gym.envs.vector.MIN_ROWS_PER_THREAD)")
+    ap.add_argument(
+        "--threads",
+        type=int,
+        default=d.threads,
+        help="also time the vector env with this many threads (sizes >= 2 x pf_gym.envs.vector.MIN_ROWS_PER_THREAD)",
+    )
     ap.add_argument("--reference", default=d.reference, help="reference of the env (default %(default)s)")
     ap.add_argument("--profile", default=d.profile, help="velocity profile of the controller (default %(default)s)")
     ap.add_argument("--json", default=None, help="write the results to this JSON file")
@@ -107,8 +114,18 @@ def parse_args(argv=None) -> Args:
         ap.error("--sizes must be integers >= 1")
     if not seconds > 0 or repeats < 1 or (ns.steps is not None and ns.steps < 1) or ns.threads < 1:
         ap.error("--seconds must be > 0, --repeats, --steps and --threads >= 1")
-    return Args(sizes=sizes, seconds=seconds, repeats=repeats, steps=ns.steps, threads=ns.threads, reference=ns.reference,
-                profile=ns.profile, json=ns.json, check=ns.check, quick=ns.quick)  # fmt: skip
+    return Args(
+        sizes=sizes,
+        seconds=seconds,
+        repeats=repeats,
+        steps=ns.steps,
+        threads=ns.threads,
+        reference=ns.reference,
+        profile=ns.profile,
+        json=ns.json,
+        check=ns.check,
+        quick=ns.quick,
+    )
 
 
 def machine() -> dict:
@@ -223,8 +240,11 @@ def run(args: Args, out=sys.stdout) -> tuple[dict, list[Row]]:
         f"load average {info['loadavg']} (other processes slow the rows down)",
         file=out,
     )
-    print(f"blocks: {args.repeats} × {f'{args.steps} env-steps' if args.steps else f'{args.seconds:g} s'} per row, best reported; "
-          f"reference {args.reference!r}, controller pose-following/{args.profile}", file=out)  # fmt: skip
+    print(
+        f"blocks: {args.repeats} × {f'{args.steps} env-steps' if args.steps else f'{args.seconds:g} s'} per row, best reported; "
+        f"reference {args.reference!r}, controller pose-following/{args.profile}",
+        file=out,
+    )
     print(f"{'case':<28} {'N':>6} {'thr':>3} {'env-steps/s':>13} {'× Pendulum':>11} {'reset ms':>9}  target", file=out)
     rows: list[Row] = []
 
@@ -238,7 +258,11 @@ def run(args: Args, out=sys.stdout) -> tuple[dict, list[Row]]:
             row.target = (f"≥ {value:g}× Pendulum" if kind == "ratio" else f"≥ {value:,.0f}") + ("  ok" if row.ok else "  MISSED")
         n = "" if row.n is None else str(row.n)
         reset = "" if row.reset_ms is None else f"{row.reset_ms:9.1f}"
-        print(f"{row.case:<28} {n:>6} {row.threads:>3} {row.rate:>13,.0f} {row.ratio:>11.2f} {reset:>9}  {row.target}", file=out, flush=True)
+        print(
+            f"{row.case:<28} {n:>6} {row.threads:>3} {row.rate:>13,.0f} {row.ratio:>11.2f} {reset:>9}  {row.target}",
+            file=out,
+            flush=True,
+        )
 
     env = gym.make("Pendulum-v1")
     emit(Row("Pendulum-v1, zero action", None, bench_single(env, args=args)))
@@ -254,7 +278,9 @@ def run(args: Args, out=sys.stdout) -> tuple[dict, list[Row]]:
 
         configs += [(n, args.threads) for n in args.sizes if n >= 2 * MIN_ROWS_PER_THREAD]
     for n, threads in configs:
-        venv = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", reference=args.reference, threads=threads)
+        venv = gym.make_vec(
+            ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", reference=args.reference, threads=threads
+        )
         t0 = time.perf_counter()
         venv.reset(seed=0)
         reset_ms = 1e3 * (time.perf_counter() - t0)

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 
-import numpy as np
 import gymnasium as gym
+import numpy as np
 from gymnasium import spaces
 
 from ..dynamics import NU
@@ -16,8 +16,17 @@ from .task import Batch, TaskConfig, action_high_f32, observation_bounds
 CONFIG_KEYWORDS = tuple(f.name for f in dataclasses.fields(TaskConfig) if f.init)
 
 FAILURES = K.FAILURES
-INFO_SCALARS = ("t", "theta", "theta_dot", "position_error", "attitude_error", "attitude_distance",
-                "transverse_distance", "int_position_error", "int_attitude_error")  # fmt: skip
+INFO_SCALARS = (
+    "t",
+    "theta",
+    "theta_dot",
+    "position_error",
+    "attitude_error",
+    "attitude_distance",
+    "transverse_distance",
+    "int_position_error",
+    "int_attitude_error",
+)
 
 
 def info_from_aux(aux: np.ndarray) -> dict:
@@ -319,9 +328,7 @@ class PoseFollowingEnv(gym.Env):
 
             self._renderer = Renderer(self.reference, human=self.render_mode == "human", fps=self.metadata["render_fps"])
         b = self._batch
-        frame = self._renderer.draw(
-            self._x0, self._trail[: self._trail_n], self._aux0[K.A_DIST : K.A_DIST + 6], b.t[0]
-        )
+        frame = self._renderer.draw(self._x0, self._trail[: self._trail_n], self._aux0[K.A_DIST : K.A_DIST + 6], b.t[0])
         return frame if self.render_mode == "rgb_array" else None
 
     def close(self):

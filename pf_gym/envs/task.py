@@ -82,7 +82,15 @@ class TaskConfig:
                     raise ValueError(f"reward_weights[{k!r}] must be a non-negative number, got {value!r}")
                 w[k] = v
         self.reward_weights = w
-        for name in ("force_limit", "torque_limit", "theta_ddot_limit", "theta_tolerance", "max_position_error", "max_speed", "max_angular_speed"):
+        for name in (
+            "force_limit",
+            "torque_limit",
+            "theta_ddot_limit",
+            "theta_tolerance",
+            "max_position_error",
+            "max_speed",
+            "max_angular_speed",
+        ):
             setattr(self, name, _positive(getattr(self, name), name))
         if self.table_nodes is not None and (
             isinstance(self.table_nodes, bool) or not isinstance(self.table_nodes, (int, np.integer)) or self.table_nodes < 8
@@ -180,7 +188,9 @@ def initial_state(cfg: TaskConfig, rng: np.random.Generator, options: dict | Non
         raise ValueError(f"reset option 'theta' must lie in [{ref.theta0}, {ref.thetaf}], got {theta}")
     rs = options.get("random_start", False)
     if rs is not True and rs is not False and rs is not None and not isinstance(rs, dict):
-        raise ValueError(f"reset option 'random_start' must be True/False or a dict with keys {list(RANDOM_START_KEYS)}, got {rs!r}")
+        raise ValueError(
+            f"reset option 'random_start' must be True/False or a dict with keys {list(RANDOM_START_KEYS)}, got {rs!r}"
+        )
     anchor = None
     if rs:
         spec = {} if rs is True else rs
@@ -348,9 +358,27 @@ class Batch:
     def step(self, actions) -> None:
         tab = self.cfg.table
         bad = K.step_batch(
-            self.x, self.t, actions, self.ulo, self.uhi, self.mass, self.J, self.Jinv, self.timing, self.pulses,
-            self.noise, self.obs_noise, tab.data, tab.theta0, tab.h, tab.thetaf, self.cfgv, self.obs, self.aux, self.reward,
-        )  # fmt: skip
+            self.x,
+            self.t,
+            actions,
+            self.ulo,
+            self.uhi,
+            self.mass,
+            self.J,
+            self.Jinv,
+            self.timing,
+            self.pulses,
+            self.noise,
+            self.obs_noise,
+            tab.data,
+            tab.theta0,
+            tab.h,
+            tab.thetaf,
+            self.cfgv,
+            self.obs,
+            self.aux,
+            self.reward,
+        )
         if bad >= 0:
             raise ValueError(f"action must be finite; got {np.asarray(actions)[bad].tolist()} (entry {bad} of the batch)")
 

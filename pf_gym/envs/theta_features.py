@@ -11,14 +11,12 @@ Used by :class:`pf_gym.envs.theta_policy.ThetaPolicyEnv` and
 in both.
 """
 
-
 from __future__ import annotations
 
 import math
 
 import numba as nb
 import numpy as np
-import gymnasium as gym
 from gymnasium import spaces
 
 from baselines.base import MODE_EXTERNAL, dual_gain, env_model, positive
@@ -26,12 +24,10 @@ from baselines.pose_following import dq_law_batch
 
 from .. import disturbances as dist
 from .._numba import NJIT, dq_translation, matvec, qlog, qrot_inv, vcross, vdot, vnorm, vscale, vsub
-from ..bench.score import FAILURE_PENALTY, W_DEVIATION, composite_score
 from ..dynamics import NU, NX
 from ..references import table as T
 from ..references.table import NCH, eval_into
 from .kernel import OBS_DIM
-from .pose_following import PoseFollowingEnv
 
 #: θ fractions (of the domain) ahead of θ at which the path curvature is observed
 LOOKAHEAD = (0.0, 0.02, 0.05, 0.1)
@@ -70,14 +66,32 @@ def default_disturbances() -> tuple:
       values, so this is model error).
     """
     return (
-        dist.RandomPulse(start=(0.1, 0.9), duration=(0.02, 0.1), force_magnitude=(0.0, 6.0),
-                         torque_magnitude=(0.0, 0.02), window="theta", planar=True),
-        dist.RandomPulse(start=(0.0, 12.0), duration=(0.2, 1.5), force_magnitude=(0.0, 6.0),
-                         torque_magnitude=(0.0, 0.02), window="time", planar=True),
-        dist.RandomPulse(start=(0.0, 0.0), duration=(1e4, 1e4), force_magnitude=(0.0, 0.5),
-                         torque_magnitude=(0.0, 0.0), window="time", planar=True),
+        dist.RandomPulse(
+            start=(0.1, 0.9),
+            duration=(0.02, 0.1),
+            force_magnitude=(0.0, 6.0),
+            torque_magnitude=(0.0, 0.02),
+            window="theta",
+            planar=True,
+        ),
+        dist.RandomPulse(
+            start=(0.0, 12.0),
+            duration=(0.2, 1.5),
+            force_magnitude=(0.0, 6.0),
+            torque_magnitude=(0.0, 0.02),
+            window="time",
+            planar=True,
+        ),
+        dist.RandomPulse(
+            start=(0.0, 0.0),
+            duration=(1e4, 1e4),
+            force_magnitude=(0.0, 0.5),
+            torque_magnitude=(0.0, 0.0),
+            window="time",
+            planar=True,
+        ),
         dist.MassRandomization(mass_range=(0.8, 1.2), inertia_range=(0.8, 1.2)),
-    )  # fmt: skip
+    )
 
 
 def default_random_start(reference) -> dict:
@@ -136,8 +150,23 @@ class InnerLoop:
         uext = -self.k_theta * (x[:, 14] - v_cmd)
         out = np.empty((x.shape[0], NU))
         data, th0, h = self._tab
-        dq_law_batch(x, data, th0, h, self.model["mass"], self._J, self._Jinv, self.kp, self.kv, self.k_theta,
-                     self._law, self.lambda_switch, uext, 0.0, out)  # fmt: skip
+        dq_law_batch(
+            x,
+            data,
+            th0,
+            h,
+            self.model["mass"],
+            self._J,
+            self._Jinv,
+            self.kp,
+            self.kv,
+            self.k_theta,
+            self._law,
+            self.lambda_switch,
+            uext,
+            0.0,
+            out,
+        )
         return out
 
 
@@ -190,11 +219,15 @@ def features_rows(obs, rows, tab, th0, h, thetaf, lookahead, mass, J, v_max, v0,
         th_norm = 0.0
         rate = 0.0
         if el > 0.0:
-            fw = ((o[3] - v0[i, 0] - dv[i, 0]) * mass / el, (o[4] - v0[i, 1] - dv[i, 1]) * mass / el,
-                  (o[5] - v0[i, 2] - dv[i, 2]) * mass / el)  # fmt: skip
+            fw = (
+                (o[3] - v0[i, 0] - dv[i, 0]) * mass / el,
+                (o[4] - v0[i, 1] - dv[i, 1]) * mass / el,
+                (o[5] - v0[i, 2] - dv[i, 2]) * mass / el,
+            )
             fh = qrot_inv(qd, fw)
-            tw = matvec(J, ((o[10] - w0[i, 0] - dw[i, 0]) / el, (o[11] - w0[i, 1] - dw[i, 1]) / el,
-                            (o[12] - w0[i, 2] - dw[i, 2]) / el))  # fmt: skip
+            tw = matvec(
+                J, ((o[10] - w0[i, 0] - dw[i, 0]) / el, (o[11] - w0[i, 1] - dw[i, 1]) / el, (o[12] - w0[i, 2] - dw[i, 2]) / el)
+            )
             th_norm = vnorm(tw)
             rate = (dperp - dperp0[i]) / el
         f = out[i]
@@ -300,8 +333,25 @@ class ThetaFeatures:
 
     def _run(self, obs, rows) -> None:
         data, th0, h, thf = self._tab
-        features_rows(obs, rows, data, th0, h, thf, self._look, self.mass, self.J, self.v_max, self.v0, self.w0,
-                      self.dv, self.dw, self.elapsed, self.dperp0, self._out)  # fmt: skip
+        features_rows(
+            obs,
+            rows,
+            data,
+            th0,
+            h,
+            thf,
+            self._look,
+            self.mass,
+            self.J,
+            self.v_max,
+            self.v0,
+            self.w0,
+            self.dv,
+            self.dw,
+            self.elapsed,
+            self.dperp0,
+            self._out,
+        )
 
     @staticmethod
     def _check(obs) -> np.ndarray:
@@ -321,8 +371,18 @@ class ThetaFeatures:
 
     def record(self, obs, action) -> None:
         """Accumulate the velocity change that ``action`` (``(N, 7)``, physical, applied from ``obs``) predicts."""
-        record_rows(self._check(obs), np.ascontiguousarray(action, dtype=np.float64), self.high, self.dt, self.mass,
-                    self.J, self.Jinv, self.dv, self.dw, self.elapsed)  # fmt: skip
+        record_rows(
+            self._check(obs),
+            np.ascontiguousarray(action, dtype=np.float64),
+            self.high,
+            self.dt,
+            self.mass,
+            self.J,
+            self.Jinv,
+            self.dv,
+            self.dw,
+            self.elapsed,
+        )
 
     def __call__(self, obs, rows=None) -> np.ndarray:
         """Features ``(len(rows), FEATURE_DIM)`` of ``obs[rows]`` (default all rows); restarts their accumulation."""
@@ -347,5 +407,3 @@ def _v_range(value) -> tuple:
     if a.shape != (2,) or not np.all(np.isfinite(a)) or not 0.0 <= a[0] < a[1]:
         raise ValueError(f"v_range must be (v_min, v_max) with 0 <= v_min < v_max, got {value!r}")
     return float(a[0]), float(a[1])
-
-

@@ -20,14 +20,24 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 import gymnasium as gym
+import numpy as np
 from gymnasium import spaces
 
 from ..bench.score import FAILURE_PENALTY, W_DEVIATION, composite_score
 from .pose_following import PoseFollowingEnv
-from .theta_features import (FEATURE_CLIP, FEATURE_DIM, InnerLoop, ThetaFeatures, _v_range,
-                             action_high, decision_steps, default_disturbances, default_random_start, theta_command)  # fmt: skip
+from .theta_features import (
+    FEATURE_CLIP,
+    FEATURE_DIM,
+    InnerLoop,
+    ThetaFeatures,
+    _v_range,
+    decision_steps,
+    default_disturbances,
+    default_random_start,
+    theta_command,
+)
+
 
 class ThetaPolicyEnv(gym.Env):
     r"""
@@ -124,14 +134,29 @@ class ThetaPolicyEnv(gym.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, *, reference="sine", dt: float = 3e-3, decision_period: float = 0.03, disturbances=None,
-                 random_start=True, v_range=(0.01, 0.075), k_theta: float = 1.0, kp=3.0, kv=3.0,
-                 lambda_switch: bool = True, progress_weight: float | None = None, max_time: float = 60.0,
-                 mass: float = 1.0, inertia=(0.01, 0.01, 0.01)):  # fmt: skip
+    def __init__(
+        self,
+        *,
+        reference="sine",
+        dt: float = 3e-3,
+        decision_period: float = 0.03,
+        disturbances=None,
+        random_start=True,
+        v_range=(0.01, 0.075),
+        k_theta: float = 1.0,
+        kp=3.0,
+        kv=3.0,
+        lambda_switch: bool = True,
+        progress_weight: float | None = None,
+        max_time: float = 60.0,
+        mass: float = 1.0,
+        inertia=(0.01, 0.01, 0.01),
+    ):
         if disturbances is None:
             disturbances = default_disturbances()
-        self.inner = PoseFollowingEnv(reference=reference, dt=dt, disturbances=disturbances, max_time=max_time,
-                                      mass=mass, inertia=inertia)  # fmt: skip
+        self.inner = PoseFollowingEnv(
+            reference=reference, dt=dt, disturbances=disturbances, max_time=max_time, mass=mass, inertia=inertia
+        )
         self.reference = self.inner.reference
         self.dt = self.inner.dt
         self.max_time = self.inner.config.max_time
@@ -162,9 +187,15 @@ class ThetaPolicyEnv(gym.Env):
 
     def policy_config(self) -> dict:
         """What a controller needs to reproduce this env's decisions (stored with trained models)."""
-        return {"decision_period": self.decision_period, "v_range": list(self.v_range), "k_theta": self.loop.k_theta,
-                "kp": self.loop.kp.tolist(), "kv": self.loop.kv.tolist(), "lambda_switch": self.loop.lambda_switch,
-                "feature_dim": FEATURE_DIM}  # fmt: skip
+        return {
+            "decision_period": self.decision_period,
+            "v_range": list(self.v_range),
+            "k_theta": self.loop.k_theta,
+            "kp": self.loop.kp.tolist(),
+            "kv": self.loop.kv.tolist(),
+            "lambda_switch": self.loop.lambda_switch,
+            "feature_dim": FEATURE_DIM,
+        }
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -203,8 +234,12 @@ class ThetaPolicyEnv(gym.Env):
         failed = done and (bool(info["failure"]) or truncated)
         # a failed episode is charged the time limit as its completion time (pf_gym.bench.score)
         t_end = self.max_time if failed else info["t"]
-        reward = (self.progress_weight * (info["theta"] - th0) - (t_end - t0) - W_DEVIATION * (self._int_dperp - int0)
-                  - FAILURE_PENALTY * failed) / self.decision_period  # fmt: skip
+        reward = (
+            self.progress_weight * (info["theta"] - th0)
+            - (t_end - t0)
+            - W_DEVIATION * (self._int_dperp - int0)
+            - FAILURE_PENALTY * failed
+        ) / self.decision_period
         info = dict(info, theta_command=float(v[0]), int_transverse_distance=self._int_dperp)
         if done:
             info["completion_time"] = t_end

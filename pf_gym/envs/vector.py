@@ -14,8 +14,8 @@ from __future__ import annotations
 import copy as _copy
 from concurrent.futures import ThreadPoolExecutor
 
-import numpy as np
 import gymnasium as gym
+import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
@@ -29,8 +29,23 @@ from .task import RESET_OPTIONS, Batch, TaskConfig, action_high_f32, observation
 #: per-env shape of each reset option (a value with one more leading axis of length N is per env)
 OPTION_NDIM = {"p": 1, "v": 1, "q": 1, "w": 1, "theta": 0, "theta_dot": 0}
 #: arrays of :class:`~pf_gym.envs.task.Batch` with one row per body; the others are shared
-BATCH_ROW_ARRAYS = ("x", "t", "u", "mass", "J", "Jinv", "timing", "pulses", "noise", "obs_noise", "wrench_std",
-                    "obs_std", "obs", "aux", "reward")  # fmt: skip
+BATCH_ROW_ARRAYS = (
+    "x",
+    "t",
+    "u",
+    "mass",
+    "J",
+    "Jinv",
+    "timing",
+    "pulses",
+    "noise",
+    "obs_noise",
+    "wrench_std",
+    "obs_std",
+    "obs",
+    "aux",
+    "reward",
+)
 BATCH_SHARED_ARRAYS = ("ulo", "uhi", "cfgv", "obs_lo", "obs_hi")
 #: fewest bodies per thread worth a thread (below it the step runs in the calling thread; on a
 #: 2-core machine the hand-off costs about as much as stepping ~1000 bodies)
@@ -77,7 +92,9 @@ def split_options(options, n: int, name: str = "options") -> list:
             if o is not None and not isinstance(o, dict):
                 raise ValueError(f"{name}[{i}] must be a dict or None, got {o!r}")
         return list(options)
-    raise ValueError(f"{name} must be None, a dict (keys among {list(RESET_OPTIONS)}) or a sequence of {n} dicts, got {options!r}")
+    raise ValueError(
+        f"{name} must be None, a dict (keys among {list(RESET_OPTIONS)}) or a sequence of {n} dicts, got {options!r}"
+    )
 
 
 def _autoreset_mode(value) -> AutoresetMode:
@@ -206,8 +223,16 @@ class PoseFollowingVectorEnv(VectorEnv):
     ):
         unknown = sorted(set(kwargs) - set(CONFIG_KEYWORDS))
         if unknown:
-            accepted = ["num_envs", "max_episode_steps", "autoreset_mode", "autoreset_options", "copy", "threads",
-                        "render_mode", *CONFIG_KEYWORDS]  # fmt: skip
+            accepted = [
+                "num_envs",
+                "max_episode_steps",
+                "autoreset_mode",
+                "autoreset_options",
+                "copy",
+                "threads",
+                "render_mode",
+                *CONFIG_KEYWORDS,
+            ]
             raise TypeError(f"PoseFollowingVectorEnv: unknown keyword argument(s) {unknown}; accepted: {accepted}")
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")

@@ -34,8 +34,15 @@ __all__ = [
 
 #: Waypoints (x, y, z) [m] of the closed spatial curve of study 2 (the authors' parameters).
 SPATIAL_WAYPOINTS = (
-    (0.0, -3.0, 2.0), (1.0, -2.0, 2.0), (0.0, 0.0, 3.0), (1.0, 1.0, 5.0), (0.0, 1.0, 7.0),
-    (-1.0, 1.0, 5.0), (0.0, 0.0, 3.0), (-1.0, -2.0, 2.0), (0.0, -3.0, 2.0),
+    (0.0, -3.0, 2.0),
+    (1.0, -2.0, 2.0),
+    (0.0, 0.0, 3.0),
+    (1.0, 1.0, 5.0),
+    (0.0, 1.0, 7.0),
+    (-1.0, 1.0, 5.0),
+    (0.0, 0.0, 3.0),
+    (-1.0, -2.0, 2.0),
+    (0.0, -3.0, 2.0),
 )
 
 
@@ -80,7 +87,5 @@ def make_reference(name: str, **kwargs) -> Reference:
     params = inspect.signature(factory).parameters
     unknown = sorted(set(kwargs) - set(params))
     if unknown:
-        raise TypeError(
-            f"make_reference({name!r}): unknown keyword argument(s) {unknown}; accepted: {list(params)}"
-        )
+        raise TypeError(f"make_reference({name!r}): unknown keyword argument(s) {unknown}; accepted: {list(params)}")
     return factory(**kwargs)

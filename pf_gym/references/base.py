@@ -20,7 +20,6 @@ have shape ``θ.shape + (3,)`` (or ``(4,)``, ``(8,)``, ``(3, 3)``), float64.
 from __future__ import annotations
 
 import abc
-
 import copy
 import math
 

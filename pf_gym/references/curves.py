@@ -109,8 +109,7 @@ class Helix(Path):
     negative), so the arc length is ``turns · sqrt((2π r)² + pitch²)``.
     """
 
-    def __init__(self, radius: float = 1.0, pitch: float = 0.5, turns: float = 2.0,
-                 center=(0.0, 0.0, 0.0), phase: float = 0.0):
+    def __init__(self, radius: float = 1.0, pitch: float = 0.5, turns: float = 2.0, center=(0.0, 0.0, 0.0), phase: float = 0.0):
         self.radius = _finite_scalar(radius, "radius")
         self.pitch = _finite_scalar(pitch, "pitch")
         self.turns = _finite_scalar(turns, "turns")
@@ -167,8 +166,7 @@ class WaypointSpline(Path):
     tangent-following frame. At a knot the right-hand piece is evaluated.
     """
 
-    def __init__(self, points, closed: bool = False, theta=None, end_condition: str = "not-a-knot",
-                 name: str | None = None):
+    def __init__(self, points, closed: bool = False, theta=None, end_condition: str = "not-a-knot", name: str | None = None):
         pts = np.array(points, dtype=np.float64, copy=True) if _is_numeric(points) else None
         if pts is None or pts.ndim != 2 or pts.shape[1] != 3:
             shape = None if pts is None else pts.shape
@@ -315,9 +313,20 @@ class CallablePath(Path):
     ``breakpoints`` (optional) are θ values where the path is only piecewise smooth.
     """
 
-    def __init__(self, p, dp=None, ddp=None, dddp=None, theta0: float = 0.0, thetaf: float = 1.0,
-                 closed: bool = False, name: str = "callable path", fd_step: float | None = None,
-                 extrapolate: bool = False, breakpoints=None):
+    def __init__(
+        self,
+        p,
+        dp=None,
+        ddp=None,
+        dddp=None,
+        theta0: float = 0.0,
+        thetaf: float = 1.0,
+        closed: bool = False,
+        name: str = "callable path",
+        fd_step: float | None = None,
+        extrapolate: bool = False,
+        breakpoints=None,
+    ):
         self.theta0 = _finite_scalar(theta0, "theta0")
         self.thetaf = _finite_scalar(thetaf, "thetaf")
         if not self.thetaf > self.theta0:

@@ -63,7 +63,7 @@ def fd_derivative(f, theta, k: int, lo: float, hi: float, h: float, extrapolate:
     else:
         central = (flat - m * h >= lo) & (flat + m * h <= hi)
         n_s = 2 * m + 3
-        s_lo = np.ceil((lo - flat) / h).astype(np.int64)             # first offset >= lo
+        s_lo = np.ceil((lo - flat) / h).astype(np.int64)  # first offset >= lo
         s_hi = np.floor((hi - flat) / h).astype(np.int64) - (n_s - 1)  # last offset <= hi
         groups = [(central, None), (~central, np.where(flat - m * h < lo, s_lo, s_hi))]
     out = None

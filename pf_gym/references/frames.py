@@ -68,8 +68,9 @@ def _left_matrix(w):
     """``(…, 4, 4)`` matrix ``L`` with ``L q = [0, w] ∘ q``."""
     x, y, z = w[..., 0], w[..., 1], w[..., 2]
     o = np.zeros_like(x)
-    return np.stack([np.stack([o, -x, -y, -z], -1), np.stack([x, o, -z, y], -1),
-                     np.stack([y, z, o, -x], -1), np.stack([z, -y, x, o], -1)], -2)
+    return np.stack(
+        [np.stack([o, -x, -y, -z], -1), np.stack([x, o, -z, y], -1), np.stack([y, z, o, -x], -1), np.stack([z, -y, x, o], -1)], -2
+    )
 
 
 def _rk4_matrix(w0, wm, w1, h):
@@ -256,8 +257,9 @@ class AttitudeFunction(Frame):
     relative (ω′ ~3e-9 when ``omega`` is given); see :class:`~.curves.CallablePath` for the error behaviour.
     """
 
-    def __init__(self, q_of_theta, omega=None, d_omega=None, fd_step: float | None = None,
-                 extrapolate: bool = False, tol: float = 1e-6):
+    def __init__(
+        self, q_of_theta, omega=None, d_omega=None, fd_step: float | None = None, extrapolate: bool = False, tol: float = 1e-6
+    ):
         for label, f in (("q_of_theta", q_of_theta), ("omega", omega), ("d_omega", d_omega)):
             if f is not None and not callable(f):
                 raise ValueError(f"{label} must be callable or None, got {type(f).__name__}")
@@ -279,8 +281,7 @@ class AttitudeFunction(Frame):
         if np.any(dots <= 0):
             i = int(np.argmax(dots <= 0))
             raise ValueError(
-                f"q_of_theta must be continuous in θ (no q → −q sign flips): "
-                f"q(θ)·q(θ+Δ) = {dots[i]:.3g} at θ = {th[i]:.6g}"
+                f"q_of_theta must be continuous in θ (no q → −q sign flips): q(θ)·q(θ+Δ) = {dots[i]:.3g} at θ = {th[i]:.6g}"
             )
         for label, f in (("omega", self._wf), ("d_omega", self._dwf)):
             if f is not None and not np.all(np.isfinite(self._call(f, th, 3, label))):

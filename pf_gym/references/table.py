@@ -154,16 +154,16 @@ class ReferenceTable:
         val, der = data[:, :NCH], data[:, NCH:]
         p, dp, ddp, dddp = ref.position(th), ref.d_position(th), ref.dd_position(th), ref.ddd_position(th)
         q, w, dw = ref.attitude(th), ref.omega(th), ref.d_omega(th)
-        val[:, P:P + 3], der[:, P:P + 3] = p, dp
-        val[:, DP:DP + 3], der[:, DP:DP + 3] = dp, ddp
-        val[:, DDP:DDP + 3], der[:, DDP:DDP + 3] = ddp, dddp
-        val[:, Q:Q + 4] = q
+        val[:, P : P + 3], der[:, P : P + 3] = p, dp
+        val[:, DP : DP + 3], der[:, DP : DP + 3] = dp, ddp
+        val[:, DDP : DDP + 3], der[:, DDP : DDP + 3] = ddp, dddp
+        val[:, Q : Q + 4] = q
         from .. import quat
 
         wq = np.concatenate([np.zeros((n, 1)), w], axis=1)
-        der[:, Q:Q + 4] = 0.5 * quat.mul(wq, q)
-        val[:, W:W + 3], der[:, W:W + 3] = w, dw
-        val[:, DW:DW + 3], der[:, DW:DW + 3] = dw, _grid_derivative(dw, h)
+        der[:, Q : Q + 4] = 0.5 * quat.mul(wq, q)
+        val[:, W : W + 3], der[:, W : W + 3] = w, dw
+        val[:, DW : DW + 3], der[:, DW : DW + 3] = dw, _grid_derivative(dw, h)
         val[:, S] = ref.arc_length(th)
         der[:, S] = np.linalg.norm(dp, axis=1)
         return cls(data, ref.theta0, ref.thetaf)

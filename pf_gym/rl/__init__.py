@@ -120,15 +120,20 @@ class LearnedThetaController:
         self.policy = model
         self.config = dict(config)
         if int(config.get("feature_dim", -1)) != FEATURE_DIM:
-            raise ValueError(f"the model's θ-policy config has feature_dim {config.get('feature_dim')!r}, "
-                             f"this pf_gym computes {FEATURE_DIM} features")  # fmt: skip
+            raise ValueError(
+                f"the model's θ-policy config has feature_dim {config.get('feature_dim')!r}, "
+                f"this pf_gym computes {FEATURE_DIM} features"
+            )
         obs_shape = getattr(model.observation_space, "shape", None)
         if obs_shape != (FEATURE_DIM,) or getattr(model.action_space, "shape", None) != (1,):
-            raise ValueError(f"a θ-policy must map ({FEATURE_DIM},) features to a (1,) action, "
-                             f"got {obs_shape} -> {getattr(model.action_space, 'shape', None)}")  # fmt: skip
+            raise ValueError(
+                f"a θ-policy must map ({FEATURE_DIM},) features to a (1,) action, "
+                f"got {obs_shape} -> {getattr(model.action_space, 'shape', None)}"
+            )
         self.v_range = tuple(float(v) for v in config["v_range"])
-        self.loop = InnerLoop(env, kp=config["kp"], kv=config["kv"], k_theta=config["k_theta"],
-                              lambda_switch=bool(config["lambda_switch"]))  # fmt: skip
+        self.loop = InnerLoop(
+            env, kp=config["kp"], kv=config["kv"], k_theta=config["k_theta"], lambda_switch=bool(config["lambda_switch"])
+        )
         self.k = decision_steps(float(config["decision_period"]), self.loop.model["dt"])
         self.features = ThetaFeatures(self.loop.model, action_high(env), self.v_range[1])
         self._count = None
@@ -250,8 +255,12 @@ def run_episode(env, controller, seed=None, options=None) -> dict:
             break
     failed = bool(info["failure"]) or not terminated
     t_end = float(env.unwrapped.config.max_time) if failed else float(info["t"])
-    return {"completion_time": t_end, "int_transverse_distance": integral, "failed": failed,
-            "score": composite_score(t_end, integral, failed)}  # fmt: skip
+    return {
+        "completion_time": t_end,
+        "int_transverse_distance": integral,
+        "failed": failed,
+        "score": composite_score(t_end, integral, failed),
+    }
 
 
 def mean_ci(values) -> tuple:
@@ -283,6 +292,14 @@ def evaluate_theta_model(model, env_kwargs: dict, seeds, options=None) -> dict:
     return {"mean_score": mean, "ci95": half, "scores": [float(s) for s in scores]}
 
 
-
 # training helpers, re-exported for the scripts in experiments/
-from .training import load_hyperparams, make_vec_env, progress_callback, seeded_eval_callback, parse_dataclass, parse_env_kwargs, versions, build_model  # noqa: E402
+from .training import (
+    build_model,
+    load_hyperparams,
+    make_vec_env,
+    parse_dataclass,
+    parse_env_kwargs,
+    progress_callback,
+    seeded_eval_callback,
+    versions,
+)  # noqa: E402

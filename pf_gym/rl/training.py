@@ -41,8 +41,15 @@ def make_vec_env(env_id: str, n_envs: int, seed: int, env_kwargs: dict, vec: str
     cls = DummyVecEnv if vec == "dummy" else SubprocVecEnv
     kwargs = {"start_method": "fork"} if vec == "subproc" else None
     # a factory rather than the id: SB3 would otherwise try render_mode="rgb_array" first
-    return _make(functools.partial(gym.make, env_id), n_envs=n_envs, seed=seed, env_kwargs=env_kwargs, vec_env_cls=cls, vec_env_kwargs=kwargs,
-                 wrapper_class=wrapper)  # fmt: skip
+    return _make(
+        functools.partial(gym.make, env_id),
+        n_envs=n_envs,
+        seed=seed,
+        env_kwargs=env_kwargs,
+        vec_env_cls=cls,
+        vec_env_kwargs=kwargs,
+        wrapper_class=wrapper,
+    )
 
 
 def progress_callback(total: int):
@@ -59,8 +66,9 @@ def progress_callback(total: int):
             self.bar.update(max(0, min(total, self.model.num_timesteps) - self.bar.n))
             buf = self.model.ep_info_buffer
             if buf and self.n_calls % 50 == 0:
-                self.bar.set_postfix(ep_return=f"{np.mean([e['r'] for e in buf]):.1f}",
-                                     ep_len=f"{np.mean([e['l'] for e in buf]):.0f}")  # fmt: skip
+                self.bar.set_postfix(
+                    ep_return=f"{np.mean([e['r'] for e in buf]):.1f}", ep_len=f"{np.mean([e['l'] for e in buf]):.0f}"
+                )
             return True
 
         def _on_training_end(self):
@@ -97,8 +105,11 @@ def seeded_eval_callback(evaluate, eval_freq: int, save_path: str | None, meta: 
                 if save_path is not None:
                     save_model(self.model, save_path, dict(meta, best_timesteps=entry["timesteps"]))
             if self.verbose:
-                print(f"\n[eval] {entry['timesteps']} steps: score {res['mean_score']:.3f} ± {res['ci95']:.3f} "
-                      f"(best {self.best:.3f})", flush=True)  # fmt: skip
+                print(
+                    f"\n[eval] {entry['timesteps']} steps: score {res['mean_score']:.3f} ± {res['ci95']:.3f} "
+                    f"(best {self.best:.3f})",
+                    flush=True,
+                )
             return True
 
     return _SeededEval()
@@ -155,8 +166,14 @@ def versions() -> dict:
     sb3 = _sb3()
     from .. import __version__
 
-    return {"pf_gym": __version__, "stable_baselines3": sb3.__version__, "torch": torch.__version__,
-            "gymnasium": gymnasium.__version__, "numpy": np.__version__, "python": platform.python_version()}  # fmt: skip
+    return {
+        "pf_gym": __version__,
+        "stable_baselines3": sb3.__version__,
+        "torch": torch.__version__,
+        "gymnasium": gymnasium.__version__,
+        "numpy": np.__version__,
+        "python": platform.python_version(),
+    }
 
 
 def build_model(algo: str, env, hyper: dict, seed: int, tensorboard_log: str | None):
@@ -169,8 +186,9 @@ def build_model(algo: str, env, hyper: dict, seed: int, tensorboard_log: str | N
             import tensorboard  # noqa: F401
         except ImportError:
             raise ImportError("--tensorboard needs the tensorboard package: pip install tensorboard") from None
-    return cls(hyper.get("policy", "MlpPolicy"), env, seed=seed, device="cpu", verbose=0,
-               tensorboard_log=tensorboard_log, **kwargs)  # fmt: skip
+    return cls(
+        hyper.get("policy", "MlpPolicy"), env, seed=seed, device="cpu", verbose=0, tensorboard_log=tensorboard_log, **kwargs
+    )
 
 
 @dataclass
