@@ -12,9 +12,9 @@ deterministic=True)`` and ``reset()``, and accepts one observation or a batch.
 
 from __future__ import annotations
 
-from .decoupled_pd import DecoupledPD
-from .pose_following import PoseFollowing, PoseTracking
-from .profiles import PRESETS, CallableProfile, Constant, DistanceProfile, Profile, Sinusoidal, make_profile
+from baselines.decoupled_pd import DecoupledPD
+from baselines.pose_following import PoseFollowing, PoseTracking
+from baselines.profiles import PRESETS, CallableProfile, Constant, DistanceProfile, Profile, Sinusoidal, make_profile
 
 REGISTRY = {
     "pose-following": PoseFollowing,

@@ -1,4 +1,4 @@
-"""Shared machinery of the hand-designed controllers.
+"""The controller protocol and the shared machinery of the hand-designed controllers.
 
 Every controller implements Stable-Baselines3's policy interface::
 
@@ -6,105 +6,121 @@ Every controller implements Stable-Baselines3's policy interface::
 
 for one observation ``(obs_dim,)`` or a batch ``(N, obs_dim)``, plus
 ``reset()``. It reads the model it needs -- mass, inertia, reference table,
-timing law -- from the env it was made for (``env.unwrapped``, or the first
-sub-env / the native vector env), never from the simulator's ground truth.
-Only the physical state ``obs[..., :15]`` is used.
+timing law -- from the env's typed plant (:func:`pf_gym.envs.plant_of`: the
+nominal :class:`~pf_gym.model.plant.Plant`, through wrappers and vector envs),
+never from the simulator's ground truth. Only the physical state
+``obs[..., :15]`` is used.
 """
 
 from __future__ import annotations
 
+import abc
+
 import numpy as np
 
+from baselines.profiles import LAW_WIDTH, MODE_CLOCK, MODE_EXTERNAL, Profile, law_row, make_profile
+from pf_gym._validate import float_array
 from pf_gym._validate import positive_number as positive
-from pf_gym.dynamics import NU, NX
+from pf_gym.envs import plant_of
+from pf_gym.model.dynamics import NU, NX, THETA, THETA_DOT
+from pf_gym.model.plant import Plant
 
-from .profiles import Profile, make_profile
+#: the parameters of a compiled control law, as one named record (:func:`law_params`)
+LAW_PARAMS = np.dtype(
+    [
+        ("mass", "f8"),
+        ("J", "f8", (3, 3)),
+        ("Jinv", "f8", (3, 3)),
+        ("kp", "f8", (8,)),
+        ("kv", "f8", (8,)),
+        ("k_theta", "f8"),
+        ("law", "f8", (LAW_WIDTH,)),
+        ("lambda_switch", "b1"),
+        ("lookahead_dt", "f8"),
+        ("theta0", "f8"),
+        ("h", "f8"),
+    ]
+)
 
 
-def _model_from_config(cfg) -> dict:
-    return {
-        "mass": float(cfg.mass),
-        "inertia": np.asarray(cfg.J, dtype=float),
-        "table": cfg.table,
-        "reference": cfg.ref,
-        "dt": float(cfg.dt),
-        "timing_law": cfg.timing_law,
-    }
+def law_params(plant: Plant, *, kp, kv, k_theta: float, law, lambda_switch: bool, lookahead_dt: float = 0.0) -> np.ndarray:
+    """A one-element :data:`LAW_PARAMS` record: the plant's model, the gains, the law row and the table grid."""
+    prm = np.zeros(1, dtype=LAW_PARAMS)
+    c = prm[0]
+    c["mass"] = plant.mass
+    c["J"] = plant.inertia
+    c["Jinv"] = plant.inertia_inv
+    c["kp"], c["kv"] = kp, kv
+    c["k_theta"] = k_theta
+    c["law"] = law
+    c["lambda_switch"] = bool(lambda_switch)
+    c["lookahead_dt"] = lookahead_dt
+    c["theta0"], c["h"] = plant.table.theta0, plant.table.h
+    return prm
 
 
-def env_model(env) -> dict:
-    """``mass``, ``inertia``, ``table``, ``reference``, ``dt``, ``timing_law`` of an env or vector env."""
-    candidates = [env, getattr(env, "unwrapped", None)]
-    subs = getattr(env, "envs", None)
-    if subs:
-        candidates.append(subs[0].unwrapped)
-    for c in candidates:
-        if c is not None and hasattr(c, "reference") and hasattr(c, "config"):
-            return _model_from_config(c.config)
-    if callable(getattr(env, "get_attr", None)):  # e.g. AsyncVectorEnv: ask the first sub-env
-        try:
-            cfg = env.get_attr("config")[0]
-        except Exception:
-            cfg = None
-        if cfg is not None and hasattr(cfg, "table") and hasattr(cfg, "ref"):
-            return _model_from_config(cfg)
-    raise ValueError(f"env must be a pf_gym PoseFollowing env (or a vector env of them), got {env!r}")
+#: scalar slots of a dual vector gain ``[0, k_r | 0, k_d]`` (unused) and its rotational / translational entries
+GAIN_ROT = slice(1, 4)
+GAIN_TRANS = slice(5, 8)
 
 
 def dual_gain(value, name: str) -> np.ndarray:
     """A gain as an 8-vector ``[0, k_r | 0, k_d]`` from a scalar, 2 numbers (k_r, k_d), 6 numbers or 8."""
-    a = np.asarray(value, dtype=np.float64).reshape(-1)
+    a = float_array(value)
+    if a is None:
+        raise ValueError(f"{name} must be a scalar, 2 (rot, trans), 6 or 8 numbers, got {value!r}")
+    a = a.reshape(-1)
+    g = np.zeros(8)
     if a.size == 1:
-        g = np.array([0, a[0], a[0], a[0], 0, a[0], a[0], a[0]], dtype=float)
+        g[GAIN_ROT], g[GAIN_TRANS] = a[0], a[0]
     elif a.size == 2:
-        g = np.array([0, a[0], a[0], a[0], 0, a[1], a[1], a[1]], dtype=float)
+        g[GAIN_ROT], g[GAIN_TRANS] = a[0], a[1]
     elif a.size == 6:
-        g = np.array([0, *a[:3], 0, *a[3:]], dtype=float)
+        g[GAIN_ROT], g[GAIN_TRANS] = a[:3], a[3:]
     elif a.size == 8:
-        g = a.astype(float).copy()
-        g[0] = g[4] = 0.0
+        g[GAIN_ROT], g[GAIN_TRANS] = a[GAIN_ROT], a[GAIN_TRANS]
     else:
         raise ValueError(f"{name} must be a scalar, 2 (rot, trans), 6 or 8 numbers, got {value!r}")
-    if not np.all(np.isfinite(g)) or np.any(g[[1, 2, 3, 5, 6, 7]] <= 0):
+    if not np.all(np.isfinite(g)) or np.any(g[GAIN_ROT] <= 0) or np.any(g[GAIN_TRANS] <= 0):
         raise ValueError(f"{name} must be positive and finite (Theorem 1, condition i), got {value!r}")
     return g
 
 
-# law row: [mode, kind, a0, a1, a2, a3]; mode 0 θ-profile, 1 δ-profile, 2 no θ̈ (timing law), 3 external U_θ
-MODE_THETA, MODE_DISTANCE, MODE_CLOCK, MODE_EXTERNAL = 0, 1, 2, 3
-
-
-class Controller:
+class Controller(abc.ABC):
     """Base class: observation handling, the θ law and the SB3 ``predict`` signature.
 
-    Subclasses implement ``self._kernel_call(obs, law_row, uext, out)``: ``obs``
-    is C-contiguous ``(N, ≥15)`` (only the state columns are read), and the call
-    returns the index of the first row with a non-finite state, or −1.
+    Subclasses implement :meth:`_kernel_call`. The model is ``self.plant``
+    (:class:`~pf_gym.model.plant.Plant`), read from the env at construction;
+    ``self._law`` is the law row of the pose-parameter law.
     """
 
     #: whether the controller drives θ with the env's timing law instead of a profile
     uses_clock = False
 
     def __init__(self, env, profile="fast", k_theta: float = 1.0, theta_law=None):
-        self.model = env_model(env)
+        self.plant: Plant = plant_of(env)
         self.k_theta = positive(k_theta, "k_theta")
         self.theta_law = theta_law
         if theta_law is not None and not callable(theta_law):
             raise TypeError(f"theta_law must be a callable state (15,) -> theta_ddot, got {theta_law!r}")
         self.profile: Profile | None = None
-        if self.uses_clock or (self.model["timing_law"] is not None and theta_law is None and profile is None):
-            self._law = np.array([MODE_CLOCK, 0, 0, 0, 0, 0], dtype=float)
+        if self.uses_clock or (self.plant.timing_law is not None and theta_law is None and profile is None):
+            self._law = law_row(MODE_CLOCK)
         elif theta_law is not None:
-            self._law = np.array([MODE_EXTERNAL, 0, 0, 0, 0, 0], dtype=float)
+            self._law = law_row(MODE_EXTERNAL)
         else:
             self.profile = make_profile(profile)
             row = self.profile.kernel_row()
-            self._law = row if row is not None else np.array([MODE_EXTERNAL, 0, 0, 0, 0, 0], dtype=float)
-        self._J = np.ascontiguousarray(self.model["inertia"])
-        self._Jinv = np.ascontiguousarray(np.linalg.inv(self._J))
-        t = self.model["table"]
-        self._tab = (t.data, t.theta0, t.h)
+            self._law = row if row is not None else law_row(MODE_EXTERNAL)
         self._uzero = np.zeros(1)
+
+    @abc.abstractmethod
+    def _kernel_call(self, x: np.ndarray, uext: np.ndarray, out: np.ndarray) -> int:
+        """Write the actions of the rows of ``x`` (C-contiguous ``(N, ≥15)``; only the state columns are read) to ``out``.
+
+        ``uext`` is the per-row ``U_θ`` of an external law (unused otherwise).
+        Returns the index of the first row with a non-finite state, or −1.
+        """
 
     # -- θ law evaluated in Python (user profiles / laws) ------------------------
     def _external_u(self, obs: np.ndarray) -> np.ndarray:
@@ -119,13 +135,12 @@ class Controller:
             raise ValueError("observation must be finite")
         if self.theta_law is not None:
             return np.array([float(self.theta_law(row)) for row in x])
-        th, thd = x[:, 13], x[:, 14]
-        ref = self.model["reference"]
+        th, thd = x[:, THETA], x[:, THETA_DOT]
+        ref = self.plant.reference
+        thc = np.clip(th, ref.theta0, ref.thetaf)
         if self.profile.depends_on == "distance":
-            thc = np.clip(th, ref.theta0, ref.thetaf)
             delta = ref.transverse_distance(x[:, :3], thc) ** 2
             return -self.k_theta * (thd - self.profile.value(delta))
-        thc = np.clip(th, ref.theta0, ref.thetaf)
         return -self.k_theta * (thd - self.profile.value(thc)) + thd * self.profile.derivative(thc)
 
     def reset(self) -> None:
@@ -148,7 +163,7 @@ class Controller:
             )
         obs = np.ascontiguousarray(obs)
         out = np.empty((obs.shape[0], NU))
-        bad = self._kernel_call(obs, self._law, self._external_u(obs), out)
+        bad = self._kernel_call(obs, self._external_u(obs), out)
         if bad >= 0:
             raise ValueError(f"observation must be finite; row {bad} has {obs[bad, :NX].tolist()}")
         return (out[0] if single else out), state

@@ -23,37 +23,47 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from pf_gym._numba import NJIT, matvec, qconj, qlog, qmul, qrot, qrot_inv, vadd, vcross, vscale, vsub
-from pf_gym.dynamics import state_parts
-from pf_gym.errors import ref_parts
-from pf_gym.references.table import NCH, eval_consistent
-
-from .base import Controller, dual_gain
-from .pose_following import first_non_finite, theta_law
+from baselines.base import Controller, dual_gain, law_params
+from baselines.pose_following import first_non_finite, write_action
+from baselines.profiles import theta_law
+from pf_gym.algebra.compiled import NJIT, matvec, qconj, qmul, qrot, qrot_inv, vadd, vcross, vscale, vsub
+from pf_gym.envs import plant_of
+from pf_gym.model.dynamics import THETA, state_parts
+from pf_gym.model.errors import lambda_log, ref_parts
+from pf_gym.model.references.table import NCH, eval_consistent
 
 
 @nb.njit(**NJIT)
-def pd_law_batch(x, tab, th0, h, mass, J, kp, kv, ktheta, law, lam_switch, uext, out):
-    """The decoupled law (module docstring) over the rows of ``x`` (N, ≥15); −1, or the first non-finite row."""
+def pd_law_batch(x, uext, out, data, prm):
+    """The decoupled law (module docstring) over the rows of ``x`` (N, ≥15); −1, or the first non-finite row.
+
+    ``prm`` is a :data:`~baselines.base.LAW_PARAMS` record (``Jinv`` and ``lookahead_dt`` unused).
+    """
     bad = first_non_finite(x)
     if bad >= 0:
         return bad
+    c = prm[0]
+    kp = c.kp
+    kv = c.kv
+    J = c.J
     r = np.empty(NCH)
     for i in range(x.shape[0]):
         xi = x[i]
-        eval_consistent(tab, th0, h, xi[13], r)
+        eval_consistent(data, c.theta0, c.h, xi[THETA], r)
         p, v, q, wb, _, thd = state_parts(xi)
         pd, dpd, ddpd, qd, wd, dwd = ref_parts(r)
-        u_th = theta_law(xi, r, law, ktheta, uext[i])
+        u_th = theta_law(xi, r, c.law, c.k_theta, uext[i])
         ep = vsub(p, pd)
         ev = vsub(v, vscale(thd, dpd))
         acc = vadd(vscale(u_th, dpd), vscale(thd * thd, ddpd))
-        for k in range(3):
-            out[i, k] = mass * (acc[k] - kp[5 + k] * ep[k] - kv[5 + k] * ev[k])
+        f = (
+            c.mass * (acc[0] - kp[5] * ep[0] - kv[5] * ev[0]),
+            c.mass * (acc[1] - kp[6] * ep[1] - kv[6] * ev[1]),
+            c.mass * (acc[2] - kp[7] * ep[2] - kv[7] * ev[2]),
+        )
         qe = qmul(q, qconj(qd))
-        if lam_switch and qe[0] < 0.0:
-            qe = (-qe[0], -qe[1], -qe[2], -qe[3])
-        eR = vscale(2.0, qlog(qe))
+        _, lr = lambda_log(qe, c.lambda_switch)
+        eR = vscale(2.0, lr)
         X = qrot(qe, wd)
         ww = qrot(q, wb)
         ew = vsub(ww, vscale(thd, X))
@@ -64,8 +74,7 @@ def pd_law_batch(x, tab, th0, h, mass, J, kp, kv, ktheta, law, lam_switch, uext,
             ff[2] - kp[3] * eR[2] - kv[3] * ew[2],
         )
         tau = vadd(matvec(J, qrot_inv(q, alpha)), vcross(wb, matvec(J, wb)))
-        out[i, 3], out[i, 4], out[i, 5] = tau
-        out[i, 6] = u_th
+        write_action(out[i], f, tau, u_th)
     return -1
 
 
@@ -79,9 +88,7 @@ class DecoupledPD(Controller):
     """
 
     def __init__(self, env, kp=3.0, kv=3.0, k_theta: float = 1.0, profile="fast", theta_law=None, lambda_switch: bool = True):
-        from .base import env_model
-
-        if env_model(env)["timing_law"] is not None:
+        if plant_of(env).timing_law is not None:
             profile, theta_law = None, None
         super().__init__(env, profile=profile, k_theta=k_theta, theta_law=theta_law)
         self.kp = dual_gain(kp, "kp")
@@ -89,12 +96,12 @@ class DecoupledPD(Controller):
         if not isinstance(lambda_switch, (bool, np.bool_)):
             raise ValueError(f"lambda_switch must be True or False, got {lambda_switch!r}")
         self.lambda_switch = bool(lambda_switch)
-
-    def _kernel_call(self, x, law, uext, out):
-        data, th0, h = self._tab
-        return pd_law_batch(
-            x, data, th0, h, self.model["mass"], self._J, self.kp, self.kv, self.k_theta, law, self.lambda_switch, uext, out
+        self._prm = law_params(
+            self.plant, kp=self.kp, kv=self.kv, k_theta=self.k_theta, law=self._law, lambda_switch=self.lambda_switch
         )
+
+    def _kernel_call(self, x, uext, out):
+        return pd_law_batch(x, uext, out, self.plant.table.data, self._prm)
 
     def __repr__(self):
         return f"DecoupledPD(profile={self.profile!r})"

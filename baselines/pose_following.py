@@ -34,7 +34,7 @@ Reference rates: the env measures the error against the reference *table*
 (cubic-Hermite interpolants of ``p_d, p_d′, q_d, ω_d, …``), so the
 feedforward must use the θ-derivatives of the interpolants it is compared
 with: ``p_d″ = ∂θ`` of the ``p_d′`` interpolant and ``ω_d′ = ∂θ`` of the ``ω_d``
-interpolant (:func:`pf_gym.references.table.eval_consistent`), not the table's separately interpolated
+interpolant (:func:`pf_gym.model.references.table.eval_consistent`), not the table's separately interpolated
 ``p_d″``/``ω_d′`` channels. Away from spline knots both agree to ~1e-7 of
 scale; across a knot of "spatial", where ``ω_d′`` jumps, the ``ω_d′`` channel is
 smeared over a grid interval and its integral misses the change of ``ω_d`` by
@@ -62,64 +62,40 @@ import math
 import numba as nb
 import numpy as np
 
-from pf_gym._numba import NJIT, dq_translation, dv_Ad, dv_cross, matvec, qlog, qrot, qrot_inv, vadd, vcross, vscale, vsub
-from pf_gym.dynamics import NX, _rhs, state_parts
-from pf_gym.errors import body_error, ref_parts, ref_twists
-from pf_gym.references.table import NCH, eval_consistent
-
-from .base import MODE_CLOCK, MODE_DISTANCE, MODE_THETA, Controller, dual_gain, env_model
-
-
-@nb.njit(inline="always")
-def theta_law(x, r, law, ktheta, uext):
-    """``U_θ`` of the law row ``[mode, kind, a0..a3]`` (see :mod:`baselines.profiles`)."""
-    mode = int(law[0])
-    th = x[13]
-    thd = x[14]
-    if mode == MODE_THETA:
-        kind = int(law[1])
-        if kind == 0:
-            return -ktheta * (thd - law[2])
-        arg = law[4] * th + law[5]
-        vd = law[2] + law[3] * math.sin(arg)
-        dvd = law[3] * law[4] * math.cos(arg)
-        return -ktheta * (thd - vd) + thd * dvd
-    if mode == MODE_DISTANCE:
-        d = (x[0] - r[0], x[1] - r[1], x[2] - r[2])
-        sp2 = r[3] ** 2 + r[4] ** 2 + r[5] ** 2
-        along = d[0] * r[3] + d[1] * r[4] + d[2] * r[5]
-        delta = d[0] ** 2 + d[1] ** 2 + d[2] ** 2 - along * along / sp2
-        s = (delta - law[2]) / (law[4] - law[2])
-        s = min(1.0, max(0.0, s))
-        return -ktheta * (thd - (law[3] + s * (law[5] - law[3])))
-    if mode == MODE_CLOCK:
-        return 0.0
-    return uext
+from baselines.base import Controller, dual_gain, law_params
+from baselines.profiles import LAW_MODE, MODE_CLOCK, theta_law
+from pf_gym.algebra.compiled import NJIT, dq_translation, dv_Ad, dv_cross, matvec, qrot, qrot_inv, vadd, vcross, vscale, vsub
+from pf_gym.envs import plant_of
+from pf_gym.model.dynamics import NX, THETA, THETA_DOT, X_P, X_Q, X_V, X_W, _rhs, input_parts, state_parts
+from pf_gym.model.errors import body_error, lambda_log, ref_parts, ref_twists
+from pf_gym.model.references.table import NCH, eval_consistent
 
 
 @nb.njit(**NJIT)
-def dq_law_body(x, r, mass, J, Jinv, kp, kv, ktheta, law, lam_switch, uext, out):
-    """The pose-following law (module docstring) for one state row; writes ``[f, τ, θ̈]`` to ``out``."""
+def dq_law_body(x, r, c, uext, out):
+    """The pose-following law (module docstring) for one state row; writes ``[f, τ, θ̈]`` to ``out``.
+
+    ``r`` is the knot-consistent table evaluation at the row's θ, ``c`` a
+    :data:`~baselines.base.LAW_PARAMS` record.
+    """
     p, v, q, wb, _, thd = state_parts(x)
     er, ed, wea, web, xa, xb = body_error(x, r)
     pd, dpd, ddpd, qd, wd, dwd = ref_parts(r)
     twd, dtwd = ref_twists(pd, dpd, ddpd, wd, dwd)
-    u_th = theta_law(x, r, law, ktheta, uext)
-    lam = 1.0
-    if lam_switch and er[0] < 0.0:
-        lam = -1.0
-    lr = qlog((lam * er[0], lam * er[1], lam * er[2], lam * er[3]))
+    u_th = theta_law(x, r, c.law, c.k_theta, uext)
+    _, lr = lambda_log(er, c.lambda_switch)
     pe = dq_translation(er, ed)
+    J = c.J
+    kp = c.kp
+    kv = c.kv
     # F̂ (12d): a = −R J⁻¹ (ω × Jω) in the world frame
     ww = qrot(q, wb)
-    a_w = qrot(q, vscale(-1.0, matvec(Jinv, vcross(wb, matvec(J, wb)))))
+    a_w = qrot(q, vscale(-1.0, matvec(c.Jinv, vcross(wb, matvec(J, wb)))))
     fa = a_w
     fb = vadd(vcross(p, a_w), vcross(v, ww))
     ca, cb = dv_cross(wea, web, xa, xb)
     aa, ab = dv_Ad(er, ed, dtwd[0], dtwd[1])
     th2 = thd * thd
-    ua = (0.0, 0.0, 0.0)
-    ub = (0.0, 0.0, 0.0)
     ua0 = [0.0, 0.0, 0.0]
     ub0 = [0.0, 0.0, 0.0]
     for k in range(3):
@@ -128,30 +104,38 @@ def dq_law_body(x, r, mass, J, Jinv, kp, kv, ktheta, law, lam_switch, uext, out)
     ua = (ua0[0], ua0[1], ua0[2])
     ub = (ub0[0], ub0[1], ub0[2])
     tau = matvec(J, qrot_inv(q, ua))
-    f = vscale(mass, vsub(ub, vcross(p, ua)))
-    out[0], out[1], out[2] = f
-    out[3], out[4], out[5] = tau
-    out[6] = u_th
+    f = vscale(c.mass, vsub(ub, vcross(p, ua)))
+    write_action(out, f, tau, u_th)
+
+
+@nb.njit(inline="always")
+def write_action(out, f, tau, theta_ddot):
+    """``out = [f, τ, θ̈]`` (the input layout of :mod:`pf_gym.model.dynamics`)."""
+    for k in range(3):
+        out[k] = f[k]
+        out[3 + k] = tau[k]
+    out[6] = theta_ddot
 
 
 @nb.njit(**NJIT)
-def predict_half_step(x, u, mass, J, Jinv, dt, xm):
+def predict_half_step(x, u, c, dt, xm):
     """``xm = x + dt · ẋ(x, u)`` (explicit Euler, ``q`` renormalised) -- the lookahead predictor."""
     _, v, q, w, _, thd = state_parts(x)
-    dp, dv, dq, dw, dth, dthd = _rhs(v, q, w, thd, (u[0], u[1], u[2]), (u[3], u[4], u[5]), u[6], 1.0 / mass, J, Jinv)
+    f, tau, thdd = input_parts(u)
+    dp, dv, dq, dw, dth, dthd = _rhs(v, q, w, thd, f, tau, thdd, 1.0 / c.mass, c.J, c.Jinv)
     for k in range(3):
-        xm[k] = x[k] + dt * dp[k]
-        xm[3 + k] = x[3 + k] + dt * dv[k]
-        xm[10 + k] = x[10 + k] + dt * dw[k]
+        xm[X_P + k] = x[X_P + k] + dt * dp[k]
+        xm[X_V + k] = x[X_V + k] + dt * dv[k]
+        xm[X_W + k] = x[X_W + k] + dt * dw[k]
     n = 0.0
     for k in range(4):
-        xm[6 + k] = x[6 + k] + dt * dq[k]
-        n += xm[6 + k] ** 2
+        xm[X_Q + k] = x[X_Q + k] + dt * dq[k]
+        n += xm[X_Q + k] ** 2
     n = math.sqrt(n)
     for k in range(4):
-        xm[6 + k] /= n
-    xm[13] = x[13] + dt * dth
-    xm[14] = x[14] + dt * dthd
+        xm[X_Q + k] /= n
+    xm[THETA] = x[THETA] + dt * dth
+    xm[THETA_DOT] = x[THETA_DOT] + dt * dthd
 
 
 @nb.njit(inline="always")
@@ -165,26 +149,28 @@ def first_non_finite(x):
 
 
 @nb.njit(**NJIT)
-def dq_law_batch(x, tab, th0, h, mass, J, Jinv, kp, kv, ktheta, law, lam_switch, uext, lookahead_dt, out):
+def dq_law_batch(x, uext, out, data, prm):
     """:func:`dq_law_body` over the rows of ``x`` (N, ≥15), optionally with the lookahead.
 
-    Returns the index of the first row with a non-finite state (nothing is
-    computed then), or −1.
+    ``data`` is the reference table, ``prm`` a :data:`~baselines.base.LAW_PARAMS`
+    record. Returns the index of the first row with a non-finite state (nothing
+    is computed then), or −1.
     """
     bad = first_non_finite(x)
     if bad >= 0:
         return bad
+    c = prm[0]
     r = np.empty(NCH)
     xm = np.empty(NX)
     for i in range(x.shape[0]):
-        eval_consistent(tab, th0, h, x[i, 13], r)
-        dq_law_body(x[i], r, mass, J, Jinv, kp, kv, ktheta, law, lam_switch, uext[i], out[i])
-        if lookahead_dt > 0.0:
-            predict_half_step(x[i], out[i], mass, J, Jinv, lookahead_dt, xm)
-            if law[0] == MODE_CLOCK:
-                xm[14] = x[i, 14]
-            eval_consistent(tab, th0, h, xm[13], r)
-            dq_law_body(xm, r, mass, J, Jinv, kp, kv, ktheta, law, lam_switch, uext[i], out[i])
+        eval_consistent(data, c.theta0, c.h, x[i, THETA], r)
+        dq_law_body(x[i], r, c, uext[i], out[i])
+        if c.lookahead_dt > 0.0:
+            predict_half_step(x[i], out[i], c, c.lookahead_dt, xm)
+            if c.law[LAW_MODE] == MODE_CLOCK:
+                xm[THETA_DOT] = x[i, THETA_DOT]
+            eval_consistent(data, c.theta0, c.h, xm[THETA], r)
+            dq_law_body(xm, r, c, uext[i], out[i])
     return -1
 
 
@@ -224,7 +210,7 @@ class PoseFollowing(Controller):
         lookahead: float = 0.0,
     ):
         super().__init__(env, profile=profile, k_theta=k_theta, theta_law=theta_law)
-        if self.model["timing_law"] is not None and not self.uses_clock:
+        if self.plant.timing_law is not None and not self.uses_clock:
             raise ValueError("pose-following drives θ itself; make the env without timing_law (or use 'pose-tracking')")
         self.kp = dual_gain(kp, "kp")
         if not (self.kp[5] == self.kp[6] == self.kp[7]):
@@ -240,26 +226,18 @@ class PoseFollowing(Controller):
         if not 0.0 <= lookahead <= 1.0:
             raise ValueError(f"lookahead must lie in [0, 1], got {lookahead!r}")
         self.lookahead = lookahead
-
-    def _kernel_call(self, x, law, uext, out):
-        data, th0, h = self._tab
-        return dq_law_batch(
-            x,
-            data,
-            th0,
-            h,
-            self.model["mass"],
-            self._J,
-            self._Jinv,
-            self.kp,
-            self.kv,
-            self.k_theta,
-            law,
-            self.lambda_switch,
-            uext,
-            self.lookahead * self.model["dt"],
-            out,
+        self._prm = law_params(
+            self.plant,
+            kp=self.kp,
+            kv=self.kv,
+            k_theta=self.k_theta,
+            law=self._law,
+            lambda_switch=self.lambda_switch,
+            lookahead_dt=self.lookahead * self.plant.dt,
         )
+
+    def _kernel_call(self, x, uext, out):
+        return dq_law_batch(x, uext, out, self.plant.table.data, self._prm)
 
     def __repr__(self):
         return f"PoseFollowing(profile={self.profile!r}, lambda_switch={self.lambda_switch}, lookahead={self.lookahead})"
@@ -275,9 +253,9 @@ class PoseTracking(PoseFollowing):
     uses_clock = True
 
     def __init__(self, env, kp=3.0, kv=3.0, lambda_switch: bool = True, lookahead: float = 0.0):
-        if env_model(env)["timing_law"] is None:
+        if plant_of(env).timing_law is None:
             raise ValueError("pose-tracking needs an env made with timing_law=T (the duration T in seconds)")
         super().__init__(env, kp=kp, kv=kv, profile=None, lambda_switch=lambda_switch, lookahead=lookahead)
 
     def __repr__(self):
-        return f"PoseTracking(T={self.model['timing_law']}, lambda_switch={self.lambda_switch})"
+        return f"PoseTracking(T={self.plant.timing_law}, lambda_switch={self.lambda_switch})"

@@ -5,7 +5,8 @@ A profile is a small object with :meth:`~Profile.value` and
 pose parameter ``θ`` (Theorem 2: ``U_θ = −kθ(θ̇ − θ_vd(θ)) + θ̇ θ_vd′(θ)``) or
 the squared transverse distance ``δ = d⊥²`` (eq. 11:
 ``U_θ = −kθ(θ̇ − θ_vd(δ))``). Built-in profiles also give the compact
-parameter row the compiled controllers evaluate (:meth:`~Profile.kernel_row`).
+parameter row (the law row, layout ``LAW_*`` below) that the compiled controllers
+and the harness's metrics evaluate (:meth:`~Profile.kernel_row`).
 
 Presets (the numbers of the paper's authors' runs)::
 
@@ -20,14 +21,87 @@ Presets (the numbers of the paper's authors' runs)::
 from __future__ import annotations
 
 import abc
+import math
 from typing import Callable
 
+import numba as nb
 import numpy as np
 
 from pf_gym._validate import finite_number as _finite
+from pf_gym.algebra.compiled import NJIT
+from pf_gym.model.dynamics import THETA, THETA_DOT, X_P
+from pf_gym.model.errors import transverse_sq
 
-# kernel_row layout: [mode, kind, a0, a1, a2, a3]; mode 0 = θ-profile, 1 = δ-profile
+# --- the law row: the pose-parameter law as the compiled controllers evaluate it --------------
+#: ``[mode, kind, a0, a1, a2, a3]``
+LAW_MODE, LAW_KIND, LAW_A0, LAW_A1, LAW_A2, LAW_A3 = range(6)
+LAW_WIDTH = 6
+#: modes: a θ-profile (Theorem 2), a δ-profile (eq. 11), no θ̈ (the env's timing law), an external ``U_θ``
+MODE_THETA, MODE_DISTANCE, MODE_CLOCK, MODE_EXTERNAL = 0, 1, 2, 3
+#: kinds of built-in profile: constant ``a0``; ``a0 + a1 sin(a2 θ + a3)``; piecewise linear in δ
+#: (``a1`` for δ ≤ ``a0``, ``a3`` for δ ≥ ``a2``, linear in between)
 KIND_CONSTANT, KIND_SINE, KIND_PWL = 0, 1, 2
+
+
+def law_row(mode: int, kind: int = 0, a0: float = 0.0, a1: float = 0.0, a2: float = 0.0, a3: float = 0.0) -> np.ndarray:
+    """A law row (layout above)."""
+    row = np.zeros(LAW_WIDTH)
+    row[LAW_MODE], row[LAW_KIND] = mode, kind
+    row[LAW_A0], row[LAW_A1], row[LAW_A2], row[LAW_A3] = a0, a1, a2, a3
+    return row
+
+
+@nb.njit(inline="always")
+def vd_of_row(law, theta, delta):
+    """``θ_vd`` of a built-in profile's law row at ``θ`` (θ-profiles) or ``δ = d⊥²`` (δ-profiles)."""
+    if int(law[LAW_MODE]) == MODE_DISTANCE:
+        s = (delta - law[LAW_A0]) / (law[LAW_A2] - law[LAW_A0])
+        s = min(1.0, max(0.0, s))
+        return law[LAW_A1] + s * (law[LAW_A3] - law[LAW_A1])
+    if int(law[LAW_KIND]) == KIND_CONSTANT:
+        return law[LAW_A0]
+    return law[LAW_A0] + law[LAW_A1] * math.sin(law[LAW_A2] * theta + law[LAW_A3])
+
+
+@nb.njit(inline="always")
+def dvd_of_row(law, arg):
+    """``dθ_vd/d(arg)`` of a built-in profile's law row (``arg`` = θ, or δ for a δ-profile)."""
+    kind = int(law[LAW_KIND])
+    if kind == KIND_CONSTANT:
+        return 0.0
+    if kind == KIND_PWL:
+        if law[LAW_A0] < arg < law[LAW_A2]:
+            return (law[LAW_A3] - law[LAW_A1]) / (law[LAW_A2] - law[LAW_A0])
+        return 0.0
+    return law[LAW_A1] * law[LAW_A2] * math.cos(law[LAW_A2] * arg + law[LAW_A3])
+
+
+@nb.njit(**NJIT)
+def _vd_many(law, args, value, derivative):
+    for i in range(args.shape[0]):
+        value[i] = vd_of_row(law, args[i], args[i])
+        derivative[i] = dvd_of_row(law, args[i])
+
+
+@nb.njit(inline="always")
+def theta_law(x, r, law, ktheta, uext):
+    """``U_θ`` of the law row at state ``x`` with the table evaluation ``r`` at its θ.
+
+    Theorem 2 ``−kθ(θ̇ − θ_vd(θ)) + θ̇ θ_vd′(θ)`` for a θ-profile, eq. (11)
+    ``−kθ(θ̇ − θ_vd(δ))`` for a δ-profile, 0 with the env's timing law, and
+    ``uext`` (computed outside) for an external law.
+    """
+    mode = int(law[LAW_MODE])
+    thd = x[THETA_DOT]
+    if mode == MODE_THETA:
+        th = x[THETA]
+        return -ktheta * (thd - vd_of_row(law, th, 0.0)) + thd * dvd_of_row(law, th)
+    if mode == MODE_DISTANCE:
+        delta = transverse_sq((x[X_P], x[X_P + 1], x[X_P + 2]), r)
+        return -ktheta * (thd - vd_of_row(law, 0.0, delta))
+    if mode == MODE_CLOCK:
+        return 0.0
+    return uext
 
 
 class Profile(abc.ABC):
@@ -51,7 +125,31 @@ class Profile(abc.ABC):
         return self.value(arg)
 
 
-class Constant(Profile):
+class RowProfile(Profile):
+    """A built-in profile: its law row (:meth:`kernel_row`) is the one definition of its values.
+
+    :meth:`value` and :meth:`derivative` evaluate the row with the same compiled
+    code as the controllers and the metrics (:func:`vd_of_row`, :func:`dvd_of_row`).
+    """
+
+    def kernel_row(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def _eval(self, arg):
+        a = np.asarray(arg, dtype=np.float64)
+        flat = np.ascontiguousarray(a.reshape(-1))
+        value, deriv = np.empty_like(flat), np.empty_like(flat)
+        _vd_many(self.kernel_row(), flat, value, deriv)
+        return value.reshape(a.shape), deriv.reshape(a.shape)
+
+    def value(self, arg):
+        return self._eval(arg)[0]
+
+    def derivative(self, arg):
+        return self._eval(arg)[1]
+
+
+class Constant(RowProfile):
     """``θ_vd = v``."""
 
     def __init__(self, v: float):
@@ -59,20 +157,14 @@ class Constant(Profile):
         if self.v <= 0:
             raise ValueError(f"profile value must be positive (Theorem 1 needs θ̇ > 0), got {v!r}")
 
-    def value(self, arg):
-        return np.full(np.shape(arg), self.v)
-
-    def derivative(self, arg):
-        return np.zeros(np.shape(arg))
-
     def kernel_row(self):
-        return np.array([0.0, KIND_CONSTANT, self.v, 0.0, 0.0, 0.0])
+        return law_row(MODE_THETA, KIND_CONSTANT, self.v)
 
     def __repr__(self):
         return f"Constant({self.v})"
 
 
-class Sinusoidal(Profile):
+class Sinusoidal(RowProfile):
     """``θ_vd(θ) = offset + amplitude · sin(frequency · θ + phase)``."""
 
     def __init__(self, offset: float, amplitude: float, frequency: float, phase: float = 0.0):
@@ -83,20 +175,14 @@ class Sinusoidal(Profile):
         if self.offset - abs(self.amplitude) <= 0:
             raise ValueError("offset must exceed |amplitude| so that θ_vd > 0 (Theorem 1 needs θ̇ > 0)")
 
-    def value(self, arg):
-        return self.offset + self.amplitude * np.sin(self.frequency * np.asarray(arg, dtype=float) + self.phase)
-
-    def derivative(self, arg):
-        return self.amplitude * self.frequency * np.cos(self.frequency * np.asarray(arg, dtype=float) + self.phase)
-
     def kernel_row(self):
-        return np.array([0.0, KIND_SINE, self.offset, self.amplitude, self.frequency, self.phase])
+        return law_row(MODE_THETA, KIND_SINE, self.offset, self.amplitude, self.frequency, self.phase)
 
     def __repr__(self):
         return f"Sinusoidal({self.offset}, {self.amplitude}, {self.frequency}, {self.phase})"
 
 
-class DistanceProfile(Profile):
+class DistanceProfile(RowProfile):
     """Piecewise-linear ``θ_vd(δ)`` in the squared transverse distance ``δ = d⊥²`` (eq. 11).
 
     ``v_near`` for ``δ ≤ delta_near``, ``v_far`` for ``δ ≥ delta_far``, linear in between.
@@ -114,18 +200,8 @@ class DistanceProfile(Profile):
         if self.v_near <= 0 or self.v_far <= 0:
             raise ValueError("v_near and v_far must be positive (Theorem 1 needs θ̇ > 0)")
 
-    def value(self, arg):
-        d = np.asarray(arg, dtype=float)
-        s = np.clip((d - self.delta_near) / (self.delta_far - self.delta_near), 0.0, 1.0)
-        return self.v_near + s * (self.v_far - self.v_near)
-
-    def derivative(self, arg):
-        d = np.asarray(arg, dtype=float)
-        inside = (d > self.delta_near) & (d < self.delta_far)
-        return np.where(inside, (self.v_far - self.v_near) / (self.delta_far - self.delta_near), 0.0)
-
     def kernel_row(self):
-        return np.array([1.0, KIND_PWL, self.delta_near, self.v_near, self.delta_far, self.v_far])
+        return law_row(MODE_DISTANCE, KIND_PWL, self.delta_near, self.v_near, self.delta_far, self.v_far)
 
     def __repr__(self):
         return (

@@ -81,7 +81,7 @@ def controller_cases():
 
 
 def random_observations(env, n, seed):
-    from pf_gym.envs.task import Batch
+    from pf_gym.envs.simulator import Batch
 
     b = Batch(env.unwrapped.config, n)
     b.reset_rows(list(range(n)), [np.random.default_rng(seed + i) for i in range(n)], [{"random_start": True}] * n)
@@ -129,7 +129,7 @@ def bench_predict(args: Args) -> None:
 def rollout(env, name, options, seed=0, **params):
     """Yield ``(t, batch)`` after each control step (the env's own compiled batch)."""
     import baselines
-    from pf_gym.envs.task import Batch
+    from pf_gym.envs.simulator import Batch
 
     ctrl = baselines.make(name, env, **params)
     b = Batch(env.unwrapped.config, len(options))
@@ -168,7 +168,7 @@ def bench_convergence(args: Args) -> None:
                 aux = b.aux
                 if neg is None:
                     neg = int(np.sum(b.obs[:, 15] < 0))
-                speed = np.abs(aux[:, K.A_THD] - 0.075)
+                speed = np.abs(aux[:, K.A_THETA_DOT] - 0.075)
                 ok = (aux[:, K.A_PE] < 1e-3) & (aux[:, K.A_AE] < 1e-3) & (speed < 1e-4)
                 last_bad[~done & ~ok] = t
                 new = ~done & (aux[:, K.A_TERM] > 0)
@@ -188,7 +188,7 @@ def bench_convergence(args: Args) -> None:
 
 
 def residual(dt, lookahead):
-    from pf_gym import quat
+    from pf_gym.algebra import quat
     from pf_gym.envs import kernel as K
 
     env = gym.make(ENV_ID, reference="spatial", dt=dt)

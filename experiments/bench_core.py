@@ -45,10 +45,10 @@ def parse_args(argv=None) -> Args:
 # --------------------------------------------------------------------------- compiled loops
 def _compiled_loops():
     """Compile-on-demand helpers (defined here so that importing this file does no work)."""
-    from pf_gym._numba import dq_mul
-    from pf_gym.dynamics import rk4_body
-    from pf_gym.errors import body_error
-    from pf_gym.references.table import NCH, eval_into
+    from pf_gym.algebra.compiled import dq_mul
+    from pf_gym.model.dynamics import rk4_body
+    from pf_gym.model.errors import body_error
+    from pf_gym.model.references.table import NCH, eval_into
 
     @nb.njit(cache=False)
     def rk4_steps(x, f, tau, thdd, mass, J, Jinv, dt, steps):
@@ -108,10 +108,10 @@ def fmt(seconds: float) -> str:
 
 def main(argv=None) -> list[tuple[str, str, float]]:
     args = parse_args(argv)
-    from pf_gym import dq
-    from pf_gym.dynamics import NU, integrate, make_state, rk4_batch
-    from pf_gym.errors import body_error, state_to_error
-    from pf_gym.references import make_reference
+    from pf_gym.algebra import dq
+    from pf_gym.model.dynamics import NU, integrate, make_state, rk4_batch
+    from pf_gym.model.errors import body_error, state_to_error
+    from pf_gym.model.references import make_reference
 
     rng = np.random.default_rng(args.seed)
     n = args.n

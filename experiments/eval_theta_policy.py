@@ -9,13 +9,13 @@ starting at rest on the reference at θ0 as in study 1:
 
 * **study 1**: the paper's disturbance (``study1_disturbance()``), one episode;
 * **randomized**: ThetaPolicy-v0's training distribution of disturbances
-  (:func:`pf_gym.envs.theta_policy.default_disturbances`) on ``--seeds``
+  (:func:`pf_gym.rl.theta_policy.default_disturbances`) on ``--seeds``
   held-out reset seeds ``seed_base, seed_base + 1, …`` (disjoint from training,
   which seeds its envs ``0…n_envs−1``, and from the training-time evaluation,
   ``1 000 000…``). The same seed gives every controller the same disturbances,
   so the comparison is paired.
 
-Score (:mod:`pf_gym.bench.score`): ``T + 10·∫d⊥dt + 100·failed``, lower is better.
+Score (:mod:`pf_gym.model.score`): ``T + 10·∫d⊥dt + 100·failed``, lower is better.
 The table gives the mean ± 95 % CI (normal approximation) over the seeds and,
 per profile, the paired difference ``profile − learned`` with its CI and the
 fraction of seeds on which the learned policy scores lower.
@@ -59,8 +59,8 @@ def evaluate(args: Args) -> dict:
 
     import pf_gym  # noqa: F401
     from pf_gym import rl
-    from pf_gym.disturbances import study1_disturbance
-    from pf_gym.envs.theta_features import default_disturbances
+    from pf_gym.model.disturbances import study1_disturbance
+    from pf_gym.rl.theta_features import default_disturbances
 
     base = dict(reference="sine", dt=3e-3, max_time=args.max_time)
     results = {"study1": {}, "randomized": {}}

@@ -47,7 +47,7 @@ def main(argv=None) -> int:
 
     import baselines
     import pf_gym  # noqa: F401
-    from pf_gym import disturbances as D
+    from pf_gym.model import disturbances as D
 
     specs = [
         D.RandomPulse(start=(0.1, 0.9), duration=(0.01, 0.1), force_magnitude=(0.0, 6.0), torque_magnitude=(0.0, 0.02)),

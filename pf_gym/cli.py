@@ -121,7 +121,7 @@ class UsageError(Exception):
 
 
 def _out_dir(args) -> Path:
-    from .bench.io import default_out_dir
+    from pf_gym.bench.io import default_out_dir
 
     return args.out if args.out is not None else default_out_dir()
 
@@ -131,7 +131,7 @@ def _say(args, *msg):
 
 
 def _run(sc, args, desc=None, success=None):
-    from .bench.runner import run_scenario
+    from pf_gym.bench.runner import run_scenario
 
     try:
         return run_scenario(
@@ -155,11 +155,11 @@ def _overrides(sc, args, seeds=None):
 
 
 def cmd_reproduce(args) -> int:
-    from .bench import claims as C
-    from .bench.io import atomic_write_text, write_json
-    from .bench.report import metrics_table
-    from .bench.results import save_run
-    from .bench.scenarios import load_scenario
+    from pf_gym.bench import claims as C
+    from pf_gym.bench.io import atomic_write_text, write_json
+    from pf_gym.bench.report import metrics_table
+    from pf_gym.bench.results import save_run
+    from pf_gym.bench.scenarios import load_scenario
 
     out = _out_dir(args)
     studies = STUDIES if args.study == "all" else (args.study,)
@@ -193,10 +193,10 @@ def cmd_reproduce(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    from .bench import controllers as CT
-    from .bench.report import metrics_table
-    from .bench.results import save_run
-    from .bench.scenarios import load_scenario
+    from pf_gym.bench import controllers as CT
+    from pf_gym.bench.report import metrics_table
+    from pf_gym.bench.results import save_run
+    from pf_gym.bench.scenarios import load_scenario
 
     try:
         sc = load_scenario(args.scenario)
@@ -246,9 +246,9 @@ def cmd_bench(args) -> int:
 
 
 def cmd_montecarlo(args) -> int:
-    from .bench import montecarlo as MC
-    from .bench.io import write_json
-    from .bench.results import save_run
+    from pf_gym.bench import montecarlo as MC
+    from pf_gym.bench.io import write_json
+    from pf_gym.bench.results import save_run
 
     try:
         sc = MC.montecarlo_scenario(
@@ -293,7 +293,7 @@ def cmd_montecarlo(args) -> int:
 
 def cmd_speed(args) -> int:
     try:
-        from .bench import speed
+        from pf_gym.bench import speed
     except ModuleNotFoundError:
         print("pf-gym speed: pf_gym.bench.speed is not available in this installation", file=sys.stderr)
         return 2

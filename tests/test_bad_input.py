@@ -13,12 +13,12 @@ import pytest
 
 import baselines
 import pf_gym  # noqa: F401
-from pf_gym import disturbances as D
-from pf_gym import dq, quat
-from pf_gym import references as R
+from pf_gym.algebra import dq, quat
 from pf_gym.cli import main as cli_main
-from pf_gym.dynamics import integrate
 from pf_gym.envs.pose_following import PoseFollowingEnv
+from pf_gym.model import disturbances as D
+from pf_gym.model import references as R
+from pf_gym.model.dynamics import integrate
 
 
 def mk(**kw):

@@ -1,12 +1,12 @@
 """Closed-loop properties of the hand-designed controllers (``baselines``).
 
 The cross-checks do not go through the controller kernels: the plant is
-advanced with :func:`pf_gym.dynamics.integrate`, the errors are recomputed with
-the numpy reference implementation :func:`pf_gym.errors.state_to_error` (exact
-reference methods, not the interpolation table) and :mod:`pf_gym.dq` /
-:mod:`pf_gym.quat`, and the pose-parameter laws are typed in from the paper
+advanced with :func:`pf_gym.model.dynamics.integrate`, the errors are recomputed with
+the numpy reference implementation :func:`pf_gym.model.errors.state_to_error` (exact
+reference methods, not the interpolation table) and :mod:`pf_gym.algebra.dq` /
+:mod:`pf_gym.algebra.quat`, and the pose-parameter laws are typed in from the paper
 (Theorem 2, eq. 11) and the authors' parameters. Closed loops run many starts at once
-through :class:`pf_gym.envs.task.Batch`, the compiled batch the env itself uses.
+through :class:`pf_gym.envs.simulator.Batch`, the compiled batch the env itself uses.
 """
 
 from __future__ import annotations
@@ -19,13 +19,13 @@ import pytest
 
 import baselines
 import pf_gym  # noqa: F401  (registers the env ids)
-from pf_gym import dq, quat
-from pf_gym.disturbances import study1_disturbance
-from pf_gym.dynamics import integrate, make_state
+from pf_gym.algebra import dq, quat
 from pf_gym.envs import kernel as K
-from pf_gym.envs.task import Batch
-from pf_gym.errors import state_to_error
-from pf_gym.references.table import DW, NCH, W
+from pf_gym.envs.simulator import Batch
+from pf_gym.model.disturbances import study1_disturbance
+from pf_gym.model.dynamics import integrate, make_state
+from pf_gym.model.errors import state_to_error
+from pf_gym.model.references.table import DW, NCH, W
 
 ENV_ID = "pf_gym/PoseFollowing-v0"
 ISO = (0.01, 0.01, 0.01)
@@ -267,7 +267,7 @@ def converge_batch(env, name, options, v_desired, max_time=40.0, pose_tol=1e-3, 
         aux = b.aux
         if scalar0 is None:
             scalar0 = b.obs[:, 15].copy()
-        speed_err = np.abs(aux[:, K.A_THD] - v_desired(aux[:, K.A_TH]))
+        speed_err = np.abs(aux[:, K.A_THETA_DOT] - v_desired(aux[:, K.A_THETA]))
         ok = (aux[:, K.A_PE] < pose_tol) & (aux[:, K.A_AE] < pose_tol) & (speed_err < speed_tol)
         last_bad[~done & ~ok] = t
         new = ~done & (aux[:, K.A_TERM] > 0)

@@ -17,17 +17,17 @@ import pytest
 
 import baselines
 from baselines.profiles import Constant
-from pf_gym import quat
+from pf_gym.algebra import quat
 from pf_gym.bench import controllers as CT
 from pf_gym.bench.episodes import run_batch
 from pf_gym.bench.metrics import Accumulator
 from pf_gym.bench.runner import run_scenario
 from pf_gym.bench.scenarios import builtin_names, from_dict, load_scenario
-from pf_gym.bench.stats import summarize, t_quantile_975, wilson_interval
-from pf_gym.disturbances import WrenchPulse, parse_all, study1_disturbance
-from pf_gym.dynamics import NX
 from pf_gym.envs import kernel as K
 from pf_gym.envs.pose_following import PoseFollowingEnv
+from pf_gym.model.disturbances import WrenchPulse, parse_all, study1_disturbance
+from pf_gym.model.dynamics import NX
+from pf_gym.stats import summarize, t_quantile_975, wilson_interval
 
 
 def small(**over):
@@ -168,7 +168,7 @@ def test_metrics_on_a_synthetic_trajectory_match_closed_forms():
         x[0, 3:6] = (1.0, 0.0, 0.0)  # speed 1
         x[0, 10:13] = (0.0, 0.0, 2.0)  # ‖ω‖ = 2
         x[0, 13], x[0, 14] = 0.1 * t, 0.1
-        aux[0, K.A_PE], aux[0, K.A_AE], aux[0, K.A_AD], aux[0, K.A_DT] = math.exp(-t), 0.0, 0.5 * math.exp(-t), t
+        aux[0, K.A_PE], aux[0, K.A_AE], aux[0, K.A_AD], aux[0, K.A_DPERP] = math.exp(-t), 0.0, 0.5 * math.exp(-t), t
         return x, aux
 
     acc.begin(np.zeros(1), *state(0.0), np.ones(1))
@@ -361,19 +361,13 @@ def test_resolve_controller_specs():
     assert CT.parse_spec("learned-theta:/a/b.zip") == ("learned-theta", "/a/b.zip")
 
 
-def test_learned_spec_without_the_rl_module_is_a_clear_error(monkeypatch):
-    import importlib
+def test_learned_spec_without_stable_baselines3_is_a_clear_error(monkeypatch):
+    """Without SB3 installed (simulated: importing it fails), a learned spec names the missing extra."""
+    import sys
 
-    real = importlib.import_module
-
-    def fake(name, *a, **k):
-        if name == "pf_gym.rl":
-            raise ModuleNotFoundError("No module named 'stable_baselines3'")
-        return real(name, *a, **k)
-
-    monkeypatch.setattr(CT.importlib, "import_module", fake)
+    monkeypatch.setitem(sys.modules, "stable_baselines3", None)  # `import stable_baselines3` now raises ImportError
     env = PoseFollowingEnv(reference="line", max_time=1.0)
-    with pytest.raises(ValueError, match=r"needs pf_gym.rl and stable-baselines3 \(pip install 'pf_gym\[rl\]'\)"):
+    with pytest.raises(ValueError, match=r"needs stable-baselines3 \(pip install 'pf_gym\[rl\]'\)"):
         CT.resolve("learned-theta", env)
 
 

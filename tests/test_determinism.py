@@ -16,7 +16,7 @@ import pytest
 
 import baselines
 import pf_gym  # noqa: F401
-from pf_gym import disturbances as D
+from pf_gym.model import disturbances as D
 
 SPECS = [
     D.RandomPulse(start=(0.02, 0.05), duration=(0.01, 0.03), force_magnitude=(1.0, 5.0), torque_magnitude=(0.0, 0.02)),

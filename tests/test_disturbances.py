@@ -1,4 +1,4 @@
-"""Each disturbance of :mod:`pf_gym.disturbances` does what its docstring claims,
+"""Each disturbance of :mod:`pf_gym.model.disturbances` does what its docstring claims,
 checked through the env with independent physics: momentum balances
 (``m Δv = ∫F dt``, ``Δ(Jω) = ∫τ dt``), an RK4 of Euler's equations written
 here, the reference's exact frame, the clock, and sample statistics.
@@ -16,9 +16,10 @@ import numpy as np
 import pytest
 
 import pf_gym  # noqa: F401
-from pf_gym import disturbances as D
-from pf_gym import errors, quat
-from pf_gym.references import make_reference
+from pf_gym.algebra import quat
+from pf_gym.model import disturbances as D
+from pf_gym.model import errors
+from pf_gym.model.references import make_reference
 
 ENV_ID = "pf_gym/PoseFollowing-v0"
 SINE = make_reference("sine")

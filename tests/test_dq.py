@@ -1,4 +1,4 @@
-"""Tests for :mod:`pf_gym.dq` (dual quaternions ``[w x y z | w' x' y' z']``).
+"""Tests for :mod:`pf_gym.algebra.dq` (dual quaternions ``[w x y z | w' x' y' z']``).
 
 Expected values come from independent computations -- 4×4 homogeneous
 matrices and the 6×6 SE(3) adjoint built here from Rodrigues' formula and a
@@ -24,7 +24,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pf_gym import dq, quat
+from pf_gym.algebra import dq, quat
 
 try:
     import _strategies as S

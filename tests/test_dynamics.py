@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pf_gym import dq
-from pf_gym.dynamics import (
+from pf_gym.algebra import dq
+from pf_gym.model.dynamics import (
     NU,
     NX,
     THETA,
@@ -47,7 +47,7 @@ INERTIAS = {"diag": J_DIAG, "full": J_FULL}
 
 
 def rot(q) -> np.ndarray:
-    """R(q) from the axis-angle form (independent of pf_gym.quat)."""
+    """R(q) from the axis-angle form (independent of pf_gym.algebra.quat)."""
     return S.rot_ref(q)
 
 

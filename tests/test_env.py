@@ -19,10 +19,10 @@ import numpy as np
 import pytest
 
 import pf_gym  # noqa: F401  (registers the ids)
-from pf_gym import quat
-from pf_gym.disturbances import ObservationNoise, RandomPulse, WrenchNoise, WrenchPulse, study1_disturbance
+from pf_gym.algebra import quat
 from pf_gym.envs.pose_following import PoseFollowingEnv
-from pf_gym.references import make_reference
+from pf_gym.model.disturbances import ObservationNoise, RandomPulse, WrenchNoise, WrenchPulse, study1_disturbance
+from pf_gym.model.references import make_reference
 
 ENV_ID = "pf_gym/PoseFollowing-v0"
 INFO_KEYS = {
@@ -221,7 +221,7 @@ def test_info_integrals_are_trapezoidal_sums_of_the_logged_errors():
 
 
 def test_info_errors_match_the_numpy_error_model():
-    from pf_gym import errors
+    from pf_gym.model import errors
 
     env = gym.make(ENV_ID, reference=SINE)
     acts = random_actions(50, 5)
@@ -464,10 +464,22 @@ def test_truncation_at_max_time(dt, max_time, steps):
     assert info["t"] >= max_time - 1e-12 and info["t"] - dt < max_time
 
 
-def test_registered_time_limit_matches_the_default_max_time():
-    spec = gym.spec(ENV_ID)
-    env = PoseFollowingEnv()
-    assert spec.max_episode_steps == round(env.config.max_time / env.config.dt)
+def test_no_step_limit_is_registered_and_max_time_truncates_whatever_dt():
+    """The registered env has no TimeLimit; truncation comes from max_time, after ⌈max_time/dt⌉ steps for any dt."""
+    assert gym.spec(ENV_ID).max_episode_steps is None
+    for dt, max_time in ((1e-3, 0.0105), (2.5e-4, 0.0101), (3e-3, 0.03)):
+        env = gym.make(ENV_ID, reference="line", dt=dt, max_time=max_time)
+        wrapper, chain = env, []
+        while wrapper is not env.unwrapped:
+            chain.append(type(wrapper).__name__)
+            wrapper = wrapper.env
+        assert "TimeLimit" not in chain
+        env.reset(seed=0)
+        steps, truncated = 0, False
+        while not truncated:
+            *_, truncated, _ = env.step(np.zeros(7))
+            steps += 1
+        assert steps == math.ceil(max_time / dt - 1e-9)
 
 
 # --------------------------------------------------------------------------- rendering

@@ -16,16 +16,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pf_gym import dq, quat
-from pf_gym.dynamics import THETA, THETA_DOT, P, Q, integrate, make_state
-from pf_gym.errors import (
+from pf_gym.algebra import dq, quat
+from pf_gym.model.dynamics import THETA, THETA_DOT, P, Q, integrate, make_state
+from pf_gym.model.errors import (
     attitude_distance,
     attitude_error,
     error_to_state,
     position_error,
     state_to_error,
 )
-from pf_gym.references import make_reference
+from pf_gym.model.references import make_reference
 
 try:
     import _strategies as S
@@ -61,7 +61,7 @@ def random_states(rng, ref, shape):
 
 
 def rot(q):
-    """R(q) from axis-angle + Rodrigues (independent of pf_gym.quat), any batch shape."""
+    """R(q) from axis-angle + Rodrigues (independent of pf_gym.algebra.quat), any batch shape."""
     q = np.asarray(q, dtype=np.float64)
     flat = q.reshape(-1, 4)
     return np.stack([S.rot_ref(r) for r in flat]).reshape(q.shape[:-1] + (3, 3))

@@ -1,9 +1,9 @@
-"""The compiled tuple algebra (:mod:`pf_gym._numba`), ``errors.body_error`` and
+"""The compiled tuple algebra (:mod:`pf_gym.algebra.compiled`), ``errors.body_error`` and
 ``table.eval_into`` against the public numpy implementations.
 
 The kernels of the simulator and of the controllers never call the numpy
 algebra; they use the allocation-free tuple versions. Each one is checked here
-on random inputs against :mod:`pf_gym.quat` / :mod:`pf_gym.dq` (themselves
+on random inputs against :mod:`pf_gym.algebra.quat` / :mod:`pf_gym.algebra.dq` (themselves
 tested against independent formulas in ``test_quat.py`` / ``test_dq.py``), both
 called from Python and from inside a compiled function, where the inlining
 actually happens.
@@ -15,11 +15,12 @@ import numba as nb
 import numpy as np
 import pytest
 
-from pf_gym import _numba as K
-from pf_gym import dq, errors, quat
-from pf_gym.dynamics import make_state
-from pf_gym.references import make_reference
-from pf_gym.references import table as T
+from pf_gym.algebra import compiled as K
+from pf_gym.algebra import dq, quat
+from pf_gym.model import errors
+from pf_gym.model.dynamics import make_state
+from pf_gym.model.references import make_reference
+from pf_gym.model.references import table as T
 
 RNG_SEEDS = range(25)
 ATOL = 1e-13

@@ -1,4 +1,4 @@
-"""Tests for :mod:`pf_gym.quat` (unit quaternions, ``[w, x, y, z]``, Hamilton, body → world).
+"""Tests for :mod:`pf_gym.algebra.quat` (unit quaternions, ``[w, x, y, z]``, Hamilton, body → world).
 
 Every expected value comes from an independent computation (basis
 multiplication table, Rodrigues' formula, ``[cos θ/2, sin θ/2 n]``) or from an
@@ -20,7 +20,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pf_gym import quat
+from pf_gym.algebra import quat
 
 try:
     import _strategies as S

@@ -1,4 +1,4 @@
-"""Tests of pf_gym.references: the geometric reference Γ (eq. 3) and eqs. 13-14.
+"""Tests of pf_gym.model.references: the geometric reference Γ (eq. 3) and eqs. 13-14.
 
 Every derivative is checked against finite differences of the lower-order
 quantity, built-ins against closed forms, arc length and projection against
@@ -14,8 +14,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pf_gym import dq, quat
-from pf_gym.references import (
+from pf_gym.algebra import dq, quat
+from pf_gym.model.references import (
     REFERENCES,
     SPATIAL_WAYPOINTS,
     AttitudeFunction,
@@ -531,7 +531,7 @@ def test_make_reference_registry_and_errors():
     assert isinstance(make_reference("spatial"), Reference)
 
 
-@pytest.mark.skipif(importlib.util.find_spec("pf_gym.references.table") is None, reason="table.py absent")
+@pytest.mark.skipif(importlib.util.find_spec("pf_gym.model.references.table") is None, reason="table.py absent")
 def test_table_is_cached_per_n():
     ref = ref_of("sine")
     try:

@@ -1,7 +1,7 @@
 """Numerical robustness: singular points, domain ends, extreme inputs never produce NaN.
 
 Behaviour at exactly a zero scalar part (documented in ``baselines/pose_following.py``
-and :func:`pf_gym.quat.log`): ``λ = +1`` when the scalar part of the rotation of
+and :func:`pf_gym.algebra.quat.log`): ``λ = +1`` when the scalar part of the rotation of
 ``q̂_e`` is ``≥ 0``, so at exactly 0 the law takes the ``+Î`` branch, a rotation
 of π; the two branches differ by the sign of the rotation vector (both have
 length π), which is the discontinuity inherent to the switch -- bounded, never
@@ -16,10 +16,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import baselines
-from pf_gym import dq, quat
-from pf_gym import references as R
-from pf_gym.dynamics import make_state
+from pf_gym.algebra import dq, quat
 from pf_gym.envs.pose_following import PoseFollowingEnv
+from pf_gym.model import references as R
+from pf_gym.model.dynamics import make_state
 
 HSET = settings(max_examples=60, deadline=None)
 

@@ -1,4 +1,4 @@
-"""Accuracy of the dense reference table (:class:`pf_gym.references.table.ReferenceTable`).
+"""Accuracy of the dense reference table (:class:`pf_gym.model.references.table.ReferenceTable`).
 
 The table is compared channel by channel with the references' exact methods at
 random θ. Errors are measured relative to each channel's scale (its largest
@@ -22,9 +22,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pf_gym.references import make_reference
-from pf_gym.references import table as T
-from pf_gym.references.table import DEFAULT_NODES, ReferenceTable
+from pf_gym.model.references import make_reference
+from pf_gym.model.references import table as T
+from pf_gym.model.references.table import DEFAULT_NODES, ReferenceTable
 
 SMOOTH_REL = 1e-9
 SPLINE_FAR_REL = 1e-8

@@ -19,9 +19,10 @@ import pytest
 
 import baselines
 import pf_gym  # noqa: F401
-from pf_gym import disturbances as D
-from pf_gym import dq, quat
-from pf_gym.envs import theta_features as TP
+from pf_gym.algebra import dq, quat
+from pf_gym.model import disturbances as D
+from pf_gym.rl import theta_features as TP
+from pf_gym.rl.training import make_vec_env
 
 SINE = dict(reference="sine", dt=3e-3)
 
@@ -176,7 +177,7 @@ def test_disturbance_estimate_recovers_the_applied_wrench():
     env = harness_env(dist)
     obs, _ = env.reset(seed=0)
     loop = TP.InnerLoop(env)
-    feats = TP.ThetaFeatures(loop.model, env.unwrapped.action_space.high, 0.075)
+    feats = TP.ThetaFeatures(loop.plant, env.unwrapped.action_space.high, 0.075)
     o = obs[None]
     feats.reset(o)
     v = np.array([0.075])
@@ -209,7 +210,7 @@ def smoke_model(tmp_path_factory):
     from pf_gym import rl
 
     env_kwargs = dict(SINE, max_time=20.0)
-    venv = rl.make_vec_env(rl.THETA_ENV_ID, 2, 0, env_kwargs)
+    venv = make_vec_env(rl.THETA_ENV_ID, 2, 0, env_kwargs)
     model = PPO(
         "MlpPolicy", venv, n_steps=64, batch_size=64, n_epochs=2, seed=0, device="cpu", policy_kwargs={"net_arch": [16, 16]}
     )

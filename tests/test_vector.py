@@ -18,9 +18,9 @@ from gymnasium.vector.utils import batch_space
 
 import baselines
 import pf_gym  # noqa: F401
-from pf_gym import disturbances as dist
-from pf_gym.envs import vector
+from pf_gym.envs import plant_of, vector
 from pf_gym.envs.vector import PoseFollowingVectorEnv, split_options
+from pf_gym.model import disturbances as dist
 
 ENV_ID = "pf_gym/PoseFollowing-v0"
 ATOL = 1e-12
@@ -83,10 +83,10 @@ def test_make_vec_builds_the_native_env_with_the_single_env_spaces():
     assert venv.action_space == batch_space(single.action_space, 3)
     assert venv.observation_space == batch_space(single.observation_space, 3)
     assert venv.metadata["autoreset_mode"] is AutoresetMode.NEXT_STEP
-    # make_vec forwards the registered step limit, as gym.make adds the TimeLimit
-    assert venv.max_episode_steps == single.spec.max_episode_steps
-    model = baselines.base.env_model(venv)
-    assert model["mass"] == single.unwrapped.mass and model["table"] is venv.config.table
+    # no step limit is registered: the env's max_time truncates (single and vector alike)
+    assert venv.max_episode_steps is None and single.spec.max_episode_steps is None
+    plant = plant_of(venv)
+    assert plant is venv.unwrapped.plant and plant.mass == single.unwrapped.mass and plant.table is venv.unwrapped.config.table
 
 
 def test_bad_arguments_are_named():

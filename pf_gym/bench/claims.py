@@ -251,7 +251,7 @@ def check(result) -> list[dict]:
 
 
 def claims_markdown(claims: list[dict]) -> str:
-    from .report import markdown_table
+    from pf_gym.bench.report import markdown_table
 
     rows = [[c["id"], c["claim"], c["evidence"], "PASS" if c["passed"] else "FAIL"] for c in claims]
     return markdown_table(["#", "claim", "evidence", "result"], rows)

@@ -9,15 +9,14 @@ spec                           controller
 an object with ``predict``     used as it is (SB3's policy interface)
 =============================  ==========================================================
 
-The last two kinds of spec are loaded by :func:`pf_gym.rl.load_controller`
+The learned kinds of spec are loaded by :func:`pf_gym.rl.load_controller`
 (``stable-baselines3`` is an optional dependency: ``pip install pf_gym[rl]``).
 """
 
 from __future__ import annotations
 
-import importlib
-
 import baselines
+from pf_gym import rl
 
 LEARNED_KINDS = ("sb3", "learned-theta")
 
@@ -60,10 +59,9 @@ def resolve(spec, env, **params):
     if params:
         raise ValueError(f"controller {spec!r} takes no params, got {sorted(params)}")
     try:
-        rl = importlib.import_module("pf_gym.rl")
-    except ModuleNotFoundError as e:
-        raise ValueError(f"controller {spec!r} needs pf_gym.rl and stable-baselines3 (pip install 'pf_gym[rl]'): {e}") from None
-    return rl.load_controller(kind, arg, env)
+        return rl.load_controller(kind, arg, env)
+    except ImportError as e:
+        raise ValueError(f"controller {spec!r} needs stable-baselines3 (pip install 'pf_gym[rl]'): {e}") from None
 
 
 def profile_of(controller):

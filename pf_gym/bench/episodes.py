@@ -1,6 +1,6 @@
 """Batched closed-loop episodes: all starts and seeds of one variant as one batch.
 
-:func:`run_batch` steps ``N`` bodies with :class:`pf_gym.envs.task.Batch` -- the
+:func:`run_batch` steps ``N`` bodies with :class:`pf_gym.envs.simulator.Batch` -- the
 compiled kernel of ``PoseFollowing-v0``, so the maths is the env's -- and asks
 the controller for all ``N`` actions at once when its ``predict`` accepts a
 batch (the baselines do), one row at a time otherwise. Episode ``i`` uses the
@@ -23,17 +23,18 @@ import traceback
 import numpy as np
 from gymnasium.utils import seeding
 
-from ..dynamics import NU
-from ..envs import kernel as K
-from ..envs.task import Batch
-from .controllers import profile_of
-from .metrics import Accumulator
-from .score import composite_score
+from pf_gym.bench.controllers import profile_of
+from pf_gym.bench.metrics import Accumulator
+from pf_gym.bench.predictor import Predictor
+from pf_gym.envs import kernel as K
+from pf_gym.envs.simulator import Batch
+from pf_gym.model.dynamics import NU, NX, THETA, THETA_DOT
+from pf_gym.model.score import episode_score
 
 #: trajectory columns (name, width); the action and disturbance are those applied over the period ending at ``t``
 TRAJ_COLUMNS = (
     ("t", 1),
-    ("state", 15),
+    ("state", NX),
     ("action", NU),
     ("qe", 8),
     ("position_error", 1),
@@ -43,25 +44,6 @@ TRAJ_COLUMNS = (
     ("theta_vd", 1),
 )
 TRAJ_WIDTH = sum(w for _, w in TRAJ_COLUMNS)
-#: per-row arrays of a Batch (compaction slices exactly these); other arrays are shared by all rows
-_BATCH_ROWS = (
-    "x",
-    "t",
-    "u",
-    "mass",
-    "J",
-    "Jinv",
-    "timing",
-    "pulses",
-    "noise",
-    "obs_noise",
-    "wrench_std",
-    "obs_std",
-    "obs",
-    "aux",
-    "reward",
-)
-_BATCH_SHARED = ("ulo", "uhi", "cfgv", "obs_lo", "obs_hi")
 STATUSES = ("completed", "converged", "timeout", "diverged", "error", "interrupted")
 FAILED = ("timeout", "diverged", "error", "interrupted")
 
@@ -75,101 +57,6 @@ class Interrupted(KeyboardInterrupt):
 
     def __reduce__(self):  # keep the results when sent back from a worker process
         return (Interrupted, (self.results,))
-
-
-def _can_compact(b: Batch) -> bool:
-    """Only if every per-row array of the batch is known (guards against new Batch fields)."""
-    for k, v in vars(b).items():
-        if isinstance(v, np.ndarray) and v.ndim >= 1 and v.shape[0] == b.n and k not in _BATCH_ROWS + _BATCH_SHARED:
-            return False
-    return all(hasattr(b, k) for k in _BATCH_ROWS)
-
-
-def _compact(b: Batch, keep: np.ndarray) -> None:
-    for k in _BATCH_ROWS:
-        setattr(b, k, np.ascontiguousarray(getattr(b, k)[keep]))
-    b.n = int(keep.sum())
-
-
-class _Predictor:
-    """Calls ``predict`` on the whole batch if the controller accepts one, else row by row.
-
-    Returns actions ``(m, 7)`` and ``{row: message}`` for rows whose action could
-    not be computed (exception or non-finite values).
-    """
-
-    def __init__(self, controller, n: int):
-        self.c = controller
-        self.batched = None  # unknown until the first call
-        self.state = None
-        self.states = [None] * n
-        self.first = True
-        self._es_cache = None
-
-    def _row(self, obs_i, i, start):
-        a, self.states[i] = self.c.predict(obs_i, state=self.states[i], episode_start=np.array([start]), deterministic=True)
-        a = np.asarray(a, dtype=np.float64).reshape(-1)
-        if a.shape != (NU,):
-            raise ValueError(f"predict returned an action of shape {a.shape}, expected ({NU},)")
-        return a
-
-    def __call__(self, obs, active):
-        m = obs.shape[0]
-        start = self.first
-        self.first = False
-        errors = {}
-        if self.batched is not False:
-            try:
-                es = self._es_first if start else self._es
-                a, st = self.c.predict(obs, state=self.state, episode_start=es(m), deterministic=True)
-                a = np.asarray(a, dtype=np.float64)
-                if a.shape == (m, NU):
-                    self.batched, self.state = True, st
-                    if np.isfinite(a).all():
-                        return a, errors
-                    bad = ~np.all(np.isfinite(a), axis=1) & active
-                    for i in np.flatnonzero(bad):
-                        errors[int(i)] = f"non-finite action {a[i].tolist()}"
-                    return np.where(np.isfinite(a), a, 0.0), errors
-                if self.batched:
-                    raise ValueError(f"predict returned actions of shape {a.shape}, expected {(m, NU)}")
-            except Exception:
-                if self.batched:  # worked before: isolate the failing rows below, stay batched afterwards
-                    return self._rows(obs, active, start, errors, keep_batched=True)
-            self.batched = False
-        return self._rows(obs, active, start, errors)
-
-    @staticmethod
-    def _es_first(m):
-        return np.ones(m, dtype=bool)
-
-    def _es(self, m):
-        if self._es_cache is None or self._es_cache.shape[0] != m:
-            self._es_cache = np.zeros(m, dtype=bool)
-        return self._es_cache
-
-    def _rows(self, obs, active, start, errors, keep_batched=False):
-        out = np.zeros((obs.shape[0], NU))
-        for i in np.flatnonzero(active):
-            try:
-                a = self._row(obs[i], i, start)
-            except Exception as e:  # one episode's failure must not end the others
-                errors[int(i)] = f"{type(e).__name__}: {e}"
-                continue
-            if not np.all(np.isfinite(a)):
-                errors[int(i)] = f"non-finite action {a.tolist()}"
-                continue
-            out[i] = a
-        if keep_batched:
-            self.batched = True
-        return out, errors
-
-    def keep(self, mask) -> bool:
-        """Drop finished rows; ``False`` if the controller's batch state cannot be sliced."""
-        if self.batched and self.state is not None:
-            return False
-        self.states = [s for s, k in zip(self.states, mask) if k]
-        return True
 
 
 def run_batch(
@@ -199,18 +86,18 @@ def run_batch(
     n = len(seeds)
     if len(options) != n:
         raise ValueError(f"options and seeds must have the same length, got {len(options)} and {n}")
-    dt, max_time, ref = cfg.dt, cfg.max_time, cfg.ref
+    dt, max_time, ref = cfg.dt, cfg.max_time, cfg.reference
     theta_goal = ref.thetaf - cfg.theta_tolerance
     b = Batch(cfg, n)
     rngs = [seeding.np_random(int(s))[0] for s in seeds]
     bad_start = _reset(b, rngs, list(options), seeds)
-    t_trunc = getattr(b, "t_truncate", max_time - 1e-9)
+    ulo, uhi = cfg.plant.action_low, cfg.plant.action_high
     profile = profile_of(controller)
     if hasattr(controller, "reset"):
         controller.reset()
     ids = np.arange(n)
     out: list = [None] * n
-    pred = _Predictor(controller, n)
+    pred = Predictor(controller, n)
     acc = Accumulator(
         n,
         theta_end=ref.thetaf,
@@ -219,16 +106,16 @@ def run_batch(
         convergence_threshold=convergence_threshold,
         profile=profile,
         pulses=b.pulses,
-        ulo=b.ulo,
-        uhi=b.uhi,
+        ulo=ulo,
+        uhi=uhi,
     )
-    acc.begin(b.t, b.x, b.aux, b.obs[:, 15])
+    acc.begin(b.t, b.x, b.aux, b.obs[:, K.OBS_QE])
     start_info = [
         {
-            "start_theta": float(b.x[i, 13]),
+            "start_theta": float(b.x[i, THETA]),
             "start_position_error": float(b.aux[i, K.A_PE]),
             "start_attitude_error": float(b.aux[i, K.A_AE]),
-            "start_qe_scalar": float(b.obs[i, 15]),
+            "start_qe_scalar": float(b.obs[i, K.OBS_QE]),
         }
         for i in range(n)
     ]
@@ -238,7 +125,7 @@ def run_batch(
     def record(rows):
         if record_every and rows.size:
             rec_ids.append(ids[rows])
-            rec_rows.append(_record_rows(b, u_applied, acc.theta_dot_error(), rows))
+            rec_rows.append(_record_rows(b, np.clip(u_applied[rows], ulo, uhi), acc.theta_dot_error(), rows))
 
     active = np.ones(n, dtype=bool)
     n_active = n
@@ -253,7 +140,8 @@ def run_batch(
             completed = status[j] in ("completed", "converged")
             failed = status[j] in FAILED
             ctime = m["completion_time"] if (completed and m["completion_time"] is not None) else max_time
-            ok = math.isfinite(m["int_transverse_distance"])
+            idp = m["int_transverse_distance"]
+            score = episode_score(ctime, idp, failed, max_time)["score"] if math.isfinite(idp) else None
             out[i] = {
                 "status": status[j],
                 "failed": failed,
@@ -261,7 +149,7 @@ def run_batch(
                 **start_info[i],
                 **m,
                 "completion_time": m["completion_time"] if completed else None,
-                "score": composite_score(ctime, m["int_transverse_distance"], failed) if ok else None,
+                "score": score,
             }
             if report is not None:
                 report(max(0.0, max_time - m["duration"]))
@@ -282,17 +170,15 @@ def run_batch(
             if n_active < b.n:
                 acts[~active] = 0.0
             u_applied = acts
-            if b.any_wrench_noise or b.any_obs_noise:
-                b.draw_noise(rngs)
             b.step(acts)
             step += 1
-            acc.update(dt, b.x, b.aux, b.obs[:, 15], acts)
+            acc.update(dt, b.x, b.aux, b.obs[:, K.OBS_QE], acts)
             aux = b.aux
-            term = aux[:, K.A_TERM] > 0
-            done = active & (term | (b.t >= t_trunc))
+            term = b.terminated
+            done = active & (term | b.truncated)
             conv = None
             if success is not None:
-                tw = b.obs[:, 23:31]
+                tw = b.obs[:, K.OBS_WE_SLICE]
                 conv = (aux[:, K.A_PE] < success[0]) & (aux[:, K.A_AE] < success[1]) & ~term
                 conv &= np.sqrt(np.einsum("ij,ij->i", tw, tw)) < success[0]
                 tde = acc.theta_dot_error()
@@ -321,12 +207,11 @@ def run_batch(
                             ),
                         )
                 finish(rows, st, why)
-                if n_active and n_active <= 0.75 * b.n and _can_compact(b) and pred.keep(active):
+                if n_active and n_active <= 0.75 * b.n and pred.keep(active):
                     keep = active.copy()
-                    _compact(b, keep)
+                    b.compact(keep)
                     acc.keep(keep)
                     ids = ids[keep]
-                    rngs = [g for g, k in zip(rngs, keep) if k]
                     u_applied = u_applied[keep]
                     active = np.ones(b.n, dtype=bool)
             if report is not None and step % 1000 == 0:
@@ -366,20 +251,20 @@ def _reset(b: Batch, rngs, options, seeds) -> dict:
     return bad
 
 
-def _record_rows(b: Batch, u, tde, rows) -> np.ndarray:
+def _record_rows(b: Batch, u_clipped, tde, rows) -> np.ndarray:
+    """Trajectory rows (layout :data:`TRAJ_COLUMNS`) of bodies ``rows``; ``u_clipped`` is their applied action."""
     aux = b.aux[rows]
-    u = np.clip(u[rows], b.ulo, b.uhi)
-    vd = np.full(rows.size, np.nan) if tde is None else b.x[rows, 14] - tde[rows]
+    vd = np.full(rows.size, np.nan) if tde is None else b.x[rows, THETA_DOT] - tde[rows]
     return np.concatenate(
         [
             b.t[rows, None],
             b.x[rows],
-            u,
-            b.obs[rows, 15:23],
+            u_clipped,
+            b.obs[rows, K.OBS_QE_SLICE],
             aux[:, K.A_PE, None],
             aux[:, K.A_AE, None],
-            aux[:, K.A_DT, None],
-            aux[:, K.A_DIST : K.A_DIST + 6],
+            aux[:, K.A_DPERP, None],
+            aux[:, K.AUX_DIST],
             vd[:, None],
         ],
         axis=1,
@@ -411,8 +296,8 @@ def trajectory_dict(block: np.ndarray) -> dict:
     for name, w in TRAJ_COLUMNS:
         d[name] = block[:, c] if w == 1 else block[:, c : c + w]
         c += w
-    d["theta"] = d["state"][:, 13]
-    d["theta_dot"] = d["state"][:, 14]
+    d["theta"] = d["state"][:, THETA]
+    d["theta_dot"] = d["state"][:, THETA_DOT]
     return d
 
 

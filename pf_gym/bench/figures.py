@@ -11,10 +11,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import disturbances as dist
-from .. import quat
-from .claims import settings
-from .scenarios import cached_reference
+from pf_gym.algebra import quat
+from pf_gym.bench.claims import settings
+from pf_gym.bench.scenarios import cached_reference
+from pf_gym.model import disturbances as dist
 
 COLORS = (
     "tab:blue",
@@ -42,7 +42,7 @@ def _figure(w, h):
 def _save(fig, path: Path) -> Path:
     import io as _io
 
-    from .io import atomic_write_bytes
+    from pf_gym.bench.io import atomic_write_bytes
 
     buf = _io.BytesIO()
     fig.savefig(buf, format="png")
@@ -132,7 +132,7 @@ def stability_figures(result, out_dir) -> list[Path]:
                 ax.plot(tr["theta"], tr["theta_dot"], color=c, lw=1.3, label=f"θ̇, start {r['start']}")
             th = np.linspace(ref.theta0, ref.thetaf, 400)
             if eps and np.isfinite(eps[0][1]["theta_vd"]).any():
-                from .controllers import resolve
+                from pf_gym.bench.controllers import resolve
 
                 ctrl = resolve(sc.variant(p).controller, sc.make_env(sc.variant(p)), **sc.variant(p).params)
                 ax.plot(th, ctrl.profile.value(th), "k--", lw=1.5, label="θ_vd(θ)")

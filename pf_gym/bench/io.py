@@ -101,7 +101,7 @@ def provenance(argv=None) -> dict:
     """Versions, commit, platform, time and command line, stored with every result."""
     import numba
 
-    from .. import __version__
+    from pf_gym import __version__
 
     return {
         "pf_gym_version": __version__,

@@ -42,8 +42,11 @@ import math
 import numba as nb
 import numpy as np
 
-from .._numba import NJIT
-from ..envs.kernel import A_AD, A_AE, A_DT, A_PE
+from baselines.profiles import vd_of_row
+from pf_gym.algebra.compiled import NJIT
+from pf_gym.envs.kernel import A_AD, A_AE, A_DPERP, A_PE
+from pf_gym.model.disturbances import PULSE_KIND, PULSE_WIDTH, WINDOW_ALWAYS, pulse_on
+from pf_gym.model.dynamics import THETA, THETA_DOT, U_F, U_TAU, X_V, X_W
 
 METRICS = (
     "int_position_error",
@@ -80,49 +83,21 @@ METRICS = (
     "duration",
 )
 
-# columns of the accumulator state S (n, NS)
+# --- the accumulator state S (n, NS): one row per episode, one named slot per running quantity ---------
 _S = (
-    "t",
-    "theta",
-    "theta_dot",
-    "pe",
-    "ae",
-    "ad",
-    "dperp",
-    "speed",
-    "omega",
-    "tde",
-    "ipe",
-    "iae",
-    "idp",
-    "idp2",
-    "maxdp",
-    "idp2_w",
-    "maxdp_w",
-    "dur_w",
-    "idp2_a",
-    "maxdp_a",
-    "dur_a",
-    "phase",
-    "ifrc",
-    "itrq",
-    "thd_min",
-    "thd_max",
-    "thd_min_d",
-    "maxpe",
-    "maxpe_e",
-    "ipe_e",
-    "conv_th",
-    "conv_t",
-    "plen",
-    "rot",
-    "itde2",
-    "qe0",
-    "theta_start",
-    "t_done",
-)
+    "t", "theta", "theta_dot", "pe", "ae", "ad", "dperp", "speed", "omega", "tde",
+    "ipe", "iae", "idp", "idp2", "maxdp", "idp2_w", "maxdp_w", "dur_w", "idp2_a", "maxdp_a",
+    "dur_a", "phase", "ifrc", "itrq", "thd_min", "thd_max", "thd_min_d", "maxpe", "maxpe_e", "ipe_e",
+    "conv_th", "conv_t", "plen", "rot", "itde2", "qe0", "theta_start", "t_done",
+)  # fmt: skip
+(S_T, S_THETA, S_THETA_DOT, S_PE, S_AE, S_AD, S_DPERP, S_SPEED, S_OMEGA, S_TDE,
+ S_IPE, S_IAE, S_IDP, S_IDP2, S_MAXDP, S_IDP2_W, S_MAXDP_W, S_DUR_W, S_IDP2_A, S_MAXDP_A,
+ S_DUR_A, S_PHASE, S_IFRC, S_ITRQ, S_THD_MIN, S_THD_MAX, S_THD_MIN_D, S_MAXPE, S_MAXPE_E, S_IPE_E,
+ S_CONV_TH, S_CONV_T, S_PLEN, S_ROT, S_ITDE2, S_QE0, S_THETA_START, S_T_DONE) = range(len(_S))  # fmt: skip
 C = {k: i for i, k in enumerate(_S)}
 NS = len(_S)
+#: ``S_PHASE``: 0 before the disturbance window first opens, 1 while it is open, 2 after it first closed
+PHASE_BEFORE, PHASE_WINDOW, PHASE_AFTER = 0.0, 1.0, 2.0
 # θ_vd source: 0..1 = the law row of a built-in profile (mode 0 θ, 1 δ), -1 = given array, -2 = none
 VD_GIVEN, VD_NONE = -1, -2
 
@@ -131,27 +106,21 @@ VD_GIVEN, VD_NONE = -1, -2
 def _vd(law, mode, vd_given, th, dp):
     if mode == VD_GIVEN:
         return vd_given
-    if mode == 0:
-        if int(law[1]) == 0:
-            return law[2]
-        return law[2] + law[3] * math.sin(law[4] * th + law[5])
-    s = (dp * dp - law[2]) / (law[4] - law[2])
-    s = min(1.0, max(0.0, s))
-    return law[3] + s * (law[5] - law[3])
+    return vd_of_row(law, th, dp * dp)
 
 
 @nb.njit(inline="always")
 def _set_now(s, x, a, qe0, law, mode, vd_given):
-    s[1] = x[13]
-    s[2] = x[14]
-    s[3] = a[A_PE]
-    s[4] = a[A_AE]
-    s[5] = a[A_AD]
-    s[6] = a[A_DT]
-    s[7] = math.sqrt(x[3] ** 2 + x[4] ** 2 + x[5] ** 2)
-    s[8] = math.sqrt(x[10] ** 2 + x[11] ** 2 + x[12] ** 2)
-    s[9] = 0.0 if mode == VD_NONE else x[14] - _vd(law, mode, vd_given, x[13], a[A_DT])
-    s[35] = qe0
+    s[S_THETA] = x[THETA]
+    s[S_THETA_DOT] = x[THETA_DOT]
+    s[S_PE] = a[A_PE]
+    s[S_AE] = a[A_AE]
+    s[S_AD] = a[A_AD]
+    s[S_DPERP] = a[A_DPERP]
+    s[S_SPEED] = math.sqrt(x[X_V] ** 2 + x[X_V + 1] ** 2 + x[X_V + 2] ** 2)
+    s[S_OMEGA] = math.sqrt(x[X_W] ** 2 + x[X_W + 1] ** 2 + x[X_W + 2] ** 2)
+    s[S_TDE] = 0.0 if mode == VD_NONE else x[THETA_DOT] - _vd(law, mode, vd_given, x[THETA], a[A_DPERP])
+    s[S_QE0] = qe0
 
 
 @nb.njit(**NJIT)
@@ -161,20 +130,21 @@ def acc_begin(S, t, X, AUX, QE0, law, mode, vd_given, thr):
         s = S[i]
         for k in range(s.shape[0]):
             s[k] = 0.0
-        s[0] = t[i]
+        s[S_T] = t[i]
         _set_now(s, X[i], AUX[i], QE0[i], law, mode, vd_given[i])
-        s[36] = s[1]
-        s[14] = s[6]
-        s[16] = -np.inf
-        s[19] = -np.inf
-        s[24] = np.inf
-        s[25] = -np.inf
-        s[26] = np.inf
-        s[27] = s[3]
-        s[28] = s[3]
-        s[30] = s[1] if (s[3] < thr and s[4] < thr) else np.nan
-        s[31] = s[0] if (s[3] < thr and s[4] < thr) else np.nan
-        s[37] = np.nan
+        s[S_THETA_START] = s[S_THETA]
+        s[S_MAXDP] = s[S_DPERP]
+        s[S_MAXDP_W] = -np.inf
+        s[S_MAXDP_A] = -np.inf
+        s[S_THD_MIN] = np.inf
+        s[S_THD_MAX] = -np.inf
+        s[S_THD_MIN_D] = np.inf
+        s[S_MAXPE] = s[S_PE]
+        s[S_MAXPE_E] = s[S_PE]
+        on = s[S_PE] < thr and s[S_AE] < thr
+        s[S_CONV_TH] = s[S_THETA] if on else np.nan
+        s[S_CONV_T] = s[S_T] if on else np.nan
+        s[S_T_DONE] = np.nan
 
 
 @nb.njit(**NJIT)
@@ -183,64 +153,62 @@ def acc_update(S, dt, X, AUX, QE0, U, ulo, uhi, pulses, law, mode, vd_given, ear
     h = 0.5 * dt
     for i in range(S.shape[0]):
         s = S[i]
-        # window at the start of the period, from the stored (pre-period) θ and t
+        # window at the start of the period, from the stored (pre-period) θ and t: the kernel's rule
         win = False
         for k in range(pulses.shape[1]):
             p = pulses[i, k]
-            if p[11] != 0.0:
-                kind = int(p[0])
-                if (kind == 1 and p[1] < s[1] < p[2]) or (kind == 2 and p[1] <= s[0] < p[2]):
-                    win = True
+            if int(p[PULSE_KIND]) != WINDOW_ALWAYS and pulse_on(p, s[S_THETA], s[S_T]):
+                win = True
         fn = 0.0
         tn = 0.0
         for k in range(3):
-            f = min(max(U[i, k], ulo[k]), uhi[k])
-            tq = min(max(U[i, 3 + k], ulo[3 + k]), uhi[3 + k])
+            f = min(max(U[i, U_F + k], ulo[U_F + k]), uhi[U_F + k])
+            tq = min(max(U[i, U_TAU + k], ulo[U_TAU + k]), uhi[U_TAU + k])
             fn += f * f
             tn += tq * tq
-        s[22] += dt * math.sqrt(fn)
-        s[23] += dt * math.sqrt(tn)
-        pe0, ad0, d0, sp0, om0, tde0 = s[3], s[5], s[6], s[7], s[8], s[9]
+        s[S_IFRC] += dt * math.sqrt(fn)
+        s[S_ITRQ] += dt * math.sqrt(tn)
+        pe0, ad0, d0, sp0, om0, tde0 = s[S_PE], s[S_AD], s[S_DPERP], s[S_SPEED], s[S_OMEGA], s[S_TDE]
         _set_now(s, X[i], AUX[i], QE0[i], law, mode, vd_given[i])
-        s[0] += dt
-        d = s[6]
+        s[S_T] += dt
+        d = s[S_DPERP]
         seg_d2 = h * (d0 * d0 + d * d)
         seg_max = max(d0, d)
-        s[10] += h * (pe0 + s[3])
-        s[11] += h * (ad0 + s[5])
-        s[12] += h * (d0 + d)
-        s[13] += seg_d2
-        s[14] = max(s[14], d)
+        s[S_IPE] += h * (pe0 + s[S_PE])
+        s[S_IAE] += h * (ad0 + s[S_AD])
+        s[S_IDP] += h * (d0 + d)
+        s[S_IDP2] += seg_d2
+        s[S_MAXDP] = max(s[S_MAXDP], d)
         if win:
-            s[21] = 1.0
-            s[15] += seg_d2
-            s[16] = max(s[16], seg_max)
-            s[17] += dt
-        elif s[21] != 0.0:
-            s[21] = 2.0
-            s[18] += seg_d2
-            s[19] = max(s[19], seg_max)
-            s[20] += dt
-        s[32] += h * (sp0 + s[7])
-        s[33] += h * (om0 + s[8])
-        s[34] += h * (tde0 * tde0 + s[9] * s[9])
-        if s[0] <= early_time + 1e-12:
-            s[29] += h * (pe0 + s[3])
-            s[28] = max(s[28], s[3])
-        s[27] = max(s[27], s[3])
-        s[24] = min(s[24], s[2])
-        s[25] = max(s[25], s[2])
-        if s[21] != 0.0:
-            s[26] = min(s[26], s[2])
-        if s[3] < thr and s[4] < thr:
-            if math.isnan(s[30]):
-                s[30] = s[1]
-                s[31] = s[0]
+            s[S_PHASE] = PHASE_WINDOW
+            s[S_IDP2_W] += seg_d2
+            s[S_MAXDP_W] = max(s[S_MAXDP_W], seg_max)
+            s[S_DUR_W] += dt
+        elif s[S_PHASE] != PHASE_BEFORE:
+            s[S_PHASE] = PHASE_AFTER
+            s[S_IDP2_A] += seg_d2
+            s[S_MAXDP_A] = max(s[S_MAXDP_A], seg_max)
+            s[S_DUR_A] += dt
+        s[S_PLEN] += h * (sp0 + s[S_SPEED])
+        s[S_ROT] += h * (om0 + s[S_OMEGA])
+        s[S_ITDE2] += h * (tde0 * tde0 + s[S_TDE] * s[S_TDE])
+        if s[S_T] <= early_time + 1e-12:
+            s[S_IPE_E] += h * (pe0 + s[S_PE])
+            s[S_MAXPE_E] = max(s[S_MAXPE_E], s[S_PE])
+        s[S_MAXPE] = max(s[S_MAXPE], s[S_PE])
+        s[S_THD_MIN] = min(s[S_THD_MIN], s[S_THETA_DOT])
+        s[S_THD_MAX] = max(s[S_THD_MAX], s[S_THETA_DOT])
+        if s[S_PHASE] != PHASE_BEFORE:
+            s[S_THD_MIN_D] = min(s[S_THD_MIN_D], s[S_THETA_DOT])
+        if s[S_PE] < thr and s[S_AE] < thr:
+            if math.isnan(s[S_CONV_TH]):
+                s[S_CONV_TH] = s[S_THETA]
+                s[S_CONV_T] = s[S_T]
         else:
-            s[30] = np.nan
-            s[31] = np.nan
-        if math.isnan(s[37]) and s[1] >= theta_goal:
-            s[37] = s[0]
+            s[S_CONV_TH] = np.nan
+            s[S_CONV_T] = np.nan
+        if math.isnan(s[S_T_DONE]) and s[S_THETA] >= theta_goal:
+            s[S_T_DONE] = s[S_T]
 
 
 class Accumulator:
@@ -272,7 +240,7 @@ class Accumulator:
         self.early_time = float(early_time)
         self.thr = float(convergence_threshold)
         self.S = np.zeros((n, NS))
-        self.pulses = np.zeros((n, 0, 12)) if pulses is None else np.ascontiguousarray(pulses)
+        self.pulses = np.zeros((n, 0, PULSE_WIDTH)) if pulses is None else np.ascontiguousarray(pulses)
         self.ulo = np.full(7, -np.inf) if ulo is None else np.asarray(ulo, dtype=float)
         self.uhi = np.full(7, np.inf) if uhi is None else np.asarray(uhi, dtype=float)
         self.profile = profile
@@ -287,7 +255,7 @@ class Accumulator:
     def _vd(self, x, aux):
         if self.mode != VD_GIVEN:
             return np.zeros(x.shape[0])
-        arg = aux[:, A_DT] ** 2 if getattr(self.profile, "depends_on", "theta") == "distance" else x[:, 13]
+        arg = aux[:, A_DPERP] ** 2 if getattr(self.profile, "depends_on", "theta") == "distance" else x[:, 13]
         return np.ascontiguousarray(np.asarray(self.profile.value(arg), dtype=float).reshape(x.shape[0]))
 
     def begin(self, t, x, aux, qe_scalar) -> None:

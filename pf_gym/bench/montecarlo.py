@@ -12,8 +12,8 @@ are saved.
 
 from __future__ import annotations
 
-from .scenarios import from_dict
-from .stats import wilson_interval
+from pf_gym.bench.scenarios import from_dict
+from pf_gym.stats import wilson_interval
 
 
 def montecarlo_scenario(

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from .stats import aggregate
+from pf_gym.stats import aggregate
 
 #: columns of the aggregate table per scenario kind: (metric, header, format)
 COLUMNS = {

@@ -14,12 +14,11 @@ import json
 from pathlib import Path
 
 import baselines
-
-from ..envs.task import TaskConfig
-from . import io
-from .claims import claims_markdown
-from .report import metrics_markdown
-from .stats import aggregate
+from pf_gym.bench import io
+from pf_gym.bench.claims import claims_markdown
+from pf_gym.bench.report import metrics_markdown
+from pf_gym.envs.config import TaskConfig
+from pf_gym.stats import aggregate
 
 
 def resolved_env(scenario, variant) -> dict:
@@ -36,20 +35,20 @@ def resolved_env(scenario, variant) -> dict:
         elif f.name == "disturbances":
             v = [{"type": next(k for k, c in _specs().items() if isinstance(d, c)), **dataclasses.asdict(d)} for d in v]
         elif f.name == "inertia":
-            v = cfg.J.tolist()
+            v = cfg.inertia.tolist()
         out[f.name] = v
     return out
 
 
 def _specs():
-    from ..disturbances import SPECS
+    from pf_gym.model.disturbances import SPECS
 
     return SPECS
 
 
 def resolved_controller(variant) -> dict:
     """The controller keywords of a baseline variant with their defaults filled in."""
-    from .controllers import parse_spec
+    from pf_gym.bench.controllers import parse_spec
 
     kind, name = parse_spec(variant.controller)
     if kind != "baseline":
@@ -104,7 +103,7 @@ def save_run(result, out_dir, *, claims=None, figures: bool = True, argv=None, e
     if result.trajectories:
         paths["trajectories.npz"] = io.write_trajectories(out / "trajectories.npz", result.trajectories)
     if figures and result.trajectories:
-        from .figures import make_figures
+        from pf_gym.bench.figures import make_figures
 
         for p in make_figures(result, out):
             paths[f"figures/{p.name}"] = p
@@ -113,9 +112,9 @@ def save_run(result, out_dir, *, claims=None, figures: bool = True, argv=None, e
 
 def rerun(results_json, index: int, record_every: int | None = None) -> dict:
     """Run row ``index`` of a saved ``results.json`` again; returns its new result dict."""
-    from .controllers import resolve
-    from .episodes import run_batch
-    from .scenarios import from_dict
+    from pf_gym.bench.controllers import resolve
+    from pf_gym.bench.episodes import run_batch
+    from pf_gym.bench.scenarios import from_dict
 
     doc = json.loads(Path(results_json).read_text(encoding="utf-8")) if not isinstance(results_json, dict) else results_json
     row = next(r for r in doc["rows"] if r["index"] == index)
@@ -123,7 +122,7 @@ def rerun(results_json, index: int, record_every: int | None = None) -> dict:
     v = sc.variant(row["variant"])
     env = sc.make_env(v)
     ctrl = resolve(v.controller, env, **v.params)
-    opts = sc.start(row["start"]).options(env.config.ref)
+    opts = sc.start(row["start"]).options(env.config.reference)
     return run_batch(
         env,
         ctrl,

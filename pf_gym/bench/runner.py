@@ -19,8 +19,8 @@ import queue as _queue
 import time
 from dataclasses import dataclass, field
 
-from .episodes import Interrupted, error_rows, format_exception, run_batch
-from .scenarios import Scenario, from_dict
+from pf_gym.bench.episodes import Interrupted, error_rows, format_exception, run_batch
+from pf_gym.bench.scenarios import Scenario, from_dict
 
 BACKENDS = ("process", "ray")
 
@@ -85,12 +85,12 @@ def run_task(scenario, task: dict, *, controller=None, success=None, report=None
     try:
         v = sc.variant(task["variant"])
         env = sc.make_env(v)
-        from .controllers import resolve
+        from pf_gym.bench.controllers import resolve
 
         ctrl = resolve(
             controller if controller is not None else v.controller, env, **({} if controller is not None else v.params)
         )
-        ref = env.config.ref
+        ref = env.config.reference
         options = [sc.start(s).options(ref) for _, s, _ in eps]
         res = run_batch(
             env,

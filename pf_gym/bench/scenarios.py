@@ -16,7 +16,7 @@ naming the file, the section and the key)::
     description = "..."
 
     [env]                        # PoseFollowing-v0 keywords (reference, dt, substeps, max_time, ...)
-    [[env.disturbances]]         # pf_gym.disturbances specs, as tables with a "type" key
+    [[env.disturbances]]         # pf_gym.model.disturbances specs, as tables with a "type" key
 
     [run]
     seeds = 1                    # episodes per (variant, start): seeds seed, seed+1, ...
@@ -58,10 +58,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import quat
-from ..envs.task import RANDOM_START_KEYS, TaskConfig
-from ..references import Reference, make_reference
-from . import controllers
+from pf_gym.algebra import quat
+from pf_gym.bench import controllers
+from pf_gym.envs.config import TaskConfig
+from pf_gym.envs.starts import RANDOM_START_KEYS
+from pf_gym.model.references import Reference, make_reference
 
 try:  # Python >= 3.11
     import tomllib
@@ -72,7 +73,7 @@ KINDS = ("generic", "tracking-vs-following", "stability")
 TOP_KEYS = ("name", "kind", "description", "env", "run", "starts", "variants", "claims")
 START_KEYS = ("name", "p", "v", "w", "q", "theta", "theta_dot", "attitude_ypr_deg", "qe_scalar_sign", "random_start")
 VARIANT_KEYS = ("name", "label", "controller", "params", "env", "starts")
-ENV_KEYS = tuple(f.name for f in dataclasses.fields(TaskConfig) if f.init)
+ENV_KEYS = TaskConfig.keywords()
 #: claim settings accepted per kind (defaults in pf_gym.bench.claims)
 CLAIM_KEYS = {
     "generic": (),
@@ -226,7 +227,7 @@ class Scenario:
 
     def make_env(self, variant: Variant):
         """The variant's ``PoseFollowingEnv`` (built-in references are shared within the process)."""
-        from ..envs.pose_following import PoseFollowingEnv
+        from pf_gym.envs.pose_following import PoseFollowingEnv
 
         kw = self.env_kwargs(variant)
         kw["reference"] = cached_reference(kw.get("reference", "spatial"))
@@ -427,7 +428,7 @@ def _deep_validate(sc: Scenario) -> None:
     for i, v in enumerate(sc.variants):
         where = f"{sc.source} variants[{i}] ({v.name!r})"
         cfg = _validate_env(sc.env_kwargs(v), f"{where} env")
-        ref = cfg.ref
+        ref = cfg.reference
         for s in (sc.start(n) for n in (v.starts or [s.name for s in sc.starts])):
             if (id(ref), s.name) not in resolved:
                 try:

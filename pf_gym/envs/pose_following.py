@@ -2,54 +2,19 @@
 
 from __future__ import annotations
 
-import dataclasses
-
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from ..dynamics import NU
-from . import kernel as K
-from .task import Batch, TaskConfig, action_high_f32, observation_bounds
+from pf_gym.envs import kernel as K
+from pf_gym.envs.config import TaskConfig, action_high_f32, observation_bounds
+from pf_gym.envs.info import info_from_aux
+from pf_gym.envs.simulator import Batch
+from pf_gym.model.dynamics import NU, P
+from pf_gym.model.plant import Plant
 
-#: constructor keywords besides ``render_mode`` (the fields of :class:`~pf_gym.envs.task.TaskConfig`)
-CONFIG_KEYWORDS = tuple(f.name for f in dataclasses.fields(TaskConfig) if f.init)
-
-FAILURES = K.FAILURES
-INFO_SCALARS = (
-    "t",
-    "theta",
-    "theta_dot",
-    "position_error",
-    "attitude_error",
-    "attitude_distance",
-    "transverse_distance",
-    "int_position_error",
-    "int_attitude_error",
-)
-
-
-def info_from_aux(aux: np.ndarray) -> dict:
-    """The ``info`` dict of one body from its kernel ``aux`` row (keys: INFO_SCALARS, then
-    ``disturbance``, ``action_clipped``, ``failure``)."""
-    v = aux.tolist()
-    return {
-        "t": v[0],
-        "theta": v[1],
-        "theta_dot": v[2],
-        "position_error": v[3],
-        "attitude_error": v[4],
-        "attitude_distance": v[5],
-        "transverse_distance": v[6],
-        "int_position_error": v[7],
-        "int_attitude_error": v[8],
-        "disturbance": aux[9:15].copy(),
-        "action_clipped": v[15] > 0.0,
-        "failure": FAILURES[int(v[16])],
-    }
-
-
-assert K.AUX_FIELDS[: len(INFO_SCALARS)] == INFO_SCALARS and (K.A_DIST, K.A_CLIP, K.A_FAIL) == (9, 15, 16)
+#: the env's keywords besides ``render_mode``: the fields of :class:`~pf_gym.envs.config.TaskConfig`
+CONFIG_KEYWORDS = TaskConfig.keywords()
 
 
 class PoseFollowingEnv(gym.Env):
@@ -87,7 +52,7 @@ class PoseFollowingEnv(gym.Env):
     ## Observation Space
 
     ``Box(low, high, (31,), float64)`` with finite bounds implied by the
-    divergence limits (``pf_gym.envs.task.observation_bounds``; e.g. ``|ṗ_i| ≤
+    divergence limits (``pf_gym.envs.config.observation_bounds``; e.g. ``|ṗ_i| ≤
     max_speed``, ``|ω_i| ≤ max_angular_speed``, ``|q_i| ≤ 1``). A state that has
     not diverged always lies inside them; the observation is clipped to them,
     which only acts on the step where the state diverges.
@@ -107,11 +72,13 @@ class PoseFollowingEnv(gym.Env):
     an ``observation_noise`` disturbance, entries 0–12 are the *noisy* state and
     15–30 are computed from it; ``info`` always reports the true errors.
 
-    ``env.unwrapped.reference`` is the reference object; ``mass``,
-    ``inertia`` (3×3), ``dt`` and ``timing_law`` are attributes (the nominal
-    values), so model-based controllers can read them; ``episode_mass`` and
-    ``episode_inertia`` are those of the current episode (after
-    ``mass_randomization``) and ``state`` is the true state.
+    ``env.unwrapped.plant`` is the nominal model (:class:`~pf_gym.model.plant.Plant`:
+    mass, 3×3 inertia, ``dt``, substeps, reference and its table, action bounds,
+    timing law), the one object model-based controllers read
+    (:func:`pf_gym.envs.plant_of` finds it through wrappers and vector envs);
+    ``reference``, ``mass``, ``inertia``, ``dt`` and ``timing_law`` are
+    shortcuts to it. ``episode_mass`` and ``episode_inertia`` are those of the
+    current episode (after ``mass_randomization``) and ``state`` is the true state.
 
     ## Rewards
 
@@ -153,9 +120,8 @@ class PoseFollowingEnv(gym.Env):
       ``max_speed`` or ``‖ω‖`` above ``max_angular_speed``. ``info["failure"]``
       names the reason (``""`` if none). Observations are never NaN.
     * ``truncated`` when ``t ≥ max_time`` (s), i.e. after ``⌈max_time/dt⌉``
-      steps. ``gym.make`` also adds a ``TimeLimit`` of 120 000 steps, which is
-      ``max_time/dt`` of the defaults; with a smaller ``dt`` or a longer
-      ``max_time`` pass ``max_episode_steps=⌈max_time/dt⌉`` to ``gym.make``.
+      steps, whatever ``dt``. No ``TimeLimit`` is registered: ``max_time`` is the
+      limit (pass ``max_episode_steps`` to ``gym.make`` to add one).
 
     ## Info
 
@@ -190,25 +156,32 @@ class PoseFollowingEnv(gym.Env):
 
     ## Arguments
 
-    ``gym.make("pf_gym/PoseFollowing-v0", reference="spatial", mass=1.0,
-    inertia=(0.01, 0.01, 0.01), dt=1e-3, substeps=1, disturbances=(),
-    timing_law=None, max_time=120.0, reward_weights=None, render_mode=None,
-    force_limit=100, torque_limit=10, theta_ddot_limit=10, theta_tolerance=1e-3,
-    max_position_error=1e3, max_speed=1e3, max_angular_speed=1e4, table_nodes=None)``
+    ``gym.make("pf_gym/PoseFollowing-v0", **keywords)`` or ``PoseFollowingEnv(**keywords)``;
+    every keyword is optional (the defaults are the paper's plant):
 
-    * ``reference``: ``"spatial"`` (study 2), ``"sine"`` (study 1), ``"helix"``,
-      ``"line"`` or a :class:`pf_gym.references.Reference`.
-    * ``inertia``: 3 diagonal values or a symmetric positive-definite 3×3 matrix.
-    * ``disturbances``: a list of specs from :mod:`pf_gym.disturbances` (or
-      dicts with a ``"type"`` key); unknown types or fields are ``ValueError``.
-    * ``timing_law``: ``T`` (s) turns the env into pose-tracking (see Description).
-    * ``reward_weights``: a dict with some of the keys ``progress``, ``position``,
-      ``attitude``, ``effort`` (non-negative).
-    * ``force_limit``, ``torque_limit``, ``theta_ddot_limit``: the action bounds.
-    * ``max_position_error``, ``max_speed``, ``max_angular_speed``: divergence limits.
-    * ``table_nodes``: nodes of the reference's interpolation table (default 4097).
+    | Keyword              | Default              | Meaning |
+    |----------------------|----------------------|---------|
+    | `reference`          | `"spatial"`          | `"spatial"` (study 2), `"sine"` (study 1), `"helix"`, `"line"` or a `pf_gym.model.references.Reference` |
+    | `mass`               | `1.0`                | kg |
+    | `inertia`            | `(0.01, 0.01, 0.01)` | kg·m²: 3 diagonal values or a symmetric positive-definite 3×3 matrix |
+    | `dt`                 | `0.001`              | control period (s); the action is held over it |
+    | `substeps`           | `1`                  | RK4 steps per control period |
+    | `disturbances`       | `()`                 | specs of `pf_gym.model.disturbances` (or dicts with a `"type"` key) |
+    | `timing_law`         | `None`               | `T` (s): θ = θ_start + t/T by the clock (pose-tracking, see Description) |
+    | `max_time`           | `120.0`              | episode time limit (s): truncation |
+    | `reward_weights`     | `None`               | dict with some of `progress`, `position`, `attitude`, `effort` (non-negative) |
+    | `force_limit`        | `100.0`              | action bound on each force component (N) |
+    | `torque_limit`       | `10.0`               | action bound on each torque component (N·m) |
+    | `theta_ddot_limit`   | `10.0`               | action bound on θ̈ (1/s²) |
+    | `theta_tolerance`    | `0.001`              | the episode ends at θ ≥ θf − theta_tolerance |
+    | `max_position_error` | `1000.0`             | divergence limit on ‖p − p_d(θ)‖ (m) |
+    | `max_speed`          | `1000.0`             | divergence limit on ‖ṗ‖ (m/s) |
+    | `max_angular_speed`  | `10000.0`            | divergence limit on ‖ω‖ (rad/s) |
+    | `table_nodes`        | `None`               | nodes of the reference's interpolation table (`None`: 4097) |
+    | `render_mode`        | `None`               | `"rgb_array"`, `"human"` or `None` |
 
-    Unknown keywords raise ``TypeError``; bad values raise ``ValueError`` naming them.
+    An unknown keyword is a ``TypeError`` naming it and listing the accepted
+    ones; a bad value is a ``ValueError`` naming it.
 
     ## Version History
 
@@ -217,35 +190,100 @@ class PoseFollowingEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 30}
 
-    def __init__(self, *, render_mode: str | None = None, **kwargs):
-        unknown = sorted(set(kwargs) - set(CONFIG_KEYWORDS))
-        if unknown:
+    def __init__(
+        self,
+        *,
+        reference="spatial",
+        mass: float = 1.0,
+        inertia=(0.01, 0.01, 0.01),
+        dt: float = 1e-3,
+        substeps: int = 1,
+        disturbances=(),
+        timing_law: float | None = None,
+        max_time: float = 120.0,
+        reward_weights: dict | None = None,
+        force_limit: float = 100.0,
+        torque_limit: float = 10.0,
+        theta_ddot_limit: float = 10.0,
+        theta_tolerance: float = 1e-3,
+        max_position_error: float = 1e3,
+        max_speed: float = 1e3,
+        max_angular_speed: float = 1e4,
+        table_nodes: int | None = None,
+        render_mode: str | None = None,
+        **unknown_keywords,
+    ):
+        if unknown_keywords:
             raise TypeError(
-                f"PoseFollowing-v0: unknown keyword argument(s) {unknown}; accepted: {['render_mode', *CONFIG_KEYWORDS]}"
+                f"PoseFollowing-v0: unknown keyword argument(s) {sorted(unknown_keywords)}; "
+                f"accepted: {[*CONFIG_KEYWORDS, 'render_mode']}"
             )
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
-        self.config = cfg = TaskConfig(**kwargs)
+        self.config = cfg = TaskConfig(
+            reference=reference,
+            mass=mass,
+            inertia=inertia,
+            dt=dt,
+            substeps=substeps,
+            disturbances=disturbances,
+            timing_law=timing_law,
+            max_time=max_time,
+            reward_weights=reward_weights,
+            force_limit=force_limit,
+            torque_limit=torque_limit,
+            theta_ddot_limit=theta_ddot_limit,
+            theta_tolerance=theta_tolerance,
+            max_position_error=max_position_error,
+            max_speed=max_speed,
+            max_angular_speed=max_angular_speed,
+            table_nodes=table_nodes,
+        )
         self.render_mode = render_mode
-        self.reference = cfg.ref
-        self.mass = cfg.mass
-        self.inertia = cfg.J.copy()
-        self.dt = cfg.dt
-        self.timing_law = cfg.timing_law
-        self.action_space = spaces.Box(-action_high_f32(cfg), action_high_f32(cfg), (NU,), np.float32)
+        high = action_high_f32(cfg)
+        self.action_space = spaces.Box(-high, high, (NU,), np.float32)
         low, high = observation_bounds(cfg)
         self.observation_space = spaces.Box(low, high, (K.OBS_DIM,), np.float64)
         self._batch = Batch(cfg, 1)
         self._u = np.zeros((1, NU))
         self._bind_views()
-        self._noise = False
-        self._rngs = None
         self._started = False
         self._renderer = None
         self._trail = np.zeros((1024, 3))
         self._trail_n = 0
         # human mode draws every `_human_every` steps: about real time at render_fps
         self._human_every = max(1, round(1.0 / (self.metadata["render_fps"] * cfg.dt)))
+
+    # -- the nominal model ------------------------------------------------------------------------
+    @property
+    def plant(self) -> Plant:
+        """The nominal model (:class:`~pf_gym.model.plant.Plant`) that controllers read."""
+        return self.config.plant
+
+    @property
+    def reference(self):
+        """The reference Γ (``plant.reference``)."""
+        return self.config.plant.reference
+
+    @property
+    def mass(self) -> float:
+        """Nominal mass, kg (``plant.mass``)."""
+        return self.config.plant.mass
+
+    @property
+    def inertia(self) -> np.ndarray:
+        """Nominal 3×3 inertia, kg·m² (``plant.inertia``, read-only)."""
+        return self.config.plant.inertia
+
+    @property
+    def dt(self) -> float:
+        """Control period, s (``plant.dt``)."""
+        return self.config.plant.dt
+
+    @property
+    def timing_law(self) -> float | None:
+        """``T`` of the clock-driven timing law, or ``None`` (``plant.timing_law``)."""
+        return self.config.plant.timing_law
 
     def _bind_views(self) -> None:
         """Row-0 views of the batch arrays (cached: they are used on every step)."""
@@ -274,10 +312,7 @@ class PoseFollowingEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        b = self._batch
-        b.reset_rows([0], [self.np_random], [options])
-        self._noise = b.any_wrench_noise or b.any_obs_noise
-        self._rngs = [self.np_random]
+        self._batch.reset_rows([0], [self.np_random], [options])
         self._started = True
         self._trail_n = 0
         self._push_trail()
@@ -295,13 +330,10 @@ class PoseFollowingEnv(gym.Env):
         except (TypeError, ValueError):
             raise ValueError(f"action must be {NU} real numbers, got {action!r}") from None
         b = self._batch
-        if self._noise:
-            b.draw_noise(self._rngs)
         b.step(self._u)
-        aux = self._aux0
-        info = info_from_aux(aux)
-        terminated = bool(aux[K.A_TERM] > 0.0)
-        truncated = bool(b.t[0] >= b.t_truncate)
+        info = info_from_aux(self._aux0)
+        terminated = bool(b.terminated[0])
+        truncated = bool(b.truncated[0])
         if self.render_mode is not None:
             self._push_trail()
             if self.render_mode == "human" and (self._trail_n - 1) % self._human_every == 0:
@@ -313,7 +345,7 @@ class PoseFollowingEnv(gym.Env):
             return
         if self._trail_n == len(self._trail):
             self._trail = np.concatenate([self._trail, np.zeros_like(self._trail)])
-        self._trail[self._trail_n] = self._x0[:3]
+        self._trail[self._trail_n] = self._x0[P]
         self._trail_n += 1
 
     def render(self):
@@ -324,11 +356,11 @@ class PoseFollowingEnv(gym.Env):
         if not self._started:
             raise gym.error.ResetNeeded("call reset() before render()")
         if self._renderer is None:
-            from .rendering import Renderer
+            from pf_gym.envs.rendering import Renderer
 
             self._renderer = Renderer(self.reference, human=self.render_mode == "human", fps=self.metadata["render_fps"])
         b = self._batch
-        frame = self._renderer.draw(self._x0, self._trail[: self._trail_n], self._aux0[K.A_DIST : K.A_DIST + 6], b.t[0])
+        frame = self._renderer.draw(self._x0, self._trail[: self._trail_n], self._aux0[K.AUX_DIST], b.t[0])
         return frame if self.render_mode == "rgb_array" else None
 
     def close(self):

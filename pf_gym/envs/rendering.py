@@ -21,7 +21,7 @@ import sys
 
 import numpy as np
 
-from .. import quat
+from pf_gym.algebra import quat
 
 #: RGB colours of the e1, e2, e3 (x, y, z) axes
 AXIS_COLOURS = ("#d62728", "#2ca02c", "#1f77b4")
@@ -43,7 +43,7 @@ class Renderer:
 
     Parameters
     ----------
-    reference : pf_gym.references.Reference
+    reference : pf_gym.model.references.Reference
     human : bool
         Also show the frame in a pyplot window (if a display is available).
     fps : float

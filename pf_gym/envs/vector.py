@@ -2,7 +2,7 @@
 
 ``gym.make_vec("pf_gym/PoseFollowing-v0", num_envs=N, vectorization_mode="vector_entry_point")``
 builds :class:`PoseFollowingVectorEnv`: ``N`` bodies held as ``(N, ...)`` arrays
-in one :class:`~pf_gym.envs.task.Batch` and advanced by one call of the
+in one :class:`~pf_gym.envs.simulator.Batch` and advanced by one call of the
 compiled step (:func:`pf_gym.envs.kernel.step_batch`) -- the same routine, on
 the same arrays, as the single env, which is a batch of one. Sub-env ``i``
 reproduces ``gym.make("pf_gym/PoseFollowing-v0", **kwargs)`` reset with seed
@@ -11,7 +11,6 @@ reproduces ``gym.make("pf_gym/PoseFollowing-v0", **kwargs)`` reset with seed
 
 from __future__ import annotations
 
-import copy as _copy
 from concurrent.futures import ThreadPoolExecutor
 
 import gymnasium as gym
@@ -21,38 +20,22 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from ..dynamics import NU
-from . import kernel as K
-from .pose_following import CONFIG_KEYWORDS, FAILURES, INFO_SCALARS
-from .task import RESET_OPTIONS, Batch, TaskConfig, action_high_f32, observation_bounds
+from pf_gym._validate import integer
+from pf_gym.envs import kernel as K
+from pf_gym.envs.config import TaskConfig, action_high_f32, observation_bounds
+from pf_gym.envs.info import infos_from_aux
+from pf_gym.envs.simulator import Batch
+from pf_gym.envs.starts import RESET_OPTIONS
+from pf_gym.model.dynamics import NU
+from pf_gym.model.plant import Plant
+
+CONFIG_KEYWORDS = TaskConfig.keywords()
 
 #: per-env shape of each reset option (a value with one more leading axis of length N is per env)
 OPTION_NDIM = {"p": 1, "v": 1, "q": 1, "w": 1, "theta": 0, "theta_dot": 0}
-#: arrays of :class:`~pf_gym.envs.task.Batch` with one row per body; the others are shared
-BATCH_ROW_ARRAYS = (
-    "x",
-    "t",
-    "u",
-    "mass",
-    "J",
-    "Jinv",
-    "timing",
-    "pulses",
-    "noise",
-    "obs_noise",
-    "wrench_std",
-    "obs_std",
-    "obs",
-    "aux",
-    "reward",
-)
-BATCH_SHARED_ARRAYS = ("ulo", "uhi", "cfgv", "obs_lo", "obs_hi")
 #: fewest bodies per thread worth a thread (below it the step runs in the calling thread; on a
 #: 2-core machine the hand-off costs about as much as stepping ~1000 bodies)
 MIN_ROWS_PER_THREAD = 2048
-
-_INFO_COLUMNS = tuple(K.AUX_FIELDS.index(k) for k in INFO_SCALARS)
-_FAILURE_NAMES = np.array(FAILURES, dtype=object)
 
 
 def split_options(options, n: int, name: str = "options") -> list:
@@ -190,7 +173,7 @@ class PoseFollowingVectorEnv(VectorEnv):
     ``num_envs`` (``N`` ≥ 1); every keyword of the single env (``reference``,
     ``mass``, ``inertia``, ``dt``, ``substeps``, ``disturbances``,
     ``timing_law``, ``max_time``, ... -- one validated
-    :class:`~pf_gym.envs.task.TaskConfig` shared by the bodies); and
+    :class:`~pf_gym.envs.config.TaskConfig` shared by the bodies); and
 
     * ``max_episode_steps``: step limit per episode (``None``: only ``max_time``).
     * ``autoreset_mode``: an ``AutoresetMode`` or its name: ``"next_step"``
@@ -234,15 +217,10 @@ class PoseFollowingVectorEnv(VectorEnv):
                 *CONFIG_KEYWORDS,
             ]
             raise TypeError(f"PoseFollowingVectorEnv: unknown keyword argument(s) {unknown}; accepted: {accepted}")
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-        if max_episode_steps is not None and (
-            isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, (int, np.integer)) or max_episode_steps < 1
-        ):
-            raise ValueError(f"max_episode_steps must be None or an integer >= 1, got {max_episode_steps!r}")
+        num_envs = integer(num_envs, "num_envs", lo=1)
+        max_episode_steps = integer(max_episode_steps, "max_episode_steps", lo=1, allow_none=True)
         mode = _autoreset_mode(autoreset_mode)
-        if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
-            raise ValueError(f"threads must be an integer >= 1, got {threads!r}")
+        threads = integer(threads, "threads", lo=1)
         if render_mode is not None:
             raise ValueError(
                 f"render_mode {render_mode!r} is not supported by the vector env; render single envs "
@@ -252,18 +230,13 @@ class PoseFollowingVectorEnv(VectorEnv):
             raise ValueError(f"copy must be True or False, got {copy!r}")
 
         self.config = cfg = TaskConfig(**kwargs)
-        self.num_envs = n = int(num_envs)
-        self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
+        self.num_envs = n = num_envs
+        self.max_episode_steps = max_episode_steps
         self.autoreset_mode = mode
         self.metadata = {**type(self).metadata, "autoreset_mode": mode}
         self.render_mode = None
         self.copy = bool(copy)
         self._autoreset_options = split_options(autoreset_options, n, "autoreset_options")
-        self.reference = cfg.ref
-        self.mass = cfg.mass
-        self.inertia = cfg.J.copy()
-        self.dt = cfg.dt
-        self.timing_law = cfg.timing_law
 
         high = action_high_f32(cfg)
         self.single_action_space = spaces.Box(-high, high, (NU,), np.float32)
@@ -272,14 +245,13 @@ class PoseFollowingVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, n)
         self.observation_space = batch_space(self.single_observation_space, n)
 
-        self._batch = b = Batch(cfg, n)
+        self._batch = Batch(cfg, n)
         self._u = np.zeros((n, NU))
         self._rngs: list = [None] * n
         self._seeds: list = [None] * n
         self._steps = np.zeros(n, dtype=np.int64)
         self._ended = np.zeros(n, dtype=bool)  # episode ended at the last step (reset pending)
         self._any_ended = False
-        self._noise = False
         self._started = False
         self._spare_rng = np.random.default_rng(0)  # absorbs the noise draws of bodies being reset
 
@@ -291,33 +263,51 @@ class PoseFollowingVectorEnv(VectorEnv):
             self._chunks = self._chunk_batches(k)
             self._pool = ThreadPoolExecutor(max_workers=k - 1, thread_name_prefix="pf_gym-vector")
 
-    # -- threaded step: the same Batch.step on contiguous row views ---------------------
+    # -- the nominal model -------------------------------------------------------------------
+    @property
+    def plant(self) -> Plant:
+        """The nominal model (:class:`~pf_gym.model.plant.Plant`) that controllers read."""
+        return self.config.plant
+
+    @property
+    def reference(self):
+        return self.config.plant.reference
+
+    @property
+    def mass(self) -> float:
+        return self.config.plant.mass
+
+    @property
+    def inertia(self) -> np.ndarray:
+        return self.config.plant.inertia
+
+    @property
+    def dt(self) -> float:
+        return self.config.plant.dt
+
+    @property
+    def timing_law(self) -> float | None:
+        return self.config.plant.timing_law
+
+    # -- threaded step: the same compiled step on contiguous row views ----------------------
     def _chunk_batches(self, k: int) -> list:
         b = self._batch
-        arrays = {name for name, v in vars(b).items() if isinstance(v, np.ndarray)}
-        unknown = sorted(arrays - set(BATCH_ROW_ARRAYS) - set(BATCH_SHARED_ARRAYS))
-        if unknown:  # a Batch array this module does not know: cannot tell how to split it
-            raise RuntimeError(f"threads > 1: Batch has arrays {unknown} not listed in BATCH_ROW_ARRAYS / BATCH_SHARED_ARRAYS")
         bounds = np.linspace(0, b.n, k + 1).round().astype(int)
-        chunks = []
-        for lo, hi in zip(bounds[:-1], bounds[1:]):
-            sub = _copy.copy(b)
-            for name in BATCH_ROW_ARRAYS:
-                setattr(sub, name, getattr(b, name)[lo:hi])
-            sub.n = hi - lo
-            chunks.append((sub, slice(lo, hi)))
-        return chunks
+        return [(b.rows_view(lo, hi), slice(lo, hi)) for lo, hi in zip(bounds[:-1], bounds[1:])]
 
-    def _kernel_step(self, u: np.ndarray) -> None:
+    def _kernel_step(self, u: np.ndarray, noise_rngs) -> None:
+        b = self._batch
         if self._pool is None:
-            self._batch.step(u)
+            b.step(u, noise_rngs)
             return
         bad = np.flatnonzero(~np.isfinite(u).all(axis=1))
         if bad.size:  # checked up front so that no chunk advances (as in the serial step)
             raise ValueError(f"action must be finite; got {u[bad[0]].tolist()} (entry {bad[0]} of the batch)")
+        if b.any_wrench_noise or b.any_obs_noise:
+            b.draw_noise(noise_rngs)
         (first, rows0), rest = self._chunks[0], self._chunks[1:]
-        futures = [self._pool.submit(sub.step, u[rows]) for sub, rows in rest]
-        first.step(u[rows0])  # the calling thread steps the first chunk
+        futures = [self._pool.submit(sub.advance, u[rows]) for sub, rows in rest]
+        first.advance(u[rows0])  # the calling thread steps the first chunk
         for f in futures:
             f.result()
 
@@ -373,23 +363,8 @@ class PoseFollowingVectorEnv(VectorEnv):
 
     # -- info --------------------------------------------------------------------------
     def _infos(self, rows: np.ndarray | None = None) -> dict:
-        """Batched ``info`` from the kernel's ``aux``; with ``rows`` (bool mask) only those carry values."""
-        aux = self._batch.aux
-        n = self.num_envs
-        info = {}
-
-        def put(key, value):
-            if rows is not None:
-                value[~rows] = None if value.dtype == object else 0
-            info[key] = value
-            info["_" + key] = np.ones(n, dtype=bool) if rows is None else rows.copy()
-
-        for key, col in zip(INFO_SCALARS, _INFO_COLUMNS):
-            put(key, aux[:, col].copy())
-        put("disturbance", aux[:, K.A_DIST : K.A_DIST + 6].copy())
-        put("action_clipped", aux[:, K.A_CLIP] > 0.0)
-        put("failure", _FAILURE_NAMES[aux[:, K.A_FAIL].astype(np.intp)])
-        return info
+        """Batched ``info`` (:func:`pf_gym.envs.info.infos_from_aux`); with ``rows`` (bool mask) only those carry values."""
+        return infos_from_aux(self._batch.aux, rows)
 
     def _obs(self) -> np.ndarray:
         return self._batch.obs.copy() if self.copy else self._batch.obs
@@ -423,9 +398,7 @@ class PoseFollowingVectorEnv(VectorEnv):
         return self._obs(), self._infos(mask)
 
     def _reset_rows(self, rows: np.ndarray, options_list: list) -> None:
-        b = self._batch
-        b.reset_rows(rows, [self._rngs[i] for i in rows], options_list)
-        self._noise = b.any_wrench_noise or b.any_obs_noise
+        self._batch.reset_rows(rows, [self._rngs[i] for i in rows], options_list)
         self._steps[rows] = 0
         self._ended[rows] = False
         self._any_ended = bool(self._ended.any())
@@ -452,13 +425,11 @@ class PoseFollowingVectorEnv(VectorEnv):
                 )
             u[ended] = 0.0  # their actions are ignored (they are reset below)
         b = self._batch
-        if self._noise:
-            rngs = self._rngs if ended is None else [self._spare_rng if e else g for e, g in zip(ended, self._rngs)]
-            b.draw_noise(rngs)
-        self._kernel_step(u)
+        rngs = None if ended is None else [self._spare_rng if e else g for e, g in zip(ended, self._rngs)]
+        self._kernel_step(u, rngs)
         self._steps += 1
-        terminated = b.aux[:, K.A_TERM] > 0.0
-        truncated = b.t >= b.t_truncate
+        terminated = b.terminated.copy()
+        truncated = b.truncated.copy()
         if self.max_episode_steps is not None:
             truncated |= self._steps >= self.max_episode_steps
         reward = b.reward.copy()

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import RL_EXTRA_HINT, _sb3, algo_class, save_model
+from pf_gym.rl.models import RL_EXTRA_HINT, _sb3, algo_class, save_model
 
 
 def load_hyperparams(path: str, algo: str, env_id: str) -> dict:
@@ -164,7 +164,7 @@ def versions() -> dict:
     import torch
 
     sb3 = _sb3()
-    from .. import __version__
+    from pf_gym import __version__
 
     return {
         "pf_gym": __version__,

@@ -24,20 +24,22 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from ._numba import NJIT, matvec, qmul, vadd, vcross, vscale, vsub
+from pf_gym.algebra.compiled import NJIT, matvec, qmul, vadd, vcross, vscale, vsub
 
-# --- state layout ------------------------------------------------------------
+# --- state and input layout (the one definition; kernels index with the X_*/U_* offsets) ----
 NX = 15  #: length of the state vector
 NU = 7  #: length of the input vector
-P = slice(0, 3)  #: position (world)
-V = slice(3, 6)  #: velocity (world)
-Q = slice(6, 10)  #: attitude, wxyz, body → world
-W = slice(10, 13)  #: angular velocity (body)
+X_P, X_V, X_Q, X_W = 0, 3, 6, 10  #: first index of p, ṗ, q, ω in the state
 THETA = 13  #: pose parameter θ
 THETA_DOT = 14  #: θ̇
-F = slice(0, 3)  #: action: force (world)
-TAU = slice(3, 6)  #: action: torque (body)
-THETA_DDOT = 6  #: action: θ̈
+P = slice(X_P, X_P + 3)  #: position (world)
+V = slice(X_V, X_V + 3)  #: velocity (world)
+Q = slice(X_Q, X_Q + 4)  #: attitude, wxyz, body → world
+W = slice(X_W, X_W + 3)  #: angular velocity (body)
+U_F, U_TAU = 0, 3  #: first index of f, τ in the input
+THETA_DDOT = 6  #: input: θ̈
+F = slice(U_F, U_F + 3)  #: input: force (world)
+TAU = slice(U_TAU, U_TAU + 3)  #: input: torque (body)
 
 STATE_FIELDS = ("p", "v", "q", "w", "theta", "theta_dot")
 
@@ -86,7 +88,33 @@ def inertia_matrix(inertia, name: str = "inertia") -> np.ndarray:
 @nb.njit(inline="always")
 def state_parts(x):
     """``(p, v, q, w, θ, θ̇)`` of one state row as tuples (the layout above), for the kernels."""
-    return (x[0], x[1], x[2]), (x[3], x[4], x[5]), (x[6], x[7], x[8], x[9]), (x[10], x[11], x[12]), x[13], x[14]
+    return (
+        (x[X_P], x[X_P + 1], x[X_P + 2]),
+        (x[X_V], x[X_V + 1], x[X_V + 2]),
+        (x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3]),
+        (x[X_W], x[X_W + 1], x[X_W + 2]),
+        x[THETA],
+        x[THETA_DOT],
+    )
+
+
+@nb.njit(inline="always")
+def set_state(x, p, v, q, w, th, thd):
+    """Write the parts of one state row (the inverse of :func:`state_parts`)."""
+    for k in range(3):
+        x[X_P + k] = p[k]
+        x[X_V + k] = v[k]
+        x[X_W + k] = w[k]
+    for k in range(4):
+        x[X_Q + k] = q[k]
+    x[THETA] = th
+    x[THETA_DOT] = thd
+
+
+@nb.njit(inline="always")
+def input_parts(u):
+    """``(f, τ, θ̈)`` of one input row as tuples, for the kernels."""
+    return (u[U_F], u[U_F + 1], u[U_F + 2]), (u[U_TAU], u[U_TAU + 1], u[U_TAU + 2]), u[THETA_DDOT]
 
 
 @nb.njit(inline="always")
@@ -150,21 +178,15 @@ def rk4_body(x, f, tau, thdd, mass, J, Jinv, dt, substeps):
         )
         th = th + s * (k1[4] + 2 * k2[4] + 2 * k3[4] + k4[4])
         thd = thd + s * (k1[5] + 2 * k2[5] + 2 * k3[5] + k4[5])
-    x[0], x[1], x[2] = p
-    x[3], x[4], x[5] = v
-    x[6], x[7], x[8], x[9] = q
-    x[10], x[11], x[12] = w
-    x[13] = th
-    x[14] = thd
+    set_state(x, p, v, q, w, th, thd)
 
 
 @nb.njit(**NJIT)
 def rk4_batch(x, u, mass, J, Jinv, dt, substeps):
     """:func:`rk4_body` over rows of ``x`` (N, 15) with inputs ``u`` (N, 7), per-body ``mass`` (N,), ``J``, ``Jinv`` (N, 3, 3)."""
     for i in range(x.shape[0]):
-        f = (u[i, 0], u[i, 1], u[i, 2])
-        tau = (u[i, 3], u[i, 4], u[i, 5])
-        rk4_body(x[i], f, tau, u[i, 6], mass[i], J[i], Jinv[i], dt, substeps)
+        f, tau, thdd = input_parts(u[i])
+        rk4_body(x[i], f, tau, thdd, mass[i], J[i], Jinv[i], dt, substeps)
 
 
 # --- Python API --------------------------------------------------------------

@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import inspect
 
-from .base import Frame, Path, Reference
-from .curves import CallablePath, Helix, Line, SinePath, WaypointSpline
-from .frames import AttitudeFunction, PlanarFrame, RotationMinimizingFrame
+from pf_gym.model.references.base import Frame, Path, Reference
+from pf_gym.model.references.curves import CallablePath, Helix, Line, SinePath, WaypointSpline
+from pf_gym.model.references.frames import AttitudeFunction, PlanarFrame, RotationMinimizingFrame
 
 __all__ = [
     "Reference",

@@ -6,7 +6,7 @@
 * :class:`ThetaFeatures` -- the policy's observation, computed from
   ``PoseFollowing-v0`` observations and the applied actions only.
 
-Used by :class:`pf_gym.envs.theta_policy.ThetaPolicyEnv` and
+Used by :class:`pf_gym.rl.theta_policy.ThetaPolicyEnv` and
 :class:`pf_gym.rl.LearnedThetaController`, so that a policy behaves identically
 in both.
 """
@@ -19,15 +19,18 @@ import numba as nb
 import numpy as np
 from gymnasium import spaces
 
-from baselines.base import MODE_EXTERNAL, dual_gain, env_model, positive
+from baselines.base import dual_gain, law_params, positive
 from baselines.pose_following import dq_law_batch
-
-from .. import disturbances as dist
-from .._numba import NJIT, dq_translation, matvec, qlog, qrot_inv, vcross, vdot, vnorm, vscale, vsub
-from ..dynamics import NU, NX
-from ..references import table as T
-from ..references.table import NCH, eval_into
-from .kernel import OBS_DIM
+from baselines.profiles import MODE_EXTERNAL, law_row
+from pf_gym.algebra.compiled import NJIT, dq_translation, matvec, qrot_inv, vcross, vdot, vnorm, vscale, vsub
+from pf_gym.envs import plant_of
+from pf_gym.envs.kernel import OBS_DIM, OBS_QE, OBS_QE_D, OBS_WE_A, OBS_WE_B
+from pf_gym.model import disturbances as dist
+from pf_gym.model.dynamics import NU, NX, THETA, THETA_DOT, X_P, X_V, X_W
+from pf_gym.model.errors import lambda_log, transverse_sq
+from pf_gym.model.plant import Plant
+from pf_gym.model.references import table as T
+from pf_gym.model.references.table import NCH, eval_into
 
 #: θ fractions (of the domain) ahead of θ at which the path curvature is observed
 LOOKAHEAD = (0.0, 0.02, 0.05, 0.1)
@@ -47,6 +50,14 @@ FEATURE_NAMES = (
     + tuple(f"curvature_{c}_{k}" for k in range(len(LOOKAHEAD)) for c in ("e2", "e3"))
 )
 FEATURE_DIM = len(FEATURE_NAMES)
+#: first index of each feature group (the layout of FEATURE_NAMES)
+F_PROGRESS, F_THETA_DOT, F_ROT, F_POS, F_ANG_VEL, F_LIN_VEL = 0, 1, 2, 5, 8, 11
+F_DPERP, F_DPERP_RATE, F_FORCE, F_TORQUE, F_SPEED, F_CURVATURE = 14, 15, 16, 19, 20, 21
+assert (
+    FEATURE_NAMES[F_DPERP] == "d_perp"
+    and FEATURE_NAMES[F_SPEED] == "path_speed"
+    and FEATURE_NAMES[F_CURVATURE] == "curvature_e2_0"
+)
 # scales (divisors) of the features, in their units (rad, m, rad/s, m/s, m, m/s, N, N·m, m/s, 1/m)
 S_ANGLE, S_POSITION, S_ANG_VEL, S_LIN_VEL, S_D_PERP, S_D_PERP_RATE = 0.5, 0.5, 1.0, 1.0, 0.2, 0.5
 S_FORCE, S_TORQUE, S_SPEED, S_CURVATURE = 4.0, 0.01, 0.5, 0.5
@@ -133,40 +144,21 @@ class InnerLoop:
     """
 
     def __init__(self, env, kp=3.0, kv=3.0, k_theta: float = 1.0, lambda_switch: bool = True):
-        self.model = env_model(env)
+        self.plant: Plant = plant_of(env)
         self.kp = dual_gain(kp, "kp")
         self.kv = dual_gain(kv, "kv")
         self.k_theta = positive(k_theta, "k_theta")
         self.lambda_switch = bool(lambda_switch)
-        self._law = np.array([MODE_EXTERNAL, 0, 0, 0, 0, 0], dtype=float)
-        self._J = np.ascontiguousarray(self.model["inertia"])
-        self._Jinv = np.ascontiguousarray(np.linalg.inv(self._J))
-        tab = self.model["table"]
-        self._tab = (tab.data, tab.theta0, tab.h)
+        self._prm = law_params(
+            self.plant, kp=self.kp, kv=self.kv, k_theta=self.k_theta, law=law_row(MODE_EXTERNAL), lambda_switch=self.lambda_switch
+        )
 
     def __call__(self, obs: np.ndarray, v_cmd: np.ndarray) -> np.ndarray:
         """Actions ``(N, 7)`` for observations ``(N, ≥15)`` and commands ``(N,)``."""
         x = np.ascontiguousarray(obs[:, :NX], dtype=np.float64)
-        uext = -self.k_theta * (x[:, 14] - v_cmd)
+        uext = -self.k_theta * (x[:, THETA_DOT] - v_cmd)
         out = np.empty((x.shape[0], NU))
-        data, th0, h = self._tab
-        dq_law_batch(
-            x,
-            data,
-            th0,
-            h,
-            self.model["mass"],
-            self._J,
-            self._Jinv,
-            self.kp,
-            self.kv,
-            self.k_theta,
-            self._law,
-            self.lambda_switch,
-            uext,
-            0.0,
-            out,
-        )
+        dq_law_batch(x, uext, out, self.plant.table.data, self._prm)
         return out
 
 
@@ -179,7 +171,7 @@ def record_rows(obs, act, high, dt, mass, J, Jinv, dv, dw, elapsed):
         for k in range(3):
             f[k] = min(high[k], max(-high[k], act[i, k]))
             tau[k] = min(high[3 + k], max(-high[3 + k], act[i, 3 + k]))
-        w = (obs[i, 10], obs[i, 11], obs[i, 12])
+        w = (obs[i, X_W], obs[i, X_W + 1], obs[i, X_W + 2])
         g = vcross(w, matvec(J, w))
         wdot = matvec(Jinv, (tau[0] - g[0], tau[1] - g[1], tau[2] - g[2]))
         for k in range(3):
@@ -195,54 +187,53 @@ def features_rows(obs, rows, tab, th0, h, thetaf, lookahead, mass, J, v_max, v0,
     span = thetaf - th0
     for i in rows:
         o = obs[i]
-        th = o[13]
-        thd = o[14]
+        th = o[THETA]
+        thd = o[THETA_DOT]
         eval_into(tab, th0, h, th, r)
         qd = (r[T.Q], r[T.Q + 1], r[T.Q + 2], r[T.Q + 3])
-        er = (o[15], o[16], o[17], o[18])
-        ed = (o[19], o[20], o[21], o[22])
-        lam = 1.0 if er[0] >= 0.0 else -1.0
-        lr = qlog((lam * er[0], lam * er[1], lam * er[2], lam * er[3]))
+        er = (o[OBS_QE], o[OBS_QE + 1], o[OBS_QE + 2], o[OBS_QE + 3])
+        ed = (o[OBS_QE_D], o[OBS_QE_D + 1], o[OBS_QE_D + 2], o[OBS_QE_D + 3])
+        _, lr = lambda_log(er, True)
         rot = qrot_inv(qd, (2.0 * lr[0], 2.0 * lr[1], 2.0 * lr[2]))
         pos = qrot_inv(qd, dq_translation(er, ed))
-        wa = qrot_inv(qd, (o[24], o[25], o[26]))
-        wb = qrot_inv(qd, (o[28], o[29], o[30]))
-        # d⊥: p − p_d(θ) without its tangent component
-        d = (o[0] - r[T.P], o[1] - r[T.P + 1], o[2] - r[T.P + 2])
-        tng = (r[T.DP], r[T.DP + 1], r[T.DP + 2])
-        sp = vnorm(tng)
-        along = vdot(d, tng) / sp
-        perp2 = vdot(d, d) - along * along
-        dperp = math.sqrt(perp2) if perp2 > 0.0 else 0.0
+        wa = qrot_inv(qd, (o[OBS_WE_A], o[OBS_WE_A + 1], o[OBS_WE_A + 2]))
+        wb = qrot_inv(qd, (o[OBS_WE_B], o[OBS_WE_B + 1], o[OBS_WE_B + 2]))
+        dperp = math.sqrt(transverse_sq((o[X_P], o[X_P + 1], o[X_P + 2]), r))
+        sp = vnorm((r[T.DP], r[T.DP + 1], r[T.DP + 2]))
         el = elapsed[i]
         fh = (0.0, 0.0, 0.0)
         th_norm = 0.0
         rate = 0.0
         if el > 0.0:
             fw = (
-                (o[3] - v0[i, 0] - dv[i, 0]) * mass / el,
-                (o[4] - v0[i, 1] - dv[i, 1]) * mass / el,
-                (o[5] - v0[i, 2] - dv[i, 2]) * mass / el,
+                (o[X_V] - v0[i, 0] - dv[i, 0]) * mass / el,
+                (o[X_V + 1] - v0[i, 1] - dv[i, 1]) * mass / el,
+                (o[X_V + 2] - v0[i, 2] - dv[i, 2]) * mass / el,
             )
             fh = qrot_inv(qd, fw)
             tw = matvec(
-                J, ((o[10] - w0[i, 0] - dw[i, 0]) / el, (o[11] - w0[i, 1] - dw[i, 1]) / el, (o[12] - w0[i, 2] - dw[i, 2]) / el)
+                J,
+                (
+                    (o[X_W] - w0[i, 0] - dw[i, 0]) / el,
+                    (o[X_W + 1] - w0[i, 1] - dw[i, 1]) / el,
+                    (o[X_W + 2] - w0[i, 2] - dw[i, 2]) / el,
+                ),
             )
             th_norm = vnorm(tw)
             rate = (dperp - dperp0[i]) / el
         f = out[i]
-        f[0] = 2.0 * (th - th0) / span - 1.0
-        f[1] = thd / v_max
+        f[F_PROGRESS] = 2.0 * (th - th0) / span - 1.0
+        f[F_THETA_DOT] = thd / v_max
         for k in range(3):
-            f[2 + k] = rot[k] / S_ANGLE
-            f[5 + k] = pos[k] / S_POSITION
-            f[8 + k] = wa[k] / S_ANG_VEL
-            f[11 + k] = wb[k] / S_LIN_VEL
-            f[16 + k] = fh[k] / S_FORCE
-        f[14] = dperp / S_D_PERP
-        f[15] = rate / S_D_PERP_RATE
-        f[19] = th_norm / S_TORQUE
-        f[20] = sp * thd / S_SPEED
+            f[F_ROT + k] = rot[k] / S_ANGLE
+            f[F_POS + k] = pos[k] / S_POSITION
+            f[F_ANG_VEL + k] = wa[k] / S_ANG_VEL
+            f[F_LIN_VEL + k] = wb[k] / S_LIN_VEL
+            f[F_FORCE + k] = fh[k] / S_FORCE
+        f[F_DPERP] = dperp / S_D_PERP
+        f[F_DPERP_RATE] = rate / S_D_PERP_RATE
+        f[F_TORQUE] = th_norm / S_TORQUE
+        f[F_SPEED] = sp * thd / S_SPEED
         # curvature vector κ = (p″ − (p″·t) t)/‖p′‖² at θ + Δ, on the e2, e3 of the frame there
         for j in range(lookahead.shape[0]):
             eval_into(tab, th0, h, min(thetaf, th + lookahead[j] * span), r)
@@ -252,13 +243,13 @@ def features_rows(obs, rows, tab, th0, h, thetaf, lookahead, mass, J, v_max, v0,
             c = vdot(d1, d2) / s2
             kap = vscale(1.0 / s2, vsub(d2, vscale(c, d1)))
             kp = qrot_inv((r[T.Q], r[T.Q + 1], r[T.Q + 2], r[T.Q + 3]), kap)
-            f[21 + 2 * j] = kp[1] / S_CURVATURE
-            f[22 + 2 * j] = kp[2] / S_CURVATURE
+            f[F_CURVATURE + 2 * j] = kp[1] / S_CURVATURE
+            f[F_CURVATURE + 2 * j + 1] = kp[2] / S_CURVATURE
         for k in range(f.shape[0]):
             f[k] = min(FEATURE_CLIP, max(-FEATURE_CLIP, f[k]))
         for k in range(3):
-            v0[i, k] = o[3 + k]
-            w0[i, k] = o[10 + k]
+            v0[i, k] = o[X_V + k]
+            w0[i, k] = o[X_W + k]
             dv[i, k] = 0.0
             dw[i, k] = 0.0
         elapsed[i] = 0.0
@@ -280,7 +271,7 @@ class ThetaFeatures:
         τ̂_dist = J (Δω − Σ J⁻¹(τ_k − ω_k × J ω_k) Δt) / Σ Δt       (body, its norm)
 
     It is exact (for ``J ∝ I`` and the nominal mass) for the piecewise-constant
-    disturbances of :mod:`pf_gym.disturbances`: ``ṗ`` integrates a held force
+    disturbances of :mod:`pf_gym.model.disturbances`: ``ṗ`` integrates a held force
     exactly, so ``f̂_dist`` is the mean disturbance force over the period.
 
     ========  ==============================================================  =========
@@ -305,18 +296,19 @@ class ThetaFeatures:
     (:func:`record_rows`, :func:`features_rows`) and loop over the rows, so one
     object serves a single env or a batch.
 
-    ``model`` is :func:`baselines.base.env_model` of the env (m, J, dt, the
-    reference table), ``high`` its 7-D action bounds, ``v_max`` the top θ̇ command.
+    ``plant`` is the env's nominal :class:`~pf_gym.model.plant.Plant` (m, J, dt,
+    the reference table), ``high`` its 7-D action bounds (default the plant's),
+    ``v_max`` the top θ̇ command.
     """
 
-    def __init__(self, model: dict, high, v_max: float):
-        tab = model["table"]
+    def __init__(self, plant: Plant, high, v_max: float):
+        tab = plant.table
         self._tab = (tab.data, tab.theta0, tab.h, tab.thetaf)
-        self.mass = float(model["mass"])
-        self.J = np.ascontiguousarray(model["inertia"], dtype=np.float64)
-        self.Jinv = np.ascontiguousarray(np.linalg.inv(self.J))
-        self.dt = float(model["dt"])
-        self.high = np.ascontiguousarray(np.asarray(high, dtype=np.float64)[:6])
+        self.mass = float(plant.mass)
+        self.J = np.ascontiguousarray(plant.inertia)
+        self.Jinv = np.ascontiguousarray(plant.inertia_inv)
+        self.dt = float(plant.dt)
+        self.high = np.ascontiguousarray(np.asarray(plant.action_high if high is None else high, dtype=np.float64)[:6])
         self.v_max = float(v_max)
         self._look = np.asarray(LOOKAHEAD, dtype=np.float64)
         self._alloc(0)

@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import Path
-from .fd import FD_REL_STEP, fd_derivative
+from pf_gym.model.references.base import Path
+from pf_gym.model.references.fd import FD_REL_STEP, fd_derivative
 
 __all__ = ["SinePath", "WaypointSpline", "Helix", "Line", "CallablePath"]
 

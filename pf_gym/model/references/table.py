@@ -1,6 +1,6 @@
 """Dense interpolation table of a reference, evaluated inside compiled kernels.
 
-Any :class:`~pf_gym.references.Reference` (analytic, spline, user callables) is
+Any :class:`~pf_gym.model.references.Reference` (analytic, spline, user callables) is
 compiled into one uniform-grid table so that the simulator and the controllers
 need a single compiled evaluation routine, whatever the reference.
 
@@ -42,7 +42,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from .._numba import NJIT
+from pf_gym.algebra.compiled import NJIT
 
 NCH = 20
 P, DP, DDP, Q, W, DW, S = 0, 3, 6, 9, 13, 16, 19
@@ -158,7 +158,7 @@ class ReferenceTable:
         val[:, DP : DP + 3], der[:, DP : DP + 3] = dp, ddp
         val[:, DDP : DDP + 3], der[:, DDP : DDP + 3] = ddp, dddp
         val[:, Q : Q + 4] = q
-        from .. import quat
+        from pf_gym.algebra import quat
 
         wq = np.concatenate([np.zeros((n, 1)), w], axis=1)
         der[:, Q : Q + 4] = 0.5 * quat.mul(wq, q)

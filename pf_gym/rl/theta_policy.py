@@ -24,9 +24,9 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from ..bench.score import FAILURE_PENALTY, W_DEVIATION, composite_score
-from .pose_following import PoseFollowingEnv
-from .theta_features import (
+from pf_gym.envs.pose_following import PoseFollowingEnv
+from pf_gym.model.score import FAILURE_PENALTY, W_DEVIATION, DeviationIntegral, episode_failed, episode_score
+from pf_gym.rl.theta_features import (
     FEATURE_CLIP,
     FEATURE_DIM,
     InnerLoop,
@@ -68,7 +68,7 @@ class ThetaPolicyEnv(gym.Env):
 
     ## Rewards
 
-    The negative of the composite score (:mod:`pf_gym.bench.score`,
+    The negative of the composite score (:mod:`pf_gym.model.score`,
     ``T + 10·∫d⊥dt + 100·failed``), spread over the decisions, plus a progress
     term: per decision of duration ``Δt`` (``decision_period``, shorter at the end)
 
@@ -121,7 +121,7 @@ class ThetaPolicyEnv(gym.Env):
     progress_weight=None, max_time=60.0, mass=1.0, inertia=(0.01, 0.01, 0.01))``
 
     * ``disturbances``: ``None`` → :func:`default_disturbances` (randomized);
-      ``()`` for none, or any list of :mod:`pf_gym.disturbances` specs.
+      ``()`` for none, or any list of :mod:`pf_gym.model.disturbances` specs.
     * ``kp``, ``kv``, ``k_theta``, ``lambda_switch``: the inner law's gains
       (the paper's 3, 3, 1) and λ switch.
 
@@ -178,12 +178,12 @@ class ThetaPolicyEnv(gym.Env):
         if not isinstance(lambda_switch, (bool, np.bool_)):
             raise ValueError(f"lambda_switch must be True or False, got {lambda_switch!r}")
         self.loop = InnerLoop(self.inner, kp=kp, kv=kv, k_theta=k_theta, lambda_switch=lambda_switch)
-        self.features = ThetaFeatures(self.loop.model, self.inner.action_space.high, self.v_range[1])
+        self.features = ThetaFeatures(self.loop.plant, self.inner.action_space.high, self.v_range[1])
         self.action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
         self.observation_space = spaces.Box(-FEATURE_CLIP, FEATURE_CLIP, (FEATURE_DIM,), np.float32)
         self._obs = None
         self._info: dict = {}
-        self._int_dperp = 0.0
+        self._deviation = DeviationIntegral(self.dt)
 
     def policy_config(self) -> dict:
         """What a controller needs to reproduce this env's decisions (stored with trained models)."""
@@ -203,7 +203,7 @@ class ThetaPolicyEnv(gym.Env):
             options = {"random_start": self.random_start} if self.random_start else None
         obs, info = self.inner.reset(seed=seed, options=options)
         self._obs = obs[None]
-        self._int_dperp = 0.0
+        self._deviation.reset(info["transverse_distance"])
         self.features.reset(self._obs)
         info = dict(info, theta_command=float("nan"), int_transverse_distance=0.0)
         self._info = info
@@ -211,40 +211,36 @@ class ThetaPolicyEnv(gym.Env):
 
     def step(self, action):
         if self._obs is None:
-            raise RuntimeError("call reset() before step()")
+            raise gym.error.ResetNeeded("call reset() before step()")
         v = theta_command(action, self.v_range)
         if v.shape != (1,):
             raise ValueError(f"action must have shape (1,), got {np.shape(action)}")
         info = self._info
         t0, th0 = info["t"], info["theta"]
-        d_prev = info["transverse_distance"]
-        int0 = self._int_dperp
+        int0 = self._deviation.value
         terminated = truncated = False
         for _ in range(self.k):
             a = self.loop(self._obs, v)
             self.features.record(self._obs, a)
             obs, _, terminated, truncated, info = self.inner.step(a[0])
             self._obs = obs[None]
-            d = info["transverse_distance"]
-            self._int_dperp += 0.5 * self.dt * (d_prev + d)
-            d_prev = d
+            self._deviation.update(info["transverse_distance"])
             if terminated or truncated:
                 break
         done = terminated or truncated
-        failed = done and (bool(info["failure"]) or truncated)
-        # a failed episode is charged the time limit as its completion time (pf_gym.bench.score)
+        integral = self._deviation.value
+        failed = done and episode_failed(terminated, truncated, info["failure"])
+        # a failed episode is charged the time limit as its completion time (pf_gym.model.score)
         t_end = self.max_time if failed else info["t"]
         reward = (
             self.progress_weight * (info["theta"] - th0)
             - (t_end - t0)
-            - W_DEVIATION * (self._int_dperp - int0)
+            - W_DEVIATION * (integral - int0)
             - FAILURE_PENALTY * failed
         ) / self.decision_period
-        info = dict(info, theta_command=float(v[0]), int_transverse_distance=self._int_dperp)
+        info = dict(info, theta_command=float(v[0]), int_transverse_distance=integral)
         if done:
-            info["completion_time"] = t_end
-            info["failed"] = failed
-            info["score"] = composite_score(t_end, self._int_dperp, failed)
+            info.update(episode_score(info["t"], integral, failed, self.max_time))
         self._info = info
         return self.features(self._obs)[0], float(reward), bool(terminated), bool(truncated), info
 

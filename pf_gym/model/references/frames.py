@@ -18,9 +18,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import quat
-from .base import Frame
-from .fd import FD_REL_STEP, fd_derivative
+from pf_gym.algebra import quat
+from pf_gym.model.references.base import Frame
+from pf_gym.model.references.fd import FD_REL_STEP, fd_derivative
 
 __all__ = ["PlanarFrame", "RotationMinimizingFrame", "AttitudeFunction", "tangent_kinematics"]
 

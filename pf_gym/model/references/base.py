@@ -25,8 +25,8 @@ import math
 
 import numpy as np
 
-from .. import dq as _dq
-from .. import quat
+from pf_gym.algebra import dq as _dq
+from pf_gym.algebra import quat
 
 __all__ = ["Path", "Frame", "Reference", "as_theta", "THETA_TOL", "MIN_SPEED"]
 
@@ -187,9 +187,9 @@ class Reference:
 
     def __init__(self, path: Path, frame: Frame, name: str | None = None):
         if not isinstance(path, Path):
-            raise TypeError(f"path must be a pf_gym.references Path, got {type(path).__name__}")
+            raise TypeError(f"path must be a pf_gym.model.references Path, got {type(path).__name__}")
         if not isinstance(frame, Frame):
-            raise TypeError(f"frame must be a pf_gym.references Frame, got {type(frame).__name__}")
+            raise TypeError(f"frame must be a pf_gym.model.references Frame, got {type(frame).__name__}")
         path.check()
         self.path = path
         self.moving_frame = frame.attach(path)
@@ -400,9 +400,9 @@ class Reference:
         return th, self.path.p(th)
 
     def table(self, n: int | None = None):
-        """Dense interpolation table (:class:`~pf_gym.references.table.ReferenceTable`), cached per n."""
+        """Dense interpolation table (:class:`~pf_gym.model.references.table.ReferenceTable`), cached per n."""
         if n not in self._tables:
-            from .table import ReferenceTable
+            from pf_gym.model.references.table import ReferenceTable
 
             self._tables[n] = ReferenceTable.from_reference(self, n)
         return self._tables[n]

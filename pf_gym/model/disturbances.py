@@ -25,28 +25,67 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any, Sequence
 
+import numba as nb
 import numpy as np
+
+from pf_gym._validate import float_array, vector
 
 FRAMES = {"world": 0, "body": 1, "path": 2}
 WINDOWS = {"always": 0, "theta": 1, "time": 2}
+FRAME_WORLD, FRAME_BODY, FRAME_PATH = FRAMES["world"], FRAMES["body"], FRAMES["path"]
+WINDOW_ALWAYS, WINDOW_THETA, WINDOW_TIME = WINDOWS["always"], WINDOWS["theta"], WINDOWS["time"]
+
+# --- pulse row layout (rows of the kernel's ``pulses`` array, one per pulse) ----------------
+PULSE_KIND = 0  #: window kind (WINDOWS)
+PULSE_LO, PULSE_HI = 1, 2  #: window bounds (θ, or t in s)
+PULSE_FORCE = 3  #: force vector, 3 entries
+PULSE_FORCE_FRAME = 6  #: its frame (FRAMES)
+PULSE_TORQUE = 7  #: torque vector, 3 entries
+PULSE_TORQUE_FRAME = 10  #: its frame (FRAMES)
+PULSE_ENABLED = 11  #: 1.0, or 0.0 for a padding row
+PULSE_WIDTH = 12
+# --- noise layouts: wrench noise [f_world(3), τ_body(3)]; observation noise [p, ṗ, attitude, ω] ---
+WRENCH_NOISE_WIDTH = 6
+OBS_NOISE_P, OBS_NOISE_V, OBS_NOISE_ATT, OBS_NOISE_W = 0, 3, 6, 9
+OBS_NOISE_WIDTH = 12
 
 
-def _floats(value):
-    try:
-        return np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        return None
+@nb.njit(inline="always")
+def pulse_on(row, theta, t):
+    """Whether the pulse ``row`` is on at ``(θ, t)``: the one rule of the kernel and the metrics.
+
+    Always-on rows are on; a θ window is the open interval ``lo < θ < hi``, a
+    time window ``lo ≤ t < hi``; padding rows are never on.
+    """
+    if row[PULSE_ENABLED] == 0.0:
+        return False
+    kind = int(row[PULSE_KIND])
+    if kind == WINDOW_THETA:
+        return row[PULSE_LO] < theta < row[PULSE_HI]
+    if kind == WINDOW_TIME:
+        return row[PULSE_LO] <= t < row[PULSE_HI]
+    return kind == WINDOW_ALWAYS
+
+
+def pulse_row(kind: int, window, force, force_frame: int, torque, torque_frame: int) -> np.ndarray:
+    """One row of the pulse layout above."""
+    row = np.zeros(PULSE_WIDTH)
+    row[PULSE_KIND] = kind
+    row[PULSE_LO], row[PULSE_HI] = window
+    row[PULSE_FORCE : PULSE_FORCE + 3] = force
+    row[PULSE_FORCE_FRAME] = force_frame
+    row[PULSE_TORQUE : PULSE_TORQUE + 3] = torque
+    row[PULSE_TORQUE_FRAME] = torque_frame
+    row[PULSE_ENABLED] = 1.0
+    return row
 
 
 def _vec3(value, name: str) -> tuple:
-    a = _floats(value)
-    if a is None or a.shape != (3,) or not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} must be 3 finite numbers, got {value!r}")
-    return tuple(float(v) for v in a)
+    return tuple(float(v) for v in vector(value, 3, name))
 
 
 def _std3(value, name: str) -> tuple:
-    a = _floats(value)
+    a = float_array(value)
     if a is not None and a.shape in ((), (1,)):
         a = np.broadcast_to(a.reshape(()), (3,))
     if a is None or a.shape != (3,) or not np.all(np.isfinite(a)) or np.any(a < 0):
@@ -55,7 +94,7 @@ def _std3(value, name: str) -> tuple:
 
 
 def _interval(value, name: str, positive: bool = False) -> tuple:
-    a = _floats(value)
+    a = float_array(value)
     if a is None or a.shape != (2,) or not np.all(np.isfinite(a)) or a[1] < a[0]:
         raise ValueError(f"{name} must be an interval (lo, hi) with lo <= hi, got {value!r}")
     if positive and a[0] < 0:
@@ -99,10 +138,9 @@ class WrenchPulse:
             object.__setattr__(self, "time_window", _interval(self.time_window, "pulse.time_window"))
 
     def row(self) -> np.ndarray:
-        kind, win = (1, self.theta_window) if self.theta_window is not None else (2, self.time_window)
-        return np.array(
-            [kind, win[0], win[1], *self.force, FRAMES[self.force_frame], *self.torque, FRAMES[self.torque_frame], 1.0]
-        )
+        """The kernel's pulse row (layout ``PULSE_*``)."""
+        kind, win = (WINDOW_THETA, self.theta_window) if self.theta_window is not None else (WINDOW_TIME, self.time_window)
+        return pulse_row(kind, win, self.force, FRAMES[self.force_frame], self.torque, FRAMES[self.torque_frame])
 
 
 @dataclass(frozen=True)
@@ -115,7 +153,8 @@ class Wind:
         object.__setattr__(self, "force", _vec3(self.force, "wind.force"))
 
     def row(self) -> np.ndarray:
-        return np.array([0, 0.0, 0.0, *self.force, 0, 0.0, 0.0, 0.0, 0, 1.0])
+        """The kernel's pulse row (layout ``PULSE_*``): always on, world frame."""
+        return pulse_row(WINDOW_ALWAYS, (0.0, 0.0), self.force, FRAME_WORLD, (0.0, 0.0, 0.0), FRAME_WORLD)
 
 
 @dataclass(frozen=True)
@@ -269,9 +308,9 @@ def study1_disturbance() -> WrenchPulse:
 class Compiled:
     """Per-episode arrays the kernel consumes (see :mod:`pf_gym.envs.kernel`)."""
 
-    pulses: np.ndarray = field(default_factory=lambda: np.zeros((0, 12)))
-    wrench_std: np.ndarray = field(default_factory=lambda: np.zeros(6))
-    obs_std: np.ndarray = field(default_factory=lambda: np.zeros(12))
+    pulses: np.ndarray = field(default_factory=lambda: np.zeros((0, PULSE_WIDTH)))
+    wrench_std: np.ndarray = field(default_factory=lambda: np.zeros(WRENCH_NOISE_WIDTH))
+    obs_std: np.ndarray = field(default_factory=lambda: np.zeros(OBS_NOISE_WIDTH))
     mass_scale: float = 1.0
     inertia_scale: float = 1.0
 
@@ -288,8 +327,8 @@ def compile_episode(specs, rng: np.random.Generator) -> Compiled:
     """Draw this episode's random parts and flatten the specs for the kernel."""
     rows = []
     c = Compiled()
-    ws = np.zeros(6)
-    os_ = np.zeros(12)
+    ws = np.zeros(WRENCH_NOISE_WIDTH)
+    os_ = np.zeros(OBS_NOISE_WIDTH)
     for s in specs:
         if isinstance(s, (WrenchPulse, Wind)):
             rows.append(s.row())
@@ -302,7 +341,7 @@ def compile_episode(specs, rng: np.random.Generator) -> Compiled:
         elif isinstance(s, MassRandomization):
             c.mass_scale *= rng.uniform(*s.mass_range)
             c.inertia_scale *= rng.uniform(*s.inertia_range)
-    c.pulses = np.array(rows).reshape(-1, 12) if rows else np.zeros((0, 12))
+    c.pulses = np.array(rows).reshape(-1, PULSE_WIDTH) if rows else np.zeros((0, PULSE_WIDTH))
     c.wrench_std = ws
     c.obs_std = os_
     return c

@@ -11,7 +11,7 @@ world, ``ω_w = R(q) ω``. (For a dual vector ``ω̂_d* = −ω̂_d``.) The tran
 of ``q̂_e`` is ``p_e = p − R(q_e) p_d`` and its rotation ``q_e = q ∘ q_d*``.
 
 The numpy functions here are the readable reference implementation built on
-:mod:`pf_gym.dq`; :func:`body_error` is the compiled one used by the kernels,
+:mod:`pf_gym.algebra.dq`; :func:`body_error` is the compiled one used by the kernels,
 tested equal to it.
 """
 
@@ -22,10 +22,25 @@ import math
 import numba as nb
 import numpy as np
 
-from . import dq, quat
-from ._numba import NJIT, dq_from_pose, dq_mul, dq_translation, dv_Ad, qconj, qrot, vadd, vcross, vnorm, vscale, vsub
-from .dynamics import NX, THETA, THETA_DOT, P, Q, V, W, state_parts
-from .references import table as _tab
+from pf_gym.algebra import dq, quat
+from pf_gym.algebra.compiled import (
+    NJIT,
+    dq_from_pose,
+    dq_mul,
+    dq_translation,
+    dv_Ad,
+    perp_sq,
+    qconj,
+    qlog,
+    qrot,
+    vadd,
+    vcross,
+    vnorm,
+    vscale,
+    vsub,
+)
+from pf_gym.model.dynamics import NX, THETA, THETA_DOT, P, Q, V, W, state_parts
+from pf_gym.model.references import table as _tab
 
 __all__ = [
     "state_to_error",
@@ -95,7 +110,7 @@ def attitude_distance(qe) -> np.ndarray:
 # --- compiled ------------------------------------------------------------------
 @nb.njit(inline="always")
 def ref_parts(r):
-    """Unpack a table evaluation ``r`` (see :mod:`pf_gym.references.table`)."""
+    """Unpack a table evaluation ``r`` (see :mod:`pf_gym.model.references.table`)."""
     pd = (r[_tab.P], r[_tab.P + 1], r[_tab.P + 2])
     dpd = (r[_tab.DP], r[_tab.DP + 1], r[_tab.DP + 2])
     ddpd = (r[_tab.DDP], r[_tab.DDP + 1], r[_tab.DDP + 2])
@@ -143,3 +158,26 @@ def error_scalars(er, ed):
     dm = math.sqrt((er[0] - 1.0) ** 2 + s * s)
     dp = math.sqrt((er[0] + 1.0) ** 2 + s * s)
     return vnorm(pe), ang, min(dm, dp)
+
+
+@nb.njit(inline="always")
+def transverse_sq(p, r):
+    """``δ = d⊥²``: the squared part of ``p − p_d(θ)`` orthogonal to the tangent ``p_d′(θ)``.
+
+    ``r`` is a table evaluation at θ. ``d⊥`` (the transverse distance of the
+    paper's eq. 11) is the distance to the tangent line at ``p_d(θ)``; it does
+    not depend on how ``e2, e3`` are turned about ``e1``.
+    """
+    d = vsub(p, (r[_tab.P], r[_tab.P + 1], r[_tab.P + 2]))
+    return perp_sq(d, (r[_tab.DP], r[_tab.DP + 1], r[_tab.DP + 2]))
+
+
+@nb.njit(inline="always")
+def lambda_log(er, lam_switch):
+    """``(λ, ln(λ q_e))`` of the rotation ``er`` of ``q̂_e`` (eq. 10).
+
+    ``λ = −1`` when the switch is on and the scalar part of ``er`` is negative,
+    else ``+1``; the log is the vector part ``½ φ n`` (Wang & Yu's convention).
+    """
+    lam = -1.0 if (lam_switch and er[0] < 0.0) else 1.0
+    return lam, qlog((lam * er[0], lam * er[1], lam * er[2], lam * er[3]))

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import quat
+from pf_gym.algebra import quat
 
 __all__ = [
     "identity",

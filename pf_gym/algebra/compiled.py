@@ -1,7 +1,7 @@
 """Compiled (numba) scalar algebra shared by the per-step kernels.
 
-The public, broadcasting algebra lives in :mod:`pf_gym.quat` and
-:mod:`pf_gym.dq`; the kernels of the simulator and of the controllers need the
+The public, broadcasting algebra lives in :mod:`pf_gym.algebra.quat` and
+:mod:`pf_gym.algebra.dq`; the kernels of the simulator and of the controllers need the
 same operations on one body at a time without allocating, so they use these
 tuple-valued versions (``tests/test_kernels.py`` checks them against the public
 ones). Quaternions are 4-tuples ``(w, x, y, z)``, vectors 3-tuples; a dual
@@ -94,7 +94,7 @@ def qrot_inv(q, v):
 
 @nb.njit(inline="always")
 def qlog(q):
-    """Vector part ``½ φ n`` of the log of unit ``q`` (as :func:`pf_gym.quat.log`)."""
+    """Vector part ``½ φ n`` of the log of unit ``q`` (as :func:`pf_gym.algebra.quat.log`)."""
     s = math.sqrt(q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
     if s < 1e-8 and q[0] > 0.0:
         ratio = 1.0 / q[0]
@@ -149,3 +149,17 @@ def dv_Ad(r, d, a, b):
 def dv_cross(a1, b1, a2, b2):
     """Dual cross product ``(a1, b1) × (a2, b2) = (a1×a2, a1×b2 + b1×a2)``."""
     return vcross(a1, a2), vadd(vcross(a1, b2), vcross(b1, a2))
+
+
+@nb.njit(inline="always")
+def perp_sq(d, t):
+    """``‖d − (d·t̂) t̂‖²``, the squared part of ``d`` orthogonal to the direction ``t`` (≥ 0)."""
+    w = vsub(d, vscale(vdot(d, t) / vdot(t, t), t))
+    return vdot(w, w)
+
+
+@nb.njit(**NJIT)
+def perp_sq_rows(d, t, out):
+    """:func:`perp_sq` of each row of ``d`` and ``t`` (both ``(N, 3)``) into ``out`` (``(N,)``)."""
+    for i in range(d.shape[0]):
+        out[i] = perp_sq((d[i, 0], d[i, 1], d[i, 2]), (t[i, 0], t[i, 1], t[i, 2]))

@@ -1,0 +1,203 @@
+"""The validated keywords of ``PoseFollowing-v0``, the plant they describe, and the bounds they imply.
+
+:class:`TaskConfig` checks the constructor keywords shared by the single env
+and the vector env, stores each in canonical form (the reference as an object,
+the inertia as a 3×3 matrix) and builds the typed :class:`~pf_gym.model.plant.Plant`
+that controllers read. :func:`observation_bounds`, :func:`max_theta_dot` and
+:func:`max_episode_steps` derive the finite observation box and the step count
+from it; :meth:`TaskConfig.step_config` is the kernel's configuration record.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pf_gym._validate import finite_number, integer, positive_number
+from pf_gym.envs import kernel as K
+from pf_gym.model import disturbances as dist
+from pf_gym.model.dynamics import THETA, THETA_DOT, P, Q, V, W, inertia_matrix
+from pf_gym.model.plant import Plant
+from pf_gym.model.references import Reference, make_reference
+
+DEFAULT_REWARD_WEIGHTS = {"progress": 1.0, "position": 1.0, "attitude": 0.5, "effort": 0.01}
+REWARD_SCALES = {"progress": 0.075, "position": 1.0, "effort": 10.0}
+#: the positive limits of the config (each a ``float``, checked by :func:`positive_number`)
+POSITIVE_LIMITS = (
+    "force_limit",
+    "torque_limit",
+    "theta_ddot_limit",
+    "theta_tolerance",
+    "max_position_error",
+    "max_speed",
+    "max_angular_speed",
+)
+
+
+@dataclass
+class TaskConfig:
+    """Validated parameters of ``PoseFollowing-v0`` (the env docstring documents each)."""
+
+    reference: object = "spatial"
+    mass: float = 1.0
+    inertia: object = (0.01, 0.01, 0.01)
+    dt: float = 1e-3
+    substeps: int = 1
+    disturbances: object = ()
+    timing_law: float | None = None
+    max_time: float = 120.0
+    reward_weights: dict | None = None
+    force_limit: float = 100.0
+    torque_limit: float = 10.0
+    theta_ddot_limit: float = 10.0
+    theta_tolerance: float = 1e-3
+    max_position_error: float = 1e3
+    max_speed: float = 1e3
+    max_angular_speed: float = 1e4
+    table_nodes: int | None = None
+    plant: Plant = field(init=False, repr=False)
+
+    def __post_init__(self):
+        if isinstance(self.reference, str):
+            self.reference = make_reference(self.reference)
+        elif not isinstance(self.reference, Reference):
+            raise ValueError(f"reference must be a reference name or a pf_gym.model.references.Reference, got {self.reference!r}")
+        self.mass = positive_number(self.mass, "mass")
+        self.inertia = inertia_matrix(self.inertia, "inertia")
+        self.dt = positive_number(self.dt, "dt")
+        self.substeps = integer(self.substeps, "substeps", lo=1)
+        self.disturbances = dist.parse_all(self.disturbances)
+        if self.timing_law is not None:
+            self.timing_law = positive_number(self.timing_law, "timing_law")
+        self.max_time = positive_number(self.max_time, "max_time")
+        self.reward_weights = _reward_weights(self.reward_weights)
+        for name in POSITIVE_LIMITS:
+            setattr(self, name, positive_number(getattr(self, name), name))
+        self.table_nodes = integer(self.table_nodes, "table_nodes", lo=8, allow_none=True)
+        self.plant = Plant(
+            mass=self.mass,
+            inertia=self.inertia,
+            dt=self.dt,
+            substeps=self.substeps,
+            reference=self.reference,
+            table=self.reference.table(self.table_nodes),
+            action_high=[self.force_limit] * 3 + [self.torque_limit] * 3 + [self.theta_ddot_limit],
+            timing_law=self.timing_law,
+            max_time=self.max_time,
+            theta_tolerance=self.theta_tolerance,
+        )
+
+    @classmethod
+    def keywords(cls) -> tuple:
+        """The constructor keywords, in order (the env's keywords besides ``render_mode``)."""
+        return tuple(f.name for f in dataclasses.fields(cls) if f.init)
+
+    @property
+    def table(self):
+        """The reference's interpolation table that the kernels evaluate (``plant.table``)."""
+        return self.plant.table
+
+    def step_config(self) -> np.ndarray:
+        """The kernel's configuration record (:data:`pf_gym.envs.kernel.STEP_CONFIG`)."""
+        w = self.reward_weights
+        low, high = observation_bounds(self)
+        tab = self.plant.table
+        return K.step_config(
+            dt=self.dt,
+            substeps=self.substeps,
+            theta_tolerance=self.theta_tolerance,
+            max_position_error=self.max_position_error,
+            max_speed=self.max_speed,
+            max_angular_speed=self.max_angular_speed,
+            w_progress=w["progress"],
+            w_position=w["position"],
+            w_attitude=w["attitude"],
+            w_effort=w["effort"],
+            progress_scale=REWARD_SCALES["progress"],
+            position_scale=REWARD_SCALES["position"],
+            effort_scale=REWARD_SCALES["effort"],
+            action_low=self.plant.action_low,
+            action_high=self.plant.action_high,
+            obs_low=low,
+            obs_high=high,
+            theta0=tab.theta0,
+            h=tab.h,
+            thetaf=tab.thetaf,
+        )
+
+
+def _reward_weights(value) -> dict:
+    w = dict(DEFAULT_REWARD_WEIGHTS)
+    if value is None:
+        return w
+    if not isinstance(value, dict):
+        raise ValueError(f"reward_weights must be a dict with keys {sorted(w)}, got {value!r}")
+    unknown = sorted(set(value) - set(w), key=str)
+    if unknown:
+        raise ValueError(f"unknown reward_weights key(s) {unknown}; expected some of {sorted(w)}")
+    for k, v in value.items():
+        try:
+            x = finite_number(v, f"reward_weights[{k!r}]")
+        except ValueError:
+            x = math.nan
+        if not x >= 0:
+            raise ValueError(f"reward_weights[{k!r}] must be a non-negative number, got {v!r}")
+        w[k] = x
+    return w
+
+
+def action_high_f32(cfg: TaskConfig) -> np.ndarray:
+    """The action bounds as float32, rounded towards zero so that the action space lies inside the clip bounds."""
+    high = cfg.plant.action_high
+    h = high.astype(np.float32)
+    return np.where(h.astype(np.float64) > high, np.nextafter(h, np.float32(0)), h).astype(np.float32)
+
+
+def max_theta_dot(cfg: TaskConfig) -> float:
+    """Bound on ``|θ̇|`` over an episode.
+
+    With a timing law ``θ̇ = 1/T``. Otherwise ``|θ̇(0)| ≤ θ̈_max·max_time`` (checked
+    at reset) and ``|θ̈| ≤ θ̈_max``, so ``|θ̇| ≤ 2·θ̈_max·max_time`` until truncation.
+    """
+    if cfg.timing_law is not None:
+        return 1.0 / cfg.timing_law
+    return 2.0 * cfg.theta_ddot_limit * cfg.max_time
+
+
+def observation_bounds(cfg: TaskConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Finite ``(low, high)`` of the observation, implied by the divergence limits.
+
+    A state that has not diverged has ``‖p − p_d‖ ≤ max_position_error``,
+    ``‖ṗ‖ ≤ max_speed``, ``‖ω‖ ≤ max_angular_speed`` and ``|θ̇| ≤``
+    :func:`max_theta_dot`; with the sampled maxima of ``‖p_d‖``, ``‖p_d′‖``,
+    ``‖ω_d‖`` (10 % margin) this bounds every entry, including ``q̂_e`` (eq. 6)
+    and ``ω̂_e`` (eq. 15b). Observations are clipped to these bounds, which only
+    acts on the step where the state diverges (and on far tails of observation noise).
+    """
+    ref = cfg.reference
+    th = np.linspace(ref.theta0, ref.thetaf, 2049)
+    pd = 1.1 * float(np.max(np.linalg.norm(ref.position(th), axis=-1))) + 1.0
+    dpd = 1.1 * float(np.max(np.linalg.norm(ref.d_position(th), axis=-1))) + 1.0
+    wd = 1.1 * float(np.max(np.linalg.norm(ref.omega(th), axis=-1))) + 1.0
+    pmax = cfg.max_position_error + pd  # ‖p‖
+    pe = pmax + pd  # ‖p_e‖ = ‖p − R(q_e) p_d‖
+    vmax, wmax, thd = cfg.max_speed, cfg.max_angular_speed, max_theta_dot(cfg)
+    th_pad = thd * cfg.max_time
+    high = np.empty(K.OBS_DIM)
+    high[P], high[V], high[Q], high[W] = pmax, vmax, 1.0, wmax
+    high[THETA_DOT] = thd
+    high[K.OBS_QE : K.OBS_QE_D] = 1.0  # rotation part of q̂_e
+    high[K.OBS_QE_D : K.OBS_WE] = 0.5 * pe  # dual part ½ [0, p_e] ∘ q_e
+    high[K.OBS_WE : K.OBS_WE + 4] = wmax + thd * wd  # ω_w − θ̇ R_e ω_d
+    high[K.OBS_WE + 4 : K.OBS_DIM] = vmax + pmax * wmax + thd * (dpd + pd * wd + pe * wd)  # ṗ + p × ω_w − θ̇ (…)
+    low = -high
+    low[THETA], high[THETA] = ref.theta0 - th_pad, ref.thetaf + th_pad
+    return low, high
+
+
+def max_episode_steps(cfg: TaskConfig) -> int:
+    """``⌈max_time / dt⌉``: the step count at which an episode is truncated (``t ≥ max_time``)."""
+    return max(1, int(math.ceil(cfg.max_time / cfg.dt - 1e-9)))

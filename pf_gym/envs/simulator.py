@@ -1,0 +1,186 @@
+"""The batched simulator of ``PoseFollowing-v0``: the arrays of ``N`` bodies and their compiled step.
+
+:class:`Batch` is the one stepping path of the project. The single env is a
+batch of one, the vector env a batch of ``N``, and the benchmark harness runs
+all episodes of a variant as one batch; all of them reset, draw noise, step,
+and read termination and truncation through these methods, so none of them
+re-implements a rule of the task.
+"""
+
+from __future__ import annotations
+
+import copy as _copy
+
+import numpy as np
+
+from pf_gym.envs import kernel as K
+from pf_gym.envs.config import TaskConfig, max_episode_steps
+from pf_gym.envs.starts import initial_state
+from pf_gym.model import disturbances as dist
+from pf_gym.model.dynamics import NX, THETA
+
+
+class Batch:
+    """Arrays of ``n`` bodies of one :class:`~pf_gym.envs.config.TaskConfig` and the compiled step.
+
+    After :meth:`step`, ``obs``, ``reward``, ``aux`` (the ``info`` columns,
+    layout ``pf_gym.envs.kernel.A_*``), ``terminated`` and ``truncated`` hold
+    the outcome of the period for every body. ``rngs`` are the bodies'
+    generators (set by :meth:`reset_rows`): the noise of a period is drawn from
+    them.
+    """
+
+    #: arrays with one row per body: views (:meth:`rows_view`) and compaction (:meth:`compact`) slice exactly these
+    ROW_ARRAYS = (
+        "x",
+        "t",
+        "mass",
+        "J",
+        "Jinv",
+        "timing",
+        "pulses",
+        "noise",
+        "obs_noise",
+        "wrench_std",
+        "obs_std",
+        "obs",
+        "aux",
+        "reward",
+        "terminated",
+        "truncated",
+    )
+
+    def __init__(self, cfg: TaskConfig, n: int):
+        plant = cfg.plant
+        self.cfg = cfg
+        self.n = n
+        self.x = np.zeros((n, NX))
+        self.t = np.zeros(n)
+        self.mass = np.full(n, plant.mass)
+        self.J = np.repeat(plant.inertia[None], n, axis=0)
+        self.Jinv = np.repeat(plant.inertia_inv[None], n, axis=0)
+        self.timing = np.zeros((n, 2))
+        npulse = sum(isinstance(s, (dist.WrenchPulse, dist.Wind, dist.RandomPulse)) for s in cfg.disturbances)
+        self.pulses = np.zeros((n, npulse, dist.PULSE_WIDTH))
+        self.noise = np.zeros((n, dist.WRENCH_NOISE_WIDTH))
+        self.obs_noise = np.zeros((n, dist.OBS_NOISE_WIDTH))
+        self.wrench_std = np.zeros((n, dist.WRENCH_NOISE_WIDTH))
+        self.obs_std = np.zeros((n, dist.OBS_NOISE_WIDTH))
+        self.obs = np.zeros((n, K.OBS_DIM))
+        self.aux = np.zeros((n, K.NAUX))
+        self.reward = np.zeros(n)
+        self.terminated = np.zeros(n, dtype=bool)
+        self.truncated = np.zeros(n, dtype=bool)
+        self.rngs: list = [None] * n
+        self.step_cfg = cfg.step_config()
+        #: an episode is truncated once ``t >= t_truncate``: after ``max_episode_steps(cfg)``
+        #: steps (half a step of slack absorbs the rounding of the accumulated ``t``)
+        self.t_truncate = (max_episode_steps(cfg) - 0.5) * cfg.dt
+        self.any_wrench_noise = False
+        self.any_obs_noise = False
+        self._bodies = None
+
+    # -- the kernel's view of the arrays ----------------------------------------------------------
+    @property
+    def bodies(self) -> K.Bodies:
+        """The per-body arrays as the kernel's named structure (rebuilt when arrays are replaced)."""
+        if self._bodies is None:
+            self._bodies = K.Bodies(*(getattr(self, name) for name in K.BODY_FIELDS))
+        return self._bodies
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_bodies"] = None  # a compiled structure; rebuilt on demand
+        return state
+
+    # -- reset ----------------------------------------------------------------------------------------
+    def reset_rows(self, rows, rngs, options_list) -> None:
+        """Reset bodies ``rows``, each with its generator and options; refresh their observations.
+
+        Every row's start is computed (and validated) before any row is
+        written, so a rejected start leaves the whole batch as it was.
+        """
+        cfg = self.cfg
+        rows = [int(i) for i in rows]
+        rngs, options_list = list(rngs), list(options_list)
+        if not len(rows) == len(rngs) == len(options_list):
+            raise ValueError(f"reset_rows: {len(rows)} rows, {len(rngs)} generators and {len(options_list)} option dicts")
+        drawn = []
+        for rng, opts in zip(rngs, options_list):
+            comp = dist.compile_episode(cfg.disturbances, rng)
+            x0 = initial_state(cfg, rng, opts)
+            obs_noise = rng.normal(0.0, comp.obs_std) if comp.has_obs_noise else 0.0
+            drawn.append((comp, x0, obs_noise))
+        plant = cfg.plant
+        for i, rng, (comp, x0, obs_noise) in zip(rows, rngs, drawn):
+            self.rngs[i] = rng
+            self.x[i] = x0
+            self.t[i] = 0.0
+            self.mass[i] = plant.mass * comp.mass_scale
+            self.J[i] = plant.inertia * comp.inertia_scale
+            self.Jinv[i] = np.linalg.inv(self.J[i])
+            self.timing[i, K.TIMING_T] = cfg.timing_law or 0.0
+            self.timing[i, K.TIMING_THETA_START] = x0[THETA]
+            self.pulses[i] = comp.pulses
+            self.wrench_std[i] = comp.wrench_std
+            self.obs_std[i] = comp.obs_std
+            self.noise[i] = 0.0
+            self.obs_noise[i] = obs_noise
+            self.terminated[i] = False
+            self.truncated[i] = False
+        self.any_wrench_noise = bool(np.any(self.wrench_std > 0))
+        self.any_obs_noise = bool(np.any(self.obs_std > 0))
+        K.reset_batch(self.bodies, np.asarray(rows, dtype=np.int64), cfg.plant.table.data, self.step_cfg)
+
+    # -- step -------------------------------------------------------------------------------------------
+    def draw_noise(self, rngs=None) -> None:
+        """This period's wrench and observation noise, one draw per body from ``rngs`` (default: the bodies' own)."""
+        rngs = self.rngs if rngs is None else rngs
+        if self.any_wrench_noise:
+            for i, rng in enumerate(rngs):
+                self.noise[i] = rng.normal(0.0, self.wrench_std[i])
+        if self.any_obs_noise:
+            for i, rng in enumerate(rngs):
+                self.obs_noise[i] = rng.normal(0.0, self.obs_std[i])
+
+    def step(self, actions, noise_rngs=None) -> None:
+        """One control period for every body: noise draws, the compiled step, ``terminated`` and ``truncated``.
+
+        ``actions`` is ``(n, 7)`` float64; ``noise_rngs`` overrides the generators
+        the noise is drawn from (the vector env uses a spare one for bodies it is
+        about to reset). A non-finite action is a ``ValueError`` and nothing is stepped.
+        """
+        if self.any_wrench_noise or self.any_obs_noise:
+            self.draw_noise(noise_rngs)
+        self.advance(actions)
+
+    def advance(self, actions) -> None:
+        """:meth:`step` without the noise draws (the noise arrays as they are): the compiled step and the flags."""
+        bad = K.step_batch(self.bodies, actions, self.cfg.plant.table.data, self.step_cfg)
+        if bad >= 0:
+            raise ValueError(f"action must be finite; got {np.asarray(actions)[bad].tolist()} (entry {bad} of the batch)")
+        np.greater(self.aux[:, K.A_TERM], 0.0, out=self.terminated)
+        np.greater_equal(self.t, self.t_truncate, out=self.truncated)
+
+    # -- views and compaction -----------------------------------------------------------------------------
+    def rows_view(self, lo: int, hi: int) -> "Batch":
+        """A batch over rows ``lo:hi`` whose arrays are views of this one's (for stepping chunks in threads)."""
+        sub = _copy.copy(self)
+        for name in self.ROW_ARRAYS:
+            setattr(sub, name, getattr(self, name)[lo:hi])
+        sub.rngs = self.rngs[lo:hi]
+        sub.n = hi - lo
+        sub._bodies = None
+        return sub
+
+    def compact(self, keep) -> None:
+        """Keep only the rows where ``keep`` (bool ``(n,)``) is true (copies; order preserved)."""
+        keep = np.asarray(keep, dtype=bool)
+        for name in self.ROW_ARRAYS:
+            setattr(self, name, np.ascontiguousarray(getattr(self, name)[keep]))
+        self.rngs = [g for g, k in zip(self.rngs, keep) if k]
+        self.n = int(keep.sum())
+        self._bodies = None
+
+
+assert set(K.BODY_FIELDS) <= set(Batch.ROW_ARRAYS), "every array of the kernel's Bodies is a row array"

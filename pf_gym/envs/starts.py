@@ -1,0 +1,130 @@
+"""Start states of ``PoseFollowing-v0``: the reset options and the random-start sampler.
+
+:func:`initial_state` turns ``reset(options=...)`` into a state vector (the
+rules are documented in the env docstring, "Starting State"); every random
+draw comes from the generator it is given, always in the same order.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from pf_gym._validate import finite_number
+from pf_gym.algebra import quat
+from pf_gym.envs.config import TaskConfig, max_theta_dot
+from pf_gym.model.dynamics import make_state
+from pf_gym.model.references import table as T
+
+RESET_OPTIONS = ("p", "v", "q", "w", "theta", "theta_dot", "random_start")
+RANDOM_START_KEYS = ("radius", "max_angle", "theta")
+
+
+def _option_vec(options, key, n, default):
+    if key not in options or options[key] is None:
+        return default
+    try:
+        a = np.asarray(options[key], dtype=np.float64)
+    except (TypeError, ValueError):
+        a = None
+    if a is None or a.shape != np.shape(default) or not np.all(np.isfinite(a)):
+        raise ValueError(f"reset option {key!r} must be {n} finite number(s), got {options[key]!r}")
+    return a
+
+
+def _spec_number(spec, key, default):
+    return finite_number(spec.get(key, default), f"random_start[{key!r}]")
+
+
+def _reference_pose(cfg: TaskConfig, theta: float):
+    """``(p_d, q_d)`` at ``theta`` from the env's table: the reference exactly as the
+    kernels see it (a start "on the reference" has zero observed error), and ~100×
+    cheaper than the exact rotation-minimizing frame."""
+    r = cfg.table.evaluate(float(theta))
+    return r[T.P : T.P + 3].copy(), r[T.Q : T.Q + 4].copy()
+
+
+def initial_state(cfg: TaskConfig, rng: np.random.Generator, options: dict | None) -> np.ndarray:
+    """The start state for ``reset(options=...)`` (documented in the env docstring).
+
+    Random parts are drawn first (always in the same order, whatever the
+    explicit options), then explicit options override them; with
+    ``random_start`` and no explicit ``theta``, θ is the closest-point parameter
+    of the final start position near the anchor.
+    """
+    if options is None:
+        options = {}
+    elif not isinstance(options, dict):
+        raise ValueError(f"reset options must be a dict with keys among {list(RESET_OPTIONS)}, got {options!r}")
+    unknown = sorted(set(options) - set(RESET_OPTIONS), key=str)
+    if unknown:
+        raise ValueError(f"unknown reset option(s) {unknown}; expected some of {list(RESET_OPTIONS)}")
+    ref = cfg.reference
+    span = ref.thetaf - ref.theta0
+    theta_opt = options.get("theta") is not None
+    theta = float(_option_vec(options, "theta", 1, np.float64(ref.theta0)))
+    if not ref.theta0 <= theta <= ref.thetaf:
+        raise ValueError(f"reset option 'theta' must lie in [{ref.theta0}, {ref.thetaf}], got {theta}")
+    rs = options.get("random_start", False)
+    if rs is not True and rs is not False and rs is not None and not isinstance(rs, dict):
+        raise ValueError(
+            f"reset option 'random_start' must be True/False or a dict with keys {list(RANDOM_START_KEYS)}, got {rs!r}"
+        )
+    anchor = None
+    if rs:
+        spec = {} if rs is True else rs
+        bad = sorted(set(spec) - set(RANDOM_START_KEYS), key=str)
+        if bad:
+            raise ValueError(f"unknown random_start key(s) {bad}; expected some of {list(RANDOM_START_KEYS)}")
+        radius = _spec_number(spec, "radius", 3.0)
+        max_angle = _spec_number(spec, "max_angle", math.pi)
+        if radius < 0:
+            raise ValueError(f"random_start['radius'] must be a non-negative number, got {spec.get('radius')!r}")
+        if not 0 <= max_angle <= math.pi:
+            raise ValueError(f"random_start['max_angle'] must lie in [0, pi], got {spec.get('max_angle')!r}")
+        win = spec.get("theta", (ref.theta0, ref.theta0 + 0.1 * span))
+        try:
+            lo, hi = (float(v) for v in win)
+        except (TypeError, ValueError):
+            raise ValueError(f"random_start['theta'] must be an interval (lo, hi), got {win!r}") from None
+        if not (ref.theta0 <= lo <= hi <= ref.thetaf):
+            raise ValueError(f"random_start['theta'] must be an interval inside [{ref.theta0}, {ref.thetaf}], got {win!r}")
+        anchor = rng.uniform(lo, hi)
+        d = rng.normal(size=3)
+        d /= np.linalg.norm(d)
+        p = _reference_pose(cfg, anchor)[0] + radius * rng.uniform() ** (1.0 / 3.0) * d
+        if max_angle >= math.pi:
+            q = rng.normal(size=4)
+            q /= np.linalg.norm(q)
+        else:
+            axis = rng.normal(size=3)
+            q = quat.mul(quat.from_axis_angle(axis, rng.uniform(0.0, max_angle)), _reference_pose(cfg, anchor)[1])
+    else:
+        p, q = _reference_pose(cfg, theta)
+    p = _option_vec(options, "p", 3, p)
+    v = _option_vec(options, "v", 3, np.zeros(3))
+    q = _option_vec(options, "q", 4, np.asarray(q, dtype=np.float64))
+    q = quat.check_unit(q, "reset option 'q'") / np.linalg.norm(q)
+    w = _option_vec(options, "w", 3, np.zeros(3))
+    if anchor is not None and not theta_opt:
+        th, _ = ref.project(p, theta_guess=anchor, window=0.25 * span)
+        theta = float(th)
+    theta_dot = float(_option_vec(options, "theta_dot", 1, np.float64(0.0)))
+    if cfg.timing_law is not None:
+        theta_dot = 1.0 / cfg.timing_law
+    elif abs(theta_dot) > 0.5 * max_theta_dot(cfg):
+        raise ValueError(
+            f"reset option 'theta_dot' must satisfy |theta_dot| <= theta_ddot_limit * max_time = {0.5 * max_theta_dot(cfg):g}, got {theta_dot!r}"
+        )
+    # the start must not already violate the divergence limits (Episode End)
+    dist = float(np.linalg.norm(p - _reference_pose(cfg, theta)[0]))
+    for name, value, limit in (
+        ("p", dist, cfg.max_position_error),
+        ("v", float(np.linalg.norm(v)), cfg.max_speed),
+        ("w", float(np.linalg.norm(w)), cfg.max_angular_speed),
+    ):
+        if value > limit:
+            what = "distance to p_d(theta)" if name == "p" else "norm"
+            raise ValueError(f"reset option {name!r}: {what} {value:g} exceeds the divergence limit {limit:g}")
+    return make_state(p, v, q, w, theta, theta_dot)

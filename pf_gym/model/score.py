@@ -1,0 +1,61 @@
+"""The composite score used to rank controllers (lower is better).
+
+    score = completion_time + W_DEVIATION · ∫ d⊥ dt + FAILURE_PENALTY · failed
+
+``completion_time`` is the time (s) at which θ reached θf (the episode's
+``max_time`` if it never did), ``∫ d⊥ dt`` (m·s) the integral of the transverse
+distance over the episode and ``failed`` is 1 when the episode diverged or did
+not complete. With ``W_DEVIATION = 10 s/(m·s)`` a controller may spend one more
+second on the path for every 0.1 m·s of deviation it avoids.
+"""
+
+from __future__ import annotations
+
+import math
+
+W_DEVIATION = 10.0
+FAILURE_PENALTY = 100.0
+
+
+def composite_score(completion_time: float, int_transverse_distance: float, failed: bool) -> float:
+    """The composite score of one episode (see the module docstring)."""
+    for name, v in (("completion_time", completion_time), ("int_transverse_distance", int_transverse_distance)):
+        if not math.isfinite(v) or v < 0:
+            raise ValueError(f"{name} must be a non-negative finite number, got {v!r}")
+    return float(completion_time) + W_DEVIATION * float(int_transverse_distance) + FAILURE_PENALTY * float(bool(failed))
+
+
+def episode_failed(terminated: bool, truncated: bool, failure: str) -> bool:
+    """An episode failed when it diverged (``failure`` names why) or hit its time limit without arriving."""
+    return bool(failure) or (bool(truncated) and not bool(terminated))
+
+
+def episode_score(time: float, int_transverse_distance: float, failed: bool, max_time: float) -> dict:
+    """``completion_time`` (the time limit if failed, as the score charges it) and ``score`` of one episode."""
+    t_end = float(max_time) if failed else float(time)
+    return {
+        "completion_time": t_end,
+        "int_transverse_distance": float(int_transverse_distance),
+        "failed": bool(failed),
+        "score": composite_score(t_end, int_transverse_distance, failed),
+    }
+
+
+class DeviationIntegral:
+    """Running ``∫ d⊥ dt`` of one episode by the trapezoidal rule over the control periods."""
+
+    def __init__(self, dt: float):
+        self.dt = float(dt)
+        self.value = 0.0
+        self._last = 0.0
+
+    def reset(self, d_perp: float) -> None:
+        """Start an episode whose transverse distance at reset is ``d_perp``."""
+        self.value = 0.0
+        self._last = float(d_perp)
+
+    def update(self, d_perp: float) -> float:
+        """One control period ended with transverse distance ``d_perp``; returns the integral so far."""
+        self.value += 0.5 * self.dt * (self._last + d_perp)
+        self._last = float(d_perp)
+        return self.value

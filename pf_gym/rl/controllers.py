@@ -1,0 +1,146 @@
+"""Trained Stable-Baselines3 policies as pf_gym controllers, and :func:`load_controller`."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from pf_gym.rl.models import _sb3, load_model, shipped_model_path
+from pf_gym.rl.theta_features import FEATURE_DIM, InnerLoop, ThetaFeatures, action_high, decision_steps, theta_command
+
+
+class LearnedThetaController:
+    """A trained θ-policy driving ``PoseFollowing-v0`` through the pose-following law.
+
+    Every ``decision_period`` (per row) it computes the :class:`ThetaFeatures`
+    of the observation, asks the policy for an action ``a``, maps it with
+    :func:`theta_command` to a θ̇ command ``v`` and holds it; at every control
+    period it returns ``[f, τ, θ̈]`` from :class:`InnerLoop` (the law of eqs.
+    8–10 with ``θ̈ = −kθ (θ̇ − v)``) -- the same code, in the same order, as
+    ``ThetaPolicy-v0``, so a policy behaves identically here and in training.
+
+    Rows are independent episodes (``episode_start`` restarts the marked ones).
+    The memory (features, held commands) stays inside the controller; the
+    returned ``state`` is each row's count of control periods since its episode
+    start -- never ``None``, which also tells batch runners (``pf_gym.bench``)
+    not to drop finished rows from the batch under it.
+    """
+
+    def __init__(self, model, env, config: dict):
+        self.policy = model
+        self.config = dict(config)
+        if int(config.get("feature_dim", -1)) != FEATURE_DIM:
+            raise ValueError(
+                f"the model's θ-policy config has feature_dim {config.get('feature_dim')!r}, "
+                f"this pf_gym computes {FEATURE_DIM} features"
+            )
+        obs_shape = getattr(model.observation_space, "shape", None)
+        if obs_shape != (FEATURE_DIM,) or getattr(model.action_space, "shape", None) != (1,):
+            raise ValueError(
+                f"a θ-policy must map ({FEATURE_DIM},) features to a (1,) action, "
+                f"got {obs_shape} -> {getattr(model.action_space, 'shape', None)}"
+            )
+        self.v_range = tuple(float(v) for v in config["v_range"])
+        self.loop = InnerLoop(
+            env, kp=config["kp"], kv=config["kv"], k_theta=config["k_theta"], lambda_switch=bool(config["lambda_switch"])
+        )
+        self.k = decision_steps(float(config["decision_period"]), self.loop.plant.dt)
+        self.features = ThetaFeatures(self.loop.plant, action_high(env), self.v_range[1])
+        self._count = None
+        self._v = None
+
+    def reset(self) -> None:
+        """Forget the episode: the next ``predict`` starts new ones."""
+        self._count = None
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        obs = np.asarray(observation, dtype=np.float64)
+        single = obs.ndim == 1
+        o = obs[None] if single else obs
+        if o.ndim != 2:
+            raise ValueError(f"observation must have shape (31,) or (N, 31), got {obs.shape}")
+        if not np.all(np.isfinite(o)):
+            raise ValueError("observation must be finite")
+        n = o.shape[0]
+        if self._count is None or self._count.shape[0] != n:
+            self.features.reset(o)
+            self._count = np.zeros(n, dtype=np.int64)
+            self._v = np.zeros(n)
+        elif episode_start is not None:
+            rows = np.flatnonzero(np.asarray(episode_start, dtype=bool).reshape(-1))
+            if rows.size:
+                self.features.reset(o, rows)
+                self._count[rows] = 0
+        rows = np.flatnonzero(self._count % self.k == 0)
+        if rows.size:
+            feats = self.features(o, rows)
+            a, _ = self.policy.predict(feats, deterministic=deterministic)
+            self._v[rows] = theta_command(a, self.v_range)
+        action = self.loop(o, self._v)
+        self.features.record(o, action)
+        self._count += 1
+        return (action[0] if single else action), self._count.copy()
+
+    def __repr__(self):
+        return f"LearnedThetaController(v_range={self.v_range}, decision_period={self.config['decision_period']})"
+
+
+class SB3Controller:
+    """A full-action SB3 policy trained on ``RescaleAction(PoseFollowing-v0, −1, 1)``.
+
+    The observation is divided by the stored ``obs_scale`` (as in training), and
+    the policy's ``[−1, 1]⁷`` action is mapped back to the physical bounds of
+    the training env: ``u = low + (a + 1)/2 · (high − low)``.
+    """
+
+    def __init__(self, model, meta: dict):
+        self.policy = model
+        self.obs_scale = np.asarray(meta["obs_scale"], dtype=np.float64)
+        self.low = np.asarray(meta["action_low"], dtype=np.float64)
+        self.high = np.asarray(meta["action_high"], dtype=np.float64)
+        if self.obs_scale.shape != getattr(model.observation_space, "shape", None) or self.low.shape != (7,):
+            raise ValueError("the model's metadata does not match a 31-dim observation / 7-D action policy")
+
+    def reset(self) -> None:
+        """Memoryless (kept for the common interface)."""
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        obs = np.asarray(observation, dtype=np.float64)
+        a, _ = self.policy.predict((obs / self.obs_scale).astype(np.float32), deterministic=deterministic)
+        a = np.clip(np.asarray(a, dtype=np.float64), -1.0, 1.0)
+        return self.low + 0.5 * (a + 1.0) * (self.high - self.low), state
+
+    def __repr__(self):
+        return "SB3Controller()"
+
+
+def load_controller(kind: str, path, env):
+    """A controller for ``env`` (a ``PoseFollowing-v0`` env or vector env) from a saved model.
+
+    ``kind``: ``"learned-theta"`` (``path=None`` → the shipped
+    :func:`shipped_model_path`) or ``"sb3"`` (a full-action model; ``path``
+    required). A missing file raises ``FileNotFoundError`` naming it; missing
+    SB3 an ``ImportError`` saying ``pip install pf_gym[rl]``.
+    """
+    if kind not in ("learned-theta", "sb3"):
+        raise ValueError(f"kind must be 'learned-theta' or 'sb3', got {kind!r}")
+    if path is None:
+        if kind == "sb3":
+            raise ValueError("kind 'sb3' needs the path of a saved full-action model (sb3:PATH)")
+        path = shipped_model_path()
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"no saved model at {path!r}")
+    _sb3()
+    model, meta = load_model(path)
+    if kind == "learned-theta":
+        if meta.get("kind") != "learned-theta":
+            raise ValueError(f"{path!r} holds a {meta.get('kind')!r} model, not a θ-policy (use sb3:PATH)")
+        return LearnedThetaController(model, env, meta["policy_config"])
+    if meta.get("kind") != "sb3":
+        raise ValueError(f"{path!r} holds a {meta.get('kind')!r} model, not a full-action one (use learned-theta:PATH)")
+    return SB3Controller(model, meta)
+
+
+# ----------------------------------------------------------------------------- evaluation
