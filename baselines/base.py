@@ -9,7 +9,7 @@ for one observation ``(obs_dim,)`` or a batch ``(N, obs_dim)``, plus
 timing law -- from the env's typed plant (:func:`pf_gym.envs.plant_of`: the
 nominal :class:`~pf_gym.model.plant.Plant`, through wrappers and vector envs),
 never from the simulator's ground truth. Only the physical state
-``obs[..., :15]`` is used.
+``obs[..., :NX]`` (15 entries) is used.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from baselines.profiles import LAW_WIDTH, MODE_CLOCK, MODE_EXTERNAL, Profile, la
 from pf_gym._validate import float_array
 from pf_gym._validate import positive_number as positive
 from pf_gym.envs import plant_of
-from pf_gym.model.dynamics import NU, NX, THETA, THETA_DOT
+from pf_gym.model.dynamics import NU, NX, THETA, THETA_DOT, P
 from pf_gym.model.plant import Plant
 
 #: the parameters of a compiled control law, as one named record (:func:`law_params`)
@@ -139,17 +139,17 @@ class Controller(abc.ABC):
         ref = self.plant.reference
         thc = np.clip(th, ref.theta0, ref.thetaf)
         if self.profile.depends_on == "distance":
-            delta = ref.transverse_distance(x[:, :3], thc) ** 2
+            delta = ref.transverse_distance(x[:, P], thc) ** 2
             return -self.k_theta * (thd - self.profile.value(delta))
         return -self.k_theta * (thd - self.profile.value(thc)) + thd * self.profile.derivative(thc)
 
-    def reset(self) -> None:
+    def reset(self) -> None:  # noqa: B027 - optional in the protocol; these controllers are memoryless
         """The hand-designed controllers are memoryless; kept for the common interface."""
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         """SB3's policy interface: the action(s) for ``observation`` ``(obs_dim,)`` or ``(N, obs_dim)``.
 
-        Only the state ``obs[..., :15]`` is read, so an observation of the
+        Only the state ``obs[..., :NX]`` (15 entries) is read, so an observation of the
         PoseFollowing env (31) or a bare state (15) both work. ``state`` is
         returned unchanged (the controllers are memoryless).
         """

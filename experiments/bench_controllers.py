@@ -113,11 +113,11 @@ def bench_predict(args: Args) -> None:
         singles = [o.copy() for o in obs[: min(len(obs), 256)]]
         k = args.n_single
 
-        def run_single():
+        def run_single(ctrl=ctrl, singles=singles, k=k):
             for i in range(k):
                 ctrl.predict(singles[i % len(singles)])
 
-        def run_batch():
+        def run_batch(ctrl=ctrl, obs=obs):
             for _ in range(20):
                 ctrl.predict(obs)
 
@@ -171,7 +171,7 @@ def bench_convergence(args: Args) -> None:
                 speed = np.abs(aux[:, K.A_THETA_DOT] - 0.075)
                 ok = (aux[:, K.A_PE] < 1e-3) & (aux[:, K.A_AE] < 1e-3) & (speed < 1e-4)
                 last_bad[~done & ~ok] = t
-                new = ~done & (aux[:, K.A_TERM] > 0)
+                new = ~done & b.terminated
                 end[new] = t
                 final[new] = np.c_[aux[new, K.A_PE], aux[new, K.A_AE], speed[new]]
                 fail[new] = aux[new, K.A_FAIL]
@@ -204,7 +204,7 @@ def residual(dt, lookahead):
     for _, b in rollout(env, "pose-following", [start], profile="fast", lookahead=lookahead):
         pe = max(pe, b.aux[0, K.A_PE])
         ae = max(ae, b.aux[0, K.A_AE])
-        if b.aux[0, K.A_TERM] > 0:
+        if b.terminated[0]:
             return pe, ae
 
 

@@ -270,7 +270,7 @@ def converge_batch(env, name, options, v_desired, max_time=40.0, pose_tol=1e-3, 
         speed_err = np.abs(aux[:, K.A_THETA_DOT] - v_desired(aux[:, K.A_THETA]))
         ok = (aux[:, K.A_PE] < pose_tol) & (aux[:, K.A_AE] < pose_tol) & (speed_err < speed_tol)
         last_bad[~done & ~ok] = t
-        new = ~done & (aux[:, K.A_TERM] > 0)
+        new = ~done & b.terminated
         end[new] = t
         final[new] = np.c_[aux[new, K.A_PE], aux[new, K.A_AE], speed_err[new]]
         failure[new] = aux[new, K.A_FAIL]
@@ -319,7 +319,7 @@ def _episode(env, name, options, **params):
     xs = []
     for _, b in rollout(env, name, [options], **params):
         xs.append(b.x[0].copy())
-        if b.aux[0, K.A_TERM] > 0:
+        if b.terminated[0]:
             return np.array(xs), b.obs[0].copy()
         assert len(xs) < 200_000
 
@@ -375,7 +375,7 @@ def test_distance_profiles_slow_down_under_the_disturbance():
         for _, b in rollout(env, "pose-following", [{}], profile=profile):
             th.append(b.x[0, 13])
             thd.append(b.x[0, 14])
-            if b.aux[0, K.A_TERM] > 0:
+            if b.terminated[0]:
                 break
         th, thd = np.array(th), np.array(thd)
         assert b.aux[0, K.A_FAIL] == 0
@@ -403,7 +403,7 @@ def residual(dt, lookahead, reference="spatial"):
     worst = 0.0
     for _, b in rollout(env, "pose-following", [start], profile="fast", lookahead=lookahead):
         worst = max(worst, b.aux[0, K.A_PE])
-        if b.aux[0, K.A_TERM] > 0:
+        if b.terminated[0]:
             return worst
 
 

@@ -19,13 +19,13 @@ import baselines
 from baselines.profiles import Constant
 from pf_gym.algebra import quat
 from pf_gym.bench import controllers as CT
+from pf_gym.bench.accumulator import Accumulator
 from pf_gym.bench.episodes import run_batch
-from pf_gym.bench.metrics import Accumulator
 from pf_gym.bench.runner import run_scenario
 from pf_gym.bench.scenarios import builtin_names, from_dict, load_scenario
 from pf_gym.envs import kernel as K
 from pf_gym.envs.pose_following import PoseFollowingEnv
-from pf_gym.model.disturbances import WrenchPulse, parse_all, study1_disturbance
+from pf_gym.model.disturbances import parse_all, study1_disturbance
 from pf_gym.model.dynamics import NX
 from pf_gym.stats import summarize, t_quantile_975, wilson_interval
 
@@ -255,7 +255,7 @@ def test_common_random_numbers_two_controllers_meet_identical_disturbance_draws(
         by.setdefault((r["start"], r["seed"]), {})[r["variant"]] = res.trajectories[r["index"]]["disturbance"]
     assert len(by) == 4
     draws = []
-    for key, tr in by.items():
+    for tr in by.values():
         a, b = tr["pf"], tr["pd"]
         assert a.shape == b.shape and np.abs(a[1:, :3]).max() > 0
         # forces are world-frame noise + world-frame pulse: identical whatever the controller does
@@ -422,7 +422,6 @@ def test_pulse_window_of_the_accumulator_is_the_kernels():
     tr = res.trajectories[0]
     pushed = np.abs(tr["disturbance"][:, 1]) > 0  # the force of the period ending at t
     assert r["window_duration"] == pytest.approx(pushed.sum() * 3e-3, abs=1e-12)
-    assert isinstance(parse_all(d["env"]["disturbances"])[0], WrenchPulse)
 
 
 def test_a_saved_row_can_be_rerun_from_results_json(tmp_path):

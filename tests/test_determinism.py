@@ -94,7 +94,6 @@ def test_gymnasium_vector_envs_match_single_envs_bitwise(kind):
 
 
 def test_native_vector_env_matches_single_envs_bitwise():
-    pytest.importorskip("pf_gym.envs.vector")
     seeds = [21, 22, 23, 24]
     venv = gym.make_vec("pf_gym/PoseFollowing-v0", num_envs=len(seeds), vectorization_mode="vector_entry_point", **KW)
     frames = _vector_rollout(venv, seeds, steps=150)

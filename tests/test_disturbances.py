@@ -148,7 +148,7 @@ def test_study1_disturbance_under_a_timing_law_follows_the_clock():
     env = make(dt=dt, timing_law=T, disturbances=[D.study1_disturbance()])
     env.reset(seed=0)
     n_on, t_on = 0, []
-    for k in range(2400):  # t up to 7.2 s, θ up to 0.498
+    for _ in range(2400):  # t up to 7.2 s, θ up to 0.498
         t_start = env.time
         _, _, _, _, info = env.step(ZERO)
         active = bool(np.any(info["disturbance"] != 0))

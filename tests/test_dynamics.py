@@ -102,9 +102,9 @@ def test_torque_free_body_conserves_energy_and_world_angular_momentum(jname):
     e0, l0 = invariants(x0)
     xs = trajectory(x0, u, 0.1, 10, mass=1.0, inertia=J, substeps=200)  # 1 s, h = 5e-4 s
     for x in xs[1:]:
-        e, l = invariants(x)
+        e, ang = invariants(x)
         assert abs(e - e0) <= 1e-11 * e0
-        np.testing.assert_allclose(l, l0, rtol=0, atol=1e-11 * np.linalg.norm(l0))
+        np.testing.assert_allclose(ang, l0, rtol=0, atol=1e-11 * np.linalg.norm(l0))
     # the body really tumbles: ω changes a lot in the body frame (else the test is trivial)
     assert np.linalg.norm(xs[-1][W] - x0[W]) > 0.1 * np.linalg.norm(x0[W])
 

@@ -133,7 +133,7 @@ def test_reward_follows_the_documented_formula_and_bounds():
     out = rollout(env, acts, seed=2, options={"random_start": {"radius": 0.5}, "theta_dot": 0.05})
     lo, hi = -sum(w.values()), w["progress"]
     for k in range(1, len(out)):
-        prev, (obs, r, info) = out[k - 1][2], out[k]
+        prev, (_, r, info) = out[k - 1][2], out[k]
         u = np.clip(acts[k - 1], -np.array([100.0] * 3 + [10.0] * 4), np.array([100.0] * 3 + [10.0] * 4))
         expect = (
             w["progress"] * np.clip((info["theta"] - prev["theta"]) / (0.075 * dt), -1, 1)

@@ -19,17 +19,20 @@ def central_difference(f, x, h=1e-6):
 
 
 @pytest.mark.parametrize(
-    "profile",
+    "profile, exact",
     [
-        P.Constant(0.05),
-        P.Sinusoidal(0.0375, 0.01875, 8 * np.pi),
-        P.Sinusoidal(1.0, -0.5, 3.0, 0.7),
-        P.CallableProfile(lambda th: 0.05 + 0.02 * th**2),
+        (P.Constant(0.05), lambda th: np.zeros_like(th)),
+        (P.Sinusoidal(0.0375, 0.01875, 8 * np.pi), lambda th: 0.01875 * 8 * np.pi * np.cos(8 * np.pi * th)),
+        (P.Sinusoidal(1.0, -0.5, 3.0, 0.7), lambda th: -0.5 * 3.0 * np.cos(3.0 * th + 0.7)),
+        (P.CallableProfile(lambda th: 0.05 + 0.02 * th**2), lambda th: 0.04 * th),
     ],
     ids=["constant", "study2-sinusoidal", "phased-sinusoidal", "callable"],
 )
-def test_theta_profile_derivative_matches_finite_differences(profile):
-    np.testing.assert_allclose(profile.derivative(THETA), central_difference(profile.value, THETA), rtol=1e-6, atol=1e-8)
+def test_theta_profile_derivative_matches_the_closed_form(profile, exact):
+    """``derivative`` equals the closed-form dθ_vd/dθ (the callable one is a finite difference of the user function)."""
+    np.testing.assert_allclose(profile.derivative(THETA), exact(THETA), rtol=1e-6, atol=1e-9)
+    # and the built-ins' derivative agrees with a finite difference of their own value()
+    np.testing.assert_allclose(central_difference(profile.value, THETA), exact(THETA), rtol=1e-6, atol=1e-8)
     assert profile.value(THETA).shape == THETA.shape
     assert np.all(profile.value(THETA) > 0)
     assert profile(0.3) == pytest.approx(float(profile.value(0.3)))
@@ -84,14 +87,31 @@ def test_make_profile_accepts_numbers_profiles_and_callables():
     assert isinstance(P.make_profile(lambda th: 0.04 + 0 * th), P.CallableProfile)
 
 
-def test_kernel_rows_encode_the_profiles():
-    """The compiled controllers' parameter rows carry the profile's own numbers
-    (their evaluation is cross-checked in test_baselines.py)."""
-    np.testing.assert_array_equal(P.Constant(0.075).kernel_row(), [0, P.KIND_CONSTANT, 0.075, 0, 0, 0])
-    np.testing.assert_array_equal(P.Sinusoidal(0.3, 0.1, 2.0, 0.5).kernel_row(), [0, P.KIND_SINE, 0.3, 0.1, 2.0, 0.5])
-    np.testing.assert_array_equal(
-        P.DistanceProfile(0.04, 0.075, 0.01, 1e-4).kernel_row(), [1, P.KIND_PWL, 1e-4, 0.075, 0.04, 0.01]
-    )
+def test_compiled_theta_law_of_each_row_equals_the_closed_form():
+    """The law row a profile hands to the compiled controllers gives, through the compiled θ law,
+    Theorem 2's ``U_θ = −kθ(θ̇ − θ_vd(θ)) + θ̇ θ_vd′(θ)`` or eq. (11)'s ``−kθ(θ̇ − θ_vd(δ))``, with
+    θ_vd written out here (not read from the profile)."""
+    from pf_gym.model.dynamics import make_state
+    from pf_gym.model.references import make_reference
+
+    ref = make_reference("line", start=(0.0, 0.0, 0.0), end=(2.0, 0.0, 0.0))
+    tab = ref.table()
+    k = 1.7
+    for th, thd, off in ((0.2, 0.03, 0.05), (0.55, 0.08, 0.15), (0.9, 0.01, 0.3)):
+        x = make_state(p=(2.0 * th + 0.123, off, 0.0), theta=th, theta_dot=thd)
+        r = tab.evaluate(th)
+        delta = off**2  # the line runs along x: d⊥ is the y offset
+        cases = [
+            (P.Constant(0.06), -k * (thd - 0.06)),
+            (
+                P.Sinusoidal(0.3, 0.1, 2.0, 0.5),
+                -k * (thd - (0.3 + 0.1 * np.sin(2 * th + 0.5))) + thd * 0.2 * np.cos(2 * th + 0.5),
+            ),
+            (P.DistanceProfile(0.04, 0.075, 0.01, 1e-4), -k * (thd - float(np.interp(delta, [1e-4, 0.04], [0.075, 0.01])))),
+        ]
+        for prof, expected in cases:
+            got = P.theta_law(x, r, prof.kernel_row(), k, 0.0)
+            assert got == pytest.approx(expected, rel=1e-12, abs=1e-15), prof
     assert P.CallableProfile(np.cos).kernel_row() is None
 
 

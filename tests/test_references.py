@@ -7,8 +7,6 @@ brute-force computations that share no code with the implementation.
 
 from __future__ import annotations
 
-import importlib.util
-
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -531,11 +529,7 @@ def test_make_reference_registry_and_errors():
     assert isinstance(make_reference("spatial"), Reference)
 
 
-@pytest.mark.skipif(importlib.util.find_spec("pf_gym.model.references.table") is None, reason="table.py absent")
 def test_table_is_cached_per_n():
     ref = ref_of("sine")
-    try:
-        tab = ref.table(64)
-    except ImportError as exc:  # table.py depends on modules written elsewhere
-        pytest.skip(f"table not importable: {exc}")
+    tab = ref.table(64)
     assert ref.table(64) is tab and ref.table(65) is not tab

@@ -249,15 +249,34 @@ def gain(k, v) -> np.ndarray:
     return np.asarray(k, dtype=np.float64) * np.asarray(v, dtype=np.float64)
 
 
-def hamiplus8(x) -> np.ndarray:
-    """``(…, 8, 8)`` matrix ``H⁺(a)`` with ``vec(a ∘ b) = H⁺(a) vec(b)``."""
+def _h4(q, sign: float) -> np.ndarray:
+    """Closed-form ``(…, 4, 4)`` Hamilton matrix of a quaternion: ``H⁺`` (sign +1) or ``H⁻`` (sign −1)."""
+    w, x, y, z = np.moveaxis(q, -1, 0)
+    s = sign
+    rows = [
+        [w, -x, -y, -z],
+        [x, w, -s * z, s * y],
+        [y, s * z, w, -s * x],
+        [z, -s * y, s * x, w],
+    ]
+    return np.stack([np.stack(r, axis=-1) for r in rows], axis=-2)
+
+
+def _h8(x, sign: float) -> np.ndarray:
     x = np.asarray(x, dtype=np.float64)
-    eye = np.eye(8)
-    return np.moveaxis(mul(x[..., None, :], eye), -2, -1)
+    r, d = _h4(x[..., :4], sign), _h4(x[..., 4:], sign)
+    out = np.zeros(x.shape[:-1] + (8, 8))
+    out[..., :4, :4] = r
+    out[..., 4:, 4:] = r
+    out[..., 4:, :4] = d
+    return out
+
+
+def hamiplus8(x) -> np.ndarray:
+    """``(…, 8, 8)`` matrix ``H⁺(a)`` with ``vec(a ∘ b) = H⁺(a) vec(b)``: ``[[H⁺(r), 0], [H⁺(d), H⁺(r)]]`` (closed form)."""
+    return _h8(x, 1.0)
 
 
 def haminus8(x) -> np.ndarray:
-    """``(…, 8, 8)`` matrix ``H⁻(b)`` with ``vec(a ∘ b) = H⁻(b) vec(a)``."""
-    x = np.asarray(x, dtype=np.float64)
-    eye = np.eye(8)
-    return np.moveaxis(mul(eye, x[..., None, :]), -2, -1)
+    """``(…, 8, 8)`` matrix ``H⁻(b)`` with ``vec(a ∘ b) = H⁻(b) vec(a)``: ``[[H⁻(r), 0], [H⁻(d), H⁻(r)]]`` (closed form)."""
+    return _h8(x, -1.0)

@@ -23,8 +23,8 @@ import traceback
 import numpy as np
 from gymnasium.utils import seeding
 
+from pf_gym.bench.accumulator import Accumulator
 from pf_gym.bench.controllers import profile_of
-from pf_gym.bench.metrics import Accumulator
 from pf_gym.bench.predictor import Predictor
 from pf_gym.envs import kernel as K
 from pf_gym.envs.simulator import Batch

@@ -15,6 +15,7 @@ from pf_gym.algebra import quat
 from pf_gym.bench.claims import settings
 from pf_gym.bench.scenarios import cached_reference
 from pf_gym.model import disturbances as dist
+from pf_gym.model.dynamics import P, Q
 
 COLORS = (
     "tab:blue",
@@ -73,7 +74,7 @@ def _frames3d(ax, tr, n=8, length=0.35, t_max=None):
     t = tr["t"]
     sel = t <= (t_max if t_max is not None else t[-1])
     idx = np.unique(np.linspace(0, max(int(sel.sum()) - 1, 0), n).astype(int))
-    p, q = tr["state"][idx, 0:3], tr["state"][idx, 6:10]
+    p, q = tr["state"][idx, P], tr["state"][idx, Q]
     for k, c in enumerate(("r", "g", "b")):
         e = np.zeros(3)
         e[k] = length
@@ -156,7 +157,7 @@ def stability_figures(result, out_dir) -> list[Path]:
             (trr, "tab:blue", f"{labels.get(rr['variant'])} (λ switch)"),
             (ta, "tab:red", labels.get(ra["variant"])),
         ):
-            xyz = tr["state"][:, :3]
+            xyz = tr["state"][:, P]
             ax.plot(xyz[:, 0], xyz[:, 1], xyz[:, 2], color=c, lw=1.5, label=lab)
             _frames3d(ax, tr, n=9, t_max=8.0)
         ax.scatter(*ta["state"][0, :3], color="k", s=30)
@@ -212,9 +213,9 @@ def comparison_figure(result, out_dir, name: str = "fig2_tracking_vs_following.p
     qmax_xy = 0.0
     for j, v in enumerate(variants):
         c = COLORS[j % len(COLORS)]
-        for k, (r, tr) in enumerate(_episodes(result, v)):
+        for k, (_, tr) in enumerate(_episodes(result, v)):
             lab = labels.get(v, v) if k == 0 else None
-            xyz = tr["state"][:, :3]
+            xyz = tr["state"][:, P]
             th = np.clip(tr["theta"], ref.theta0, ref.thetaf)
             s = ref.arc_length(th)
             top.plot(xyz[:, 0], xyz[:, 1], color=c, lw=1.3, label=lab)
@@ -225,7 +226,7 @@ def comparison_figure(result, out_dir, name: str = "fig2_tracking_vs_following.p
                 if inw.any():
                     a_th.axvspan(tr["t"][inw][0], tr["t"][inw][-1], color=c, alpha=0.08)
             if quaternions:
-                q = tr["state"][:, 6:10]
+                q = tr["state"][:, Q]
                 a_q1.plot(s, q[:, 0], color=c, lw=1.3, label=lab)
                 a_q2.plot(s, q[:, 3], color=c, lw=1.3, label=lab)
                 qmax_xy = max(qmax_xy, float(np.abs(q[:, 1:3]).max()))

@@ -58,11 +58,10 @@ from pathlib import Path
 
 import numpy as np
 
-from pf_gym.algebra import quat
-from pf_gym.bench import controllers
+from pf_gym.bench import controllers, tables
+from pf_gym.bench.starts import START_KEYS, Start, check_start, qe_scalar  # noqa: F401 - re-exported
 from pf_gym.envs.config import TaskConfig
-from pf_gym.envs.starts import RANDOM_START_KEYS
-from pf_gym.model.references import Reference, make_reference
+from pf_gym.model.references import make_reference
 
 try:  # Python >= 3.11
     import tomllib
@@ -71,7 +70,6 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10
 
 KINDS = ("generic", "tracking-vs-following", "stability")
 TOP_KEYS = ("name", "kind", "description", "env", "run", "starts", "variants", "claims")
-START_KEYS = ("name", "p", "v", "w", "q", "theta", "theta_dot", "attitude_ypr_deg", "qe_scalar_sign", "random_start")
 VARIANT_KEYS = ("name", "label", "controller", "params", "env", "starts")
 ENV_KEYS = TaskConfig.keywords()
 #: claim settings accepted per kind (defaults in pf_gym.bench.claims)
@@ -113,55 +111,6 @@ class RunSettings:
     @property
     def seed_list(self) -> list[int]:
         return [self.seed + i for i in range(self.seeds)]
-
-
-@dataclass(frozen=True)
-class Start:
-    """One ``[[starts]]`` entry; :meth:`options` turns it into env reset options."""
-
-    name: str
-    spec: dict = field(default_factory=dict)
-
-    def options(self, ref: Reference) -> dict:
-        """Reset options (``p, v, q, w, theta, theta_dot, random_start``) on reference ``ref``."""
-        s = self.spec
-        opts = {k: s[k] for k in ("v", "w", "theta_dot", "random_start") if k in s}
-        theta = s.get("theta")
-        if "p" in s:
-            opts["p"] = list(map(float, s["p"]))
-            if theta is None:
-                theta = float(ref.project(np.asarray(opts["p"]))[0])
-        if theta is None and "random_start" not in s:
-            theta = ref.theta0
-        if theta is not None:
-            if not ref.theta0 <= theta <= ref.thetaf:
-                raise ValueError(f"start {self.name!r}: theta must lie in [{ref.theta0}, {ref.thetaf}], got {theta}")
-            opts["theta"] = float(theta)
-        q = None
-        if "q" in s:
-            q = quat.normalize(np.asarray(s["q"], dtype=float), f"start {self.name!r}: q")
-        elif "attitude_ypr_deg" in s:
-            yaw, pitch, roll = np.radians(s["attitude_ypr_deg"])
-            r = quat.mul(
-                quat.mul(quat.from_axis_angle([0, 0, 1], yaw), quat.from_axis_angle([0, 1, 0], pitch)),
-                quat.from_axis_angle([1, 0, 0], roll),
-            )
-            q = quat.mul(ref.attitude(theta), r)
-        if "qe_scalar_sign" in s:
-            if theta is None:
-                raise ValueError(f"start {self.name!r}: qe_scalar_sign needs a definite start (p or theta)")
-            if q is None:
-                q = ref.attitude(theta)
-            if np.sign(qe_scalar(q, ref, theta)) != s["qe_scalar_sign"]:
-                q = -q
-        if q is not None:
-            opts["q"] = [float(c) for c in q]
-        return opts
-
-
-def qe_scalar(q, ref: Reference, theta) -> float:
-    """Scalar part of the rotation of ``q̂_e``: ``(q ∘ q_d*(θ))_w`` (decides λ in eq. 10)."""
-    return float(quat.mul(np.asarray(q, dtype=float), quat.conj(ref.attitude(theta)))[..., 0])
 
 
 @dataclass(frozen=True)
@@ -286,59 +235,9 @@ def _variant_dict(v: Variant) -> dict:
 
 
 # --------------------------------------------------------------------------- validation
-def _unknown(d: dict, allowed, where: str) -> None:
-    bad = sorted(set(d) - set(allowed))
-    if bad:
-        raise ValueError(f"{where}: unknown key(s) {bad}; expected some of {list(allowed)}")
-
-
-def _table(value, where: str) -> dict:
-    if not isinstance(value, dict):
-        raise ValueError(f"{where} must be a table, got {value!r}")
-    return value
-
-
-def _name(value, where: str) -> str:
-    if not isinstance(value, str) or not value.strip() or "," in value:
-        raise ValueError(f"{where} must be a non-empty string without commas, got {value!r}")
-    return value
-
-
-def _vector(value, n: int, where: str) -> list:
-    a = np.asarray(value, dtype=float) if isinstance(value, (list, tuple)) else None
-    if a is None or a.shape != (n,) or not np.all(np.isfinite(a)):
-        raise ValueError(f"{where} must be a list of {n} finite numbers, got {value!r}")
-    return [float(x) for x in a]
-
-
-def _check_start(d: dict, where: str) -> Start:
-    d = dict(_table(d, where))
-    _unknown(d, START_KEYS, where)
-    name = _name(d.pop("name", None), f"{where} name")
-    for key, n in (("p", 3), ("v", 3), ("w", 3), ("q", 4), ("attitude_ypr_deg", 3)):
-        if key in d:
-            d[key] = _vector(d[key], n, f"{where} {key}")
-    for key in ("theta", "theta_dot"):
-        if key in d:
-            d[key] = _vector([d[key]], 1, f"{where} {key}")[0]
-    if "q" in d and "attitude_ypr_deg" in d:
-        raise ValueError(f"{where}: give q or attitude_ypr_deg, not both")
-    if "qe_scalar_sign" in d and d["qe_scalar_sign"] not in (1, -1):
-        raise ValueError(f"{where} qe_scalar_sign must be 1 or -1, got {d['qe_scalar_sign']!r}")
-    if "random_start" in d:
-        rs = d["random_start"]
-        if rs is not True and not isinstance(rs, dict):
-            raise ValueError(f"{where} random_start must be true or a table, got {rs!r}")
-        if isinstance(rs, dict):
-            _unknown(rs, RANDOM_START_KEYS, f"{where} random_start")
-        if "attitude_ypr_deg" in d or "qe_scalar_sign" in d:
-            raise ValueError(f"{where}: attitude_ypr_deg / qe_scalar_sign need an explicit start, not random_start")
-    return Start(name, d)
-
-
 def _check_env(env: dict, where: str) -> dict:
-    env = dict(_table(env, where))
-    _unknown(env, ENV_KEYS, where)
+    env = dict(tables.table(env, where))
+    tables.unknown(env, ENV_KEYS, where)
     return env
 
 
@@ -357,9 +256,9 @@ def from_dict(data: dict, source: str = "<dict>", deep: bool = True) -> Scenario
     ``deep`` also builds every variant's env config, resolves every start and
     constructs the baseline controllers, so that a bad value fails here.
     """
-    data = copy.deepcopy(_table(data, source))
-    _unknown(data, TOP_KEYS, source)
-    name = _name(data.get("name"), f"{source}: name")
+    data = copy.deepcopy(tables.table(data, source))
+    tables.unknown(data, TOP_KEYS, source)
+    name = tables.name(data.get("name"), f"{source}: name")
     kind = data.get("kind", "generic")
     if kind not in KINDS:
         raise ValueError(f"{source}: kind must be one of {list(KINDS)}, got {kind!r}")
@@ -367,8 +266,8 @@ def from_dict(data: dict, source: str = "<dict>", deep: bool = True) -> Scenario
     if not isinstance(description, str):
         raise ValueError(f"{source}: description must be a string")
     env = _check_env(data.get("env", {}), f"{source} [env]")
-    run_d = dict(_table(data.get("run", {}), f"{source} [run]"))
-    _unknown(run_d, [f.name for f in dataclasses.fields(RunSettings)], f"{source} [run]")
+    run_d = dict(tables.table(data.get("run", {}), f"{source} [run]"))
+    tables.unknown(run_d, [f.name for f in dataclasses.fields(RunSettings)], f"{source} [run]")
     try:
         run = RunSettings(**run_d)
     except ValueError as e:
@@ -376,8 +275,8 @@ def from_dict(data: dict, source: str = "<dict>", deep: bool = True) -> Scenario
     starts_raw = data.get("starts", [{"name": "on-path"}])
     if not isinstance(starts_raw, list) or not starts_raw:
         raise ValueError(f"{source}: starts must be a non-empty array of tables")
-    starts = tuple(_check_start(s, f"{source} starts[{i}]") for i, s in enumerate(starts_raw))
-    _unique([s.name for s in starts], f"{source}: start names")
+    starts = tuple(check_start(s, f"{source} starts[{i}]") for i, s in enumerate(starts_raw))
+    tables.unique([s.name for s in starts], f"{source}: start names")
     variants_raw = data.get("variants")
     if not isinstance(variants_raw, list) or not variants_raw:
         raise ValueError(f"{source}: variants must be a non-empty array of tables")
@@ -385,15 +284,15 @@ def from_dict(data: dict, source: str = "<dict>", deep: bool = True) -> Scenario
     variants = []
     for i, v in enumerate(variants_raw):
         where = f"{source} variants[{i}]"
-        v = dict(_table(v, where))
-        _unknown(v, VARIANT_KEYS, where)
-        vname = _name(v.get("name"), f"{where} name")
+        v = dict(tables.table(v, where))
+        tables.unknown(v, VARIANT_KEYS, where)
+        vname = tables.name(v.get("name"), f"{where} name")
         spec = v.get("controller")
         try:
             controllers.parse_spec(spec)
         except ValueError as e:
             raise ValueError(f"{where} controller: {e}") from None
-        params = dict(_table(v.get("params", {}), f"{where} params"))
+        params = dict(tables.table(v.get("params", {}), f"{where} params"))
         venv = _check_env(v.get("env", {}), f"{where} env")
         vstarts = v.get("starts")
         if vstarts is not None:
@@ -407,19 +306,13 @@ def from_dict(data: dict, source: str = "<dict>", deep: bool = True) -> Scenario
         if not isinstance(label, str):
             raise ValueError(f"{where} label must be a string")
         variants.append(Variant(vname, spec, params, venv, label, vstarts))
-    _unique([v.name for v in variants], f"{source}: variant names")
-    claims = dict(_table(data.get("claims", {}), f"{source} [claims]"))
-    _unknown(claims, CLAIM_KEYS[kind], f"{source} [claims]")
+    tables.unique([v.name for v in variants], f"{source}: variant names")
+    claims = dict(tables.table(data.get("claims", {}), f"{source} [claims]"))
+    tables.unknown(claims, CLAIM_KEYS[kind], f"{source} [claims]")
     sc = Scenario(name, kind, description, env, run, starts, tuple(variants), claims, source)
     if deep:
         _deep_validate(sc)
     return sc
-
-
-def _unique(names, where: str) -> None:
-    dup = sorted({n for n in names if names.count(n) > 1})
-    if dup:
-        raise ValueError(f"{where} must be unique; repeated: {dup}")
 
 
 def _deep_validate(sc: Scenario) -> None:

@@ -101,7 +101,12 @@ class TaskConfig:
         return self.plant.table
 
     def step_config(self) -> np.ndarray:
-        """The kernel's configuration record (:data:`pf_gym.envs.kernel.STEP_CONFIG`)."""
+        """The kernel's configuration record (:data:`pf_gym.envs.kernel.STEP_CONFIG`).
+
+        ``t_truncate``: an episode is truncated once ``t ≥ t_truncate``, i.e. after
+        :func:`max_episode_steps` periods (half a period of slack absorbs the
+        rounding of the accumulated ``t``).
+        """
         w = self.reward_weights
         low, high = observation_bounds(self)
         tab = self.plant.table
@@ -126,6 +131,7 @@ class TaskConfig:
             theta0=tab.theta0,
             h=tab.h,
             thetaf=tab.thetaf,
+            t_truncate=(max_episode_steps(self) - 0.5) * self.dt,
         )
 
 
@@ -201,3 +207,39 @@ def observation_bounds(cfg: TaskConfig) -> tuple[np.ndarray, np.ndarray]:
 def max_episode_steps(cfg: TaskConfig) -> int:
     """``⌈max_time / dt⌉``: the step count at which an episode is truncated (``t ≥ max_time``)."""
     return max(1, int(math.ceil(cfg.max_time / cfg.dt - 1e-9)))
+
+
+class PlantShortcuts:
+    """``plant`` and its shortcuts ``reference``, ``mass``, ``inertia``, ``dt``, ``timing_law`` of an env with a ``config``."""
+
+    config: TaskConfig
+
+    @property
+    def plant(self) -> Plant:
+        """The nominal model (:class:`~pf_gym.model.plant.Plant`) that controllers read."""
+        return self.config.plant
+
+    @property
+    def reference(self):
+        """The reference Γ (``plant.reference``)."""
+        return self.config.plant.reference
+
+    @property
+    def mass(self) -> float:
+        """Nominal mass, kg (``plant.mass``)."""
+        return self.config.plant.mass
+
+    @property
+    def inertia(self) -> np.ndarray:
+        """Nominal 3×3 inertia, kg·m² (``plant.inertia``, read-only)."""
+        return self.config.plant.inertia
+
+    @property
+    def dt(self) -> float:
+        """Control period, s (``plant.dt``)."""
+        return self.config.plant.dt
+
+    @property
+    def timing_law(self) -> float | None:
+        """``T`` of the clock-driven timing law, or ``None`` (``plant.timing_law``)."""
+        return self.config.plant.timing_law

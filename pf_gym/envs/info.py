@@ -19,13 +19,25 @@ _FAILURE_NAMES = np.array(K.FAILURES, dtype=object)
 
 
 def info_from_aux(aux: np.ndarray) -> dict:
-    """The ``info`` dict of one body from its ``aux`` row."""
+    """The ``info`` dict of one body from its ``aux`` row (a dict literal: this runs at every step)."""
     v = aux.tolist()
-    info = dict(zip(INFO_SCALARS, v[: K.A_DIST]))
-    info["disturbance"] = aux[K.AUX_DIST].copy()
-    info["action_clipped"] = v[K.A_CLIP] > 0.0
-    info["failure"] = K.FAILURES[int(v[K.A_FAIL])]
-    return info
+    return {
+        "t": v[K.A_T],
+        "theta": v[K.A_THETA],
+        "theta_dot": v[K.A_THETA_DOT],
+        "position_error": v[K.A_PE],
+        "attitude_error": v[K.A_AE],
+        "attitude_distance": v[K.A_AD],
+        "transverse_distance": v[K.A_DPERP],
+        "int_position_error": v[K.A_IPE],
+        "int_attitude_error": v[K.A_IAE],
+        "disturbance": aux[K.AUX_DIST].copy(),
+        "action_clipped": v[K.A_CLIP] > 0.0,
+        "failure": K.FAILURES[int(v[K.A_FAIL])],
+    }
+
+
+assert tuple(info_from_aux(np.zeros(K.NAUX))) == INFO_KEYS
 
 
 def infos_from_aux(aux: np.ndarray, rows: np.ndarray | None = None) -> dict:

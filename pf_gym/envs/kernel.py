@@ -107,6 +107,7 @@ STEP_CONFIG = np.dtype(
         ("theta0", "f8"),
         ("h", "f8"),
         ("thetaf", "f8"),
+        ("t_truncate", "f8"),
     ]
 )
 
@@ -124,7 +125,22 @@ def step_config(**values) -> np.ndarray:
 
 
 # --- per-body arrays as one named structure ----------------------------------------------------
-BODY_FIELDS = ("x", "t", "mass", "J", "Jinv", "timing", "pulses", "noise", "obs_noise", "obs", "aux", "reward")
+BODY_FIELDS = (
+    "x",
+    "t",
+    "mass",
+    "J",
+    "Jinv",
+    "timing",
+    "pulses",
+    "noise",
+    "obs_noise",
+    "obs",
+    "aux",
+    "reward",
+    "terminated",
+    "truncated",
+)
 
 
 @structref.register
@@ -139,12 +155,15 @@ class Bodies(structref.StructRefProxy):
     ``x`` (N, 15) state, ``t`` (N,) clock, ``mass`` (N,), ``J`` and ``Jinv``
     (N, 3, 3) of the episode, ``timing`` (N, 2), ``pulses`` (N, K, PULSE_WIDTH),
     ``noise`` (N, 6) and ``obs_noise`` (N, 12) draws of this period, outputs
-    ``obs`` (N, OBS_DIM), ``aux`` (N, NAUX), ``reward`` (N,). Fields are the arrays
-    themselves (no copies): writing through the kernel writes the caller's arrays.
+    ``obs`` (N, OBS_DIM), ``aux`` (N, NAUX), ``reward`` (N,), ``terminated`` and
+    ``truncated`` (N,) bool. Fields are the arrays themselves (no copies):
+    writing through the kernel writes the caller's arrays.
     """
 
-    def __new__(cls, x, t, mass, J, Jinv, timing, pulses, noise, obs_noise, obs, aux, reward):
-        return structref.StructRefProxy.__new__(cls, x, t, mass, J, Jinv, timing, pulses, noise, obs_noise, obs, aux, reward)
+    def __new__(cls, *arrays):
+        if len(arrays) != len(BODY_FIELDS):
+            raise TypeError(f"Bodies takes the arrays {BODY_FIELDS}, got {len(arrays)}")
+        return structref.StructRefProxy.__new__(cls, *arrays)
 
 
 structref.define_proxy(Bodies, _BodiesType, list(BODY_FIELDS))
@@ -236,8 +255,9 @@ def step_batch(b, u, data, cfg):
     """Advance every body of ``b`` (:class:`Bodies`) by one control period (see the module docstring).
 
     ``u`` (N, 7) are the actions, ``data`` the reference table, ``cfg`` a
-    :data:`STEP_CONFIG` record. Returns the index of the first body whose action
-    is not finite (nothing is stepped then), or −1.
+    :data:`STEP_CONFIG` record. ``terminated`` is θ ≥ θf − theta_tolerance or a
+    divergence; ``truncated`` is ``t ≥ t_truncate``. Returns the index of the
+    first body whose action is not finite (nothing is stepped then), or −1.
     """
     c = cfg[0]
     n = b.x.shape[0]
@@ -324,7 +344,10 @@ def step_batch(b, u, data, cfg):
         ai[A_IAE] += 0.5 * dt * (ad_old + ai[A_AD])
         ai[A_CLIP] = clipped
         ai[A_FAIL] = fail
-        ai[A_TERM] = 1.0 if (fail > 0 or xi[THETA] >= c.thetaf - c.theta_tolerance) else 0.0
+        term = fail > 0 or xi[THETA] >= c.thetaf - c.theta_tolerance
+        ai[A_TERM] = 1.0 if term else 0.0
+        b.terminated[i] = term
+        b.truncated[i] = b.t[i] >= c.t_truncate
         # --- reward: bounded terms (see the env docstring)
         prog = (xi[THETA] - xold[THETA]) / (c.progress_scale * dt)
         prog = min(1.0, max(-1.0, prog))

@@ -7,17 +7,16 @@ import numpy as np
 from gymnasium import spaces
 
 from pf_gym.envs import kernel as K
-from pf_gym.envs.config import TaskConfig, action_high_f32, observation_bounds
+from pf_gym.envs.config import PlantShortcuts, TaskConfig, action_high_f32, observation_bounds
 from pf_gym.envs.info import info_from_aux
 from pf_gym.envs.simulator import Batch
 from pf_gym.model.dynamics import NU, P
-from pf_gym.model.plant import Plant
 
 #: the env's keywords besides ``render_mode``: the fields of :class:`~pf_gym.envs.config.TaskConfig`
 CONFIG_KEYWORDS = TaskConfig.keywords()
 
 
-class PoseFollowingEnv(gym.Env):
+class PoseFollowingEnv(PlantShortcuts, gym.Env):
     r"""
     ## Description
 
@@ -253,37 +252,6 @@ class PoseFollowingEnv(gym.Env):
         self._trail_n = 0
         # human mode draws every `_human_every` steps: about real time at render_fps
         self._human_every = max(1, round(1.0 / (self.metadata["render_fps"] * cfg.dt)))
-
-    # -- the nominal model ------------------------------------------------------------------------
-    @property
-    def plant(self) -> Plant:
-        """The nominal model (:class:`~pf_gym.model.plant.Plant`) that controllers read."""
-        return self.config.plant
-
-    @property
-    def reference(self):
-        """The reference Γ (``plant.reference``)."""
-        return self.config.plant.reference
-
-    @property
-    def mass(self) -> float:
-        """Nominal mass, kg (``plant.mass``)."""
-        return self.config.plant.mass
-
-    @property
-    def inertia(self) -> np.ndarray:
-        """Nominal 3×3 inertia, kg·m² (``plant.inertia``, read-only)."""
-        return self.config.plant.inertia
-
-    @property
-    def dt(self) -> float:
-        """Control period, s (``plant.dt``)."""
-        return self.config.plant.dt
-
-    @property
-    def timing_law(self) -> float | None:
-        """``T`` of the clock-driven timing law, or ``None`` (``plant.timing_law``)."""
-        return self.config.plant.timing_law
 
     def _bind_views(self) -> None:
         """Row-0 views of the batch arrays (cached: they are used on every step)."""

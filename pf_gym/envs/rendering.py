@@ -22,6 +22,7 @@ import sys
 import numpy as np
 
 from pf_gym.algebra import quat
+from pf_gym.model.dynamics import THETA, THETA_DOT, P, Q
 
 #: RGB colours of the e1, e2, e3 (x, y, z) axes
 AXIS_COLOURS = ("#d62728", "#2ca02c", "#1f77b4")
@@ -163,7 +164,7 @@ class Renderer:
         """
         x = np.asarray(x, dtype=np.float64)
         ref = self.reference
-        p, q, theta, theta_dot = x[0:3], x[6:10], float(x[13]), float(x[14])
+        p, q, theta, theta_dot = x[P], x[Q], float(x[THETA]), float(x[THETA_DOT])
         th = min(max(theta, ref.theta0), ref.thetaf)
         s = self.scale
         Rb = quat.to_matrix(q)

@@ -14,7 +14,7 @@ import copy as _copy
 import numpy as np
 
 from pf_gym.envs import kernel as K
-from pf_gym.envs.config import TaskConfig, max_episode_steps
+from pf_gym.envs.config import TaskConfig
 from pf_gym.envs.starts import initial_state
 from pf_gym.model import disturbances as dist
 from pf_gym.model.dynamics import NX, THETA
@@ -73,9 +73,8 @@ class Batch:
         self.truncated = np.zeros(n, dtype=bool)
         self.rngs: list = [None] * n
         self.step_cfg = cfg.step_config()
-        #: an episode is truncated once ``t >= t_truncate``: after ``max_episode_steps(cfg)``
-        #: steps (half a step of slack absorbs the rounding of the accumulated ``t``)
-        self.t_truncate = (max_episode_steps(cfg) - 0.5) * cfg.dt
+        self.t_truncate = float(self.step_cfg[0]["t_truncate"])  #: truncated once ``t >= t_truncate``
+        self._table_data = cfg.plant.table.data
         self.any_wrench_noise = False
         self.any_obs_noise = False
         self._bodies = None
@@ -130,7 +129,7 @@ class Batch:
             self.truncated[i] = False
         self.any_wrench_noise = bool(np.any(self.wrench_std > 0))
         self.any_obs_noise = bool(np.any(self.obs_std > 0))
-        K.reset_batch(self.bodies, np.asarray(rows, dtype=np.int64), cfg.plant.table.data, self.step_cfg)
+        K.reset_batch(self.bodies, np.asarray(rows, dtype=np.int64), self._table_data, self.step_cfg)
 
     # -- step -------------------------------------------------------------------------------------------
     def draw_noise(self, rngs=None) -> None:
@@ -156,11 +155,10 @@ class Batch:
 
     def advance(self, actions) -> None:
         """:meth:`step` without the noise draws (the noise arrays as they are): the compiled step and the flags."""
-        bad = K.step_batch(self.bodies, actions, self.cfg.plant.table.data, self.step_cfg)
+        bodies = self._bodies if self._bodies is not None else self.bodies
+        bad = K.step_batch(bodies, actions, self._table_data, self.step_cfg)
         if bad >= 0:
             raise ValueError(f"action must be finite; got {np.asarray(actions)[bad].tolist()} (entry {bad} of the batch)")
-        np.greater(self.aux[:, K.A_TERM], 0.0, out=self.terminated)
-        np.greater_equal(self.t, self.t_truncate, out=self.truncated)
 
     # -- views and compaction -----------------------------------------------------------------------------
     def rows_view(self, lo: int, hi: int) -> "Batch":

@@ -19,6 +19,8 @@ from pf_gym.model.references import table as T
 
 RESET_OPTIONS = ("p", "v", "q", "w", "theta", "theta_dot", "random_start")
 RANDOM_START_KEYS = ("radius", "max_angle", "theta")
+#: per-env shape of each reset option (a value with one more leading axis of length N is per env)
+OPTION_NDIM = {"p": 1, "v": 1, "q": 1, "w": 1, "theta": 0, "theta_dot": 0}
 
 
 def _option_vec(options, key, n, default):
@@ -128,3 +130,45 @@ def initial_state(cfg: TaskConfig, rng: np.random.Generator, options: dict | Non
             what = "distance to p_d(theta)" if name == "p" else "norm"
             raise ValueError(f"reset option {name!r}: {what} {value:g} exceeds the divergence limit {limit:g}")
     return make_state(p, v, q, w, theta, theta_dot)
+
+
+def split_options(options, n: int, name: str = "options") -> list:
+    """``n`` per-env option dicts from ``None``, one dict, or a sequence of ``n`` dicts.
+
+    In a dict, an entry is per env when it has one more leading axis of length
+    ``n`` than the single env takes (``p``, ``v``, ``w``: ``(n, 3)``; ``q``:
+    ``(n, 4)``; ``theta``, ``theta_dot``: ``(n,)``), or, for ``random_start``,
+    when it is a list or tuple of ``n`` values; any other entry applies to all.
+    """
+    if options is None:
+        return [None] * n
+    if isinstance(options, dict):
+        shared, per_env = {}, {}
+        for key, value in options.items():
+            if key in OPTION_NDIM and value is not None:
+                try:
+                    nd = np.ndim(value)
+                except ValueError:
+                    nd = -1  # ragged: left to the single env's check, which names the option
+                if nd == OPTION_NDIM[key] + 1:
+                    if len(value) != n:
+                        raise ValueError(f"{name}[{key!r}] has a per-env axis of length {len(value)}; expected num_envs = {n}")
+                    per_env[key] = value
+                    continue
+            elif key == "random_start" and isinstance(value, (list, tuple)):
+                if len(value) != n:
+                    raise ValueError(f"{name}['random_start'] as a sequence must have num_envs = {n} entries, got {len(value)}")
+                per_env[key] = value
+                continue
+            shared[key] = value
+        return [{**shared, **{k: v[i] for k, v in per_env.items()}} for i in range(n)]
+    if isinstance(options, (list, tuple)):
+        if len(options) != n:
+            raise ValueError(f"{name} as a sequence must have num_envs = {n} entries, got {len(options)}")
+        for i, o in enumerate(options):
+            if o is not None and not isinstance(o, dict):
+                raise ValueError(f"{name}[{i}] must be a dict or None, got {o!r}")
+        return list(options)
+    raise ValueError(
+        f"{name} must be None, a dict (keys among {list(RESET_OPTIONS)}) or a sequence of {n} dicts, got {options!r}"
+    )

@@ -22,62 +22,17 @@ from gymnasium.vector.utils import batch_space
 
 from pf_gym._validate import integer
 from pf_gym.envs import kernel as K
-from pf_gym.envs.config import TaskConfig, action_high_f32, observation_bounds
+from pf_gym.envs.config import PlantShortcuts, TaskConfig, action_high_f32, observation_bounds
 from pf_gym.envs.info import infos_from_aux
 from pf_gym.envs.simulator import Batch
-from pf_gym.envs.starts import RESET_OPTIONS
+from pf_gym.envs.starts import RESET_OPTIONS, split_options  # noqa: F401 - re-exported
 from pf_gym.model.dynamics import NU
-from pf_gym.model.plant import Plant
 
 CONFIG_KEYWORDS = TaskConfig.keywords()
 
-#: per-env shape of each reset option (a value with one more leading axis of length N is per env)
-OPTION_NDIM = {"p": 1, "v": 1, "q": 1, "w": 1, "theta": 0, "theta_dot": 0}
 #: fewest bodies per thread worth a thread (below it the step runs in the calling thread; on a
 #: 2-core machine the hand-off costs about as much as stepping ~1000 bodies)
 MIN_ROWS_PER_THREAD = 2048
-
-
-def split_options(options, n: int, name: str = "options") -> list:
-    """``n`` per-env option dicts from ``None``, one dict, or a sequence of ``n`` dicts.
-
-    In a dict, an entry is per env when it has one more leading axis of length
-    ``n`` than the single env takes (``p``, ``v``, ``w``: ``(n, 3)``; ``q``:
-    ``(n, 4)``; ``theta``, ``theta_dot``: ``(n,)``), or, for ``random_start``,
-    when it is a list or tuple of ``n`` values; any other entry applies to all.
-    """
-    if options is None:
-        return [None] * n
-    if isinstance(options, dict):
-        shared, per_env = {}, {}
-        for key, value in options.items():
-            if key in OPTION_NDIM and value is not None:
-                try:
-                    nd = np.ndim(value)
-                except ValueError:
-                    nd = -1  # ragged: left to the single env's check, which names the option
-                if nd == OPTION_NDIM[key] + 1:
-                    if len(value) != n:
-                        raise ValueError(f"{name}[{key!r}] has a per-env axis of length {len(value)}; expected num_envs = {n}")
-                    per_env[key] = value
-                    continue
-            elif key == "random_start" and isinstance(value, (list, tuple)):
-                if len(value) != n:
-                    raise ValueError(f"{name}['random_start'] as a sequence must have num_envs = {n} entries, got {len(value)}")
-                per_env[key] = value
-                continue
-            shared[key] = value
-        return [{**shared, **{k: v[i] for k, v in per_env.items()}} for i in range(n)]
-    if isinstance(options, (list, tuple)):
-        if len(options) != n:
-            raise ValueError(f"{name} as a sequence must have num_envs = {n} entries, got {len(options)}")
-        for i, o in enumerate(options):
-            if o is not None and not isinstance(o, dict):
-                raise ValueError(f"{name}[{i}] must be a dict or None, got {o!r}")
-        return list(options)
-    raise ValueError(
-        f"{name} must be None, a dict (keys among {list(RESET_OPTIONS)}) or a sequence of {n} dicts, got {options!r}"
-    )
 
 
 def _autoreset_mode(value) -> AutoresetMode:
@@ -95,7 +50,7 @@ def _autoreset_mode(value) -> AutoresetMode:
     )
 
 
-class PoseFollowingVectorEnv(VectorEnv):
+class PoseFollowingVectorEnv(PlantShortcuts, VectorEnv):
     r"""
     ``N`` independent ``PoseFollowing-v0`` bodies, simulated as ``(N, ...)`` arrays.
 
@@ -262,32 +217,6 @@ class PoseFollowingVectorEnv(VectorEnv):
         if k > 1:
             self._chunks = self._chunk_batches(k)
             self._pool = ThreadPoolExecutor(max_workers=k - 1, thread_name_prefix="pf_gym-vector")
-
-    # -- the nominal model -------------------------------------------------------------------
-    @property
-    def plant(self) -> Plant:
-        """The nominal model (:class:`~pf_gym.model.plant.Plant`) that controllers read."""
-        return self.config.plant
-
-    @property
-    def reference(self):
-        return self.config.plant.reference
-
-    @property
-    def mass(self) -> float:
-        return self.config.plant.mass
-
-    @property
-    def inertia(self) -> np.ndarray:
-        return self.config.plant.inertia
-
-    @property
-    def dt(self) -> float:
-        return self.config.plant.dt
-
-    @property
-    def timing_law(self) -> float | None:
-        return self.config.plant.timing_law
 
     # -- threaded step: the same compiled step on contiguous row views ----------------------
     def _chunk_batches(self, k: int) -> list:
