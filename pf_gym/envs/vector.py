@@ -30,8 +30,8 @@ from pf_gym.model.dynamics import NU
 
 CONFIG_KEYWORDS = TaskConfig.keywords()
 
-#: fewest bodies per thread worth a thread (below it the step runs in the calling thread; on a
-#: 2-core machine the hand-off costs about as much as stepping ~1000 bodies)
+#: fewest bodies per thread worth a thread (below it the step runs in the calling thread: the
+#: hand-off to a thread costs more than it saves; ``pf-gym speed --threads 2`` measures both)
 MIN_ROWS_PER_THREAD = 2048
 
 
