@@ -19,6 +19,7 @@ import queue as _queue
 import time
 from dataclasses import dataclass, field
 
+from pf_gym._validate import integer
 from pf_gym.bench.episodes import Interrupted, error_rows, format_exception, run_batch
 from pf_gym.bench.scenarios import Scenario, from_dict
 
@@ -162,8 +163,7 @@ def run_scenario(
     """
     from tqdm.auto import tqdm
 
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ValueError(f"workers must be a positive integer, got {workers!r}")
+    integer(workers, "workers", lo=1)
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
     controllers = dict(controllers or {})

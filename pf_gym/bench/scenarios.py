@@ -50,14 +50,12 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import math
 import os
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 
-import numpy as np
-
+from pf_gym._validate import integer, positive_number
 from pf_gym.bench import controllers, tables
 from pf_gym.bench.starts import START_KEYS, Start, check_start, qe_scalar  # noqa: F401 - re-exported
 from pf_gym.envs.config import TaskConfig
@@ -101,12 +99,10 @@ class RunSettings:
     def __post_init__(self):
         for name, lo in (("seeds", 1), ("seed", 0), ("record_every", 0)):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
-                raise ValueError(f"[run] {name} must be an integer >= {lo}, got {v!r}")
+            integer(v, f"[run] {name}", lo=lo)
         for name in ("early_time", "convergence_threshold"):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-                raise ValueError(f"[run] {name} must be a positive number, got {v!r}")
+            positive_number(v, f"[run] {name}")
 
     @property
     def seed_list(self) -> list[int]:

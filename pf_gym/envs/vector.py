@@ -264,8 +264,7 @@ class PoseFollowingVectorEnv(PlantShortcuts, VectorEnv):
             if len(seed) != n:
                 raise ValueError(f"seed as a list must have num_envs = {n} entries, got {len(seed)}")
             for s in seed:
-                if s is not None and (isinstance(s, bool) or not isinstance(s, (int, np.integer))):
-                    raise ValueError(f"seed entries must be ints or None, got {s!r}")
+                integer(s, "seed entries", allow_none=True)
             return [None if s is None else int(s) for s in seed]
         raise ValueError(f"seed must be None, an int or a list of {n} ints, got {seed!r}")
 

@@ -14,27 +14,18 @@ from __future__ import annotations
 
 import numpy as np
 
+from pf_gym._validate import finite_number, vector
 from pf_gym.model.references.base import Path
 from pf_gym.model.references.fd import FD_REL_STEP, fd_derivative
 
 __all__ = ["SinePath", "WaypointSpline", "Helix", "Line", "CallablePath"]
 
 
-def _finite_scalar(x, name: str) -> float:
-    try:
-        v = float(x)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a real number, got {x!r}") from exc
-    if not np.isfinite(v):
-        raise ValueError(f"{name} must be finite, got {x!r}")
-    return v
+_finite_scalar = finite_number
 
 
 def _vec3(x, name: str) -> np.ndarray:
-    a = np.asarray(x, dtype=np.float64)
-    if a.shape != (3,) or not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} must be a finite 3-vector, got {x!r}")
-    return a
+    return vector(x, 3, name)
 
 
 def _stack(*cols):
