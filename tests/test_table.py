@@ -164,3 +164,24 @@ def test_evaluate_shapes_and_node_count_validation():
     with pytest.raises(ValueError, match="nodes"):
         ReferenceTable.from_reference(ref_of("sine"), 5)
     assert ref_of("sine").table() is ref_of("sine").table()  # cached per node count
+
+
+@pytest.mark.parametrize("name", ["sine", "helix", "spatial"])
+def test_closest_point_agrees_with_the_reference_projection(name):
+    """The compiled closest-point search on the table equals Reference.project (polyline search + Newton on the
+    exact path, an independent implementation) within the window, to the table's interpolation error."""
+    ref = make_reference(name)
+    tab = ref.table()
+    rng = np.random.default_rng(7)
+    th0 = rng.uniform(0.05, 0.95, 500)
+    pts = ref.position(th0) + rng.normal(scale=0.2, size=(500, 3))
+    th_t, d_t = tab.closest(pts, th0, 0.1)
+    th_r, d_r = ref.project(pts, theta_guess=th0, window=0.1)
+    tol = 1e-12 if name != "spatial" else 1e-9  # the spline's knots: the table is the interpolant there
+    np.testing.assert_allclose(d_t, d_r, atol=tol)
+    assert np.all(np.abs(th_t - th0) <= 0.1 + 1e-15)
+    # the distance is the one to the point found, and no sample of the window is closer
+    np.testing.assert_allclose(d_t, np.linalg.norm(pts - tab.evaluate(th_t)[:, T.P : T.P + 3], axis=-1), atol=1e-12)
+    grid = np.clip(th0[:, None] + np.linspace(-0.1, 0.1, 401), ref.theta0, ref.thetaf)
+    dense = np.linalg.norm(pts[:, None, :] - tab.evaluate(grid)[..., T.P : T.P + 3], axis=-1).min(axis=1)
+    assert np.all(d_t <= dense + 1e-12)
