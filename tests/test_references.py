@@ -533,3 +533,49 @@ def test_table_is_cached_per_n():
     ref = ref_of("sine")
     tab = ref.table(64)
     assert ref.table(64) is tab and ref.table(65) is not tab
+
+
+@pytest.mark.parametrize("closed", [False, True])
+def test_waypoint_spline_equals_the_dense_tridiagonal_solution(closed):
+    """The banded solve gives the spline of the classical dense system (written out here): same knot second
+    derivatives M_i, hence the same curve, for open (not-a-knot and natural) and periodic splines."""
+    rng = np.random.default_rng(3)
+    pts = np.cumsum(rng.normal(size=(40, 3)), axis=0)
+    for end in ("not-a-knot", "natural") if not closed else ("not-a-knot",):
+        sp = WaypointSpline(pts, closed=closed, end_condition=end)
+        t, y = sp.knots, sp.points
+        n, h = len(t), np.diff(t)
+        if closed:
+            k = n - 1
+            a, r = np.zeros((k, k)), np.zeros((k, 3))
+            for i in range(k):
+                hl, hr = h[i - 1], h[i]
+                yl = y[i - 1] if i > 0 else y[n - 2]
+                a[i, (i - 1) % k] += hl
+                a[i, i] += 2 * (hl + hr)
+                a[i, (i + 1) % k] += hr
+                r[i] = 6 * ((y[i + 1] - y[i]) / hr - (y[i] - yl) / hl)
+            m = np.linalg.solve(a, r)
+            m = np.vstack([m, m[:1]])
+        else:
+            a, r = np.zeros((n, n)), np.zeros((n, 3))
+            for i in range(1, n - 1):
+                a[i, i - 1], a[i, i], a[i, i + 1] = h[i - 1], 2 * (h[i - 1] + h[i]), h[i]
+                r[i] = 6 * ((y[i + 1] - y[i]) / h[i] - (y[i] - y[i - 1]) / h[i - 1])
+            if end == "natural":
+                a[0, 0] = a[-1, -1] = 1.0
+            else:
+                a[0, :3] = [h[1], -(h[0] + h[1]), h[0]]
+                a[-1, -3:] = [h[-1], -(h[-2] + h[-1]), h[-2]]
+            m = np.linalg.solve(a, r)
+        np.testing.assert_allclose(sp.ddp(t[:-1]), m[:-1], rtol=1e-9, atol=1e-9 * np.abs(m).max())
+        np.testing.assert_allclose(sp.p(t), y, atol=1e-12 * np.abs(y).max())
+
+
+def test_waypoint_spline_of_a_long_trace_is_linear_in_memory():
+    """A 10⁵-point trace builds (a dense solve would need 80 GB) and interpolates its points."""
+    pts = np.cumsum(np.random.default_rng(0).normal(size=(100_000, 3)), axis=0)
+    sp = WaypointSpline(pts)
+    idx = np.arange(0, 100_000, 997)
+    np.testing.assert_allclose(sp.p(sp.knots[idx]), pts[idx], atol=1e-9)
+    assert sp.grid(1000).size >= 100_000  # one node per piece at least

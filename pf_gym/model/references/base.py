@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import abc
 import copy
-import math
 
 import numpy as np
 
@@ -75,15 +74,16 @@ class Path(abc.ABC):
         """``p_d‴(θ)``."""
 
     def grid(self, n: int, min_per_piece: int = 2) -> np.ndarray:
-        """Increasing nodes, ~``n`` intervals, uniform within each piece between breakpoints."""
+        """Increasing nodes, ~``n`` intervals, uniform within each piece between breakpoints (vectorized)."""
         bp = np.unique(np.clip(np.asarray(self.breakpoints, float), self.theta0, self.thetaf))
         length = self.thetaf - self.theta0
-        parts = []
-        for a, b in zip(bp[:-1], bp[1:]):
-            k = max(min_per_piece, int(math.ceil(n * (b - a) / length)))
-            parts.append(np.linspace(a, b, k + 1)[:-1])
-        parts.append([self.thetaf])
-        return np.concatenate(parts)
+        widths = np.diff(bp)
+        k = np.maximum(min_per_piece, np.ceil(n * widths / length)).astype(np.int64)
+        first = np.repeat(np.cumsum(k) - k, k)
+        j = np.arange(int(k.sum())) - first  # index within its piece
+        # as np.linspace(a, b, k + 1)[:-1] per piece: j * ((b − a) / k) + a
+        nodes = j * np.repeat(widths / k, k) + np.repeat(bp[:-1], k)
+        return np.concatenate([nodes, [self.thetaf]])
 
     def check(self, name: str | None = None, n: int = 257) -> None:
         """Validate shapes, finiteness and non-zero speed on a probe grid (``ValueError``)."""

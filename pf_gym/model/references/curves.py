@@ -137,7 +137,7 @@ class Helix(Path):
 
 
 class WaypointSpline(Path):
-    """C² cubic interpolating spline through 3-D waypoints (own solver, numpy only).
+    """C² cubic interpolating spline through 3-D waypoints (:class:`scipy.interpolate.CubicSpline`).
 
     Parameters
     ----------
@@ -199,14 +199,8 @@ class WaypointSpline(Path):
         self.end_condition = end_condition
         self.theta0, self.thetaf = float(knots[0]), float(knots[-1])
         self.name = name or ("closed spline" if self.closed else "spline")
-        m = _second_derivatives(knots, pts, self.closed, end_condition)
-        h = np.diff(knots)[:, None]
-        y0, y1, m0, m1 = pts[:-1], pts[1:], m[:-1], m[1:]
-        # piece i: p(θ) = a + b u + c u² + d u³, u = θ − θ_i
-        self._a = y0
-        self._b = (y1 - y0) / h - h * (2.0 * m0 + m1) / 6.0
-        self._c = 0.5 * m0
-        self._d = (m1 - m0) / (6.0 * h)
+        # piece i: p(θ) = a + b u + c u² + d u³, u = θ − θ_i (banded / cyclic solve: O(N) time and memory)
+        self._d, self._c, self._b, self._a = _spline_coefficients(knots, pts, self.closed, end_condition)
 
     @property
     def breakpoints(self) -> np.ndarray:
@@ -242,43 +236,23 @@ def _is_numeric(x) -> bool:
         return False
 
 
-def _second_derivatives(t, y, closed: bool, end_condition: str) -> np.ndarray:
-    """Knot second derivatives ``M_i`` of the cubic spline (all 3 coordinates at once).
+def _spline_coefficients(t, y, closed: bool, end_condition: str):
+    """Per-piece cubic coefficients ``(d, c, b, a)`` (each ``(N−1, 3)``) of the C² interpolating spline.
 
-    Interior (C² continuity) rows: ``h_{i−1} M_{i−1} + 2(h_{i−1} + h_i) M_i + h_i M_{i+1}
-    = 6 [(y_{i+1} − y_i)/h_i − (y_i − y_{i−1})/h_{i−1}]``.
+    The spline is the one of the classical tridiagonal system (C² continuity at
+    the interior knots, ``h_{i−1} M_{i−1} + 2(h_{i−1} + h_i) M_i + h_i M_{i+1} =
+    6 [(y_{i+1} − y_i)/h_i − (y_i − y_{i−1})/h_{i−1}]`` for the knot second
+    derivatives ``M_i``) with periodic, not-a-knot or natural end rows; scipy's
+    ``CubicSpline`` solves it banded (cyclic for ``periodic``).
     """
-    n = len(t)
-    h = np.diff(t)
-    if closed:
-        k = n - 1  # unknowns M_0 … M_{n−2}; M_{n−1} = M_0
-        a = np.zeros((k, k))
-        r = np.zeros((k, 3))
-        for i in range(k):
-            hl, hr = h[i - 1], h[i]  # h[-1] is the closing segment
-            yl = y[i - 1] if i > 0 else y[n - 2]
-            a[i, (i - 1) % k] += hl
-            a[i, i] += 2.0 * (hl + hr)
-            a[i, (i + 1) % k] += hr
-            r[i] = 6.0 * ((y[i + 1] - y[i]) / hr - (y[i] - yl) / hl)
-        m = np.linalg.solve(a, r)
-        return np.vstack([m, m[:1]])
-    if n == 2:
-        return np.zeros((2, 3))
-    a = np.zeros((n, n))
-    r = np.zeros((n, 3))
-    for i in range(1, n - 1):
-        a[i, i - 1], a[i, i], a[i, i + 1] = h[i - 1], 2.0 * (h[i - 1] + h[i]), h[i]
-        r[i] = 6.0 * ((y[i + 1] - y[i]) / h[i] - (y[i] - y[i - 1]) / h[i - 1])
-    if end_condition == "natural":
-        a[0, 0] = a[-1, -1] = 1.0
-    elif n == 3:  # not-a-knot with 3 points: one parabola, M constant
-        a[0, 0], a[0, 1] = 1.0, -1.0
-        a[-1, -1], a[-1, -2] = 1.0, -1.0
-    else:  # p‴ continuous at knots 1 and n−2
-        a[0, :3] = [h[1], -(h[0] + h[1]), h[0]]
-        a[-1, -3:] = [h[-1], -(h[-2] + h[-1]), h[-2]]
-    return np.linalg.solve(a, r)
+    from scipy.interpolate import CubicSpline
+
+    if len(t) == 2:  # a straight segment (both end conditions agree)
+        bc = "natural"
+    else:
+        bc = "periodic" if closed else end_condition
+    cs = CubicSpline(t, y, axis=0, bc_type=bc)
+    return cs.c[0], cs.c[1], cs.c[2], cs.c[3]
 
 
 class CallablePath(Path):
