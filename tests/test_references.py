@@ -531,8 +531,8 @@ def test_make_reference_registry_and_errors():
 
 def test_table_is_cached_per_n():
     ref = ref_of("sine")
-    tab = ref.table(64)
-    assert ref.table(64) is tab and ref.table(65) is not tab
+    tab = ref.table(2049)
+    assert ref.table(2049) is tab and ref.table(2050) is not tab
 
 
 @pytest.mark.parametrize("closed", [False, True])

@@ -150,7 +150,7 @@ def test_theta_outside_domain_is_clamped(name):
 @pytest.mark.parametrize("name", ["sine", "spatial", "helix", "line"])
 def test_attitude_channel_has_unit_norm(name):
     ref = ref_of(name)
-    tab = ref.table(513)  # coarse: the raw Hermite interpolant would be visibly off the unit sphere
+    tab = ReferenceTable.from_reference(ref, 513, check=False)  # coarse: the raw interpolant would be off the sphere
     theta = np.random.default_rng(3).uniform(ref.theta0, ref.thetaf, 5000)
     q = tab.evaluate(theta)[:, T.Q : T.Q + 4]
     np.testing.assert_allclose(np.linalg.norm(q, axis=-1), 1.0, rtol=0, atol=4e-16)
@@ -185,3 +185,26 @@ def test_closest_point_agrees_with_the_reference_projection(name):
     grid = np.clip(th0[:, None] + np.linspace(-0.1, 0.1, 401), ref.theta0, ref.thetaf)
     dense = np.linalg.norm(pts[:, None, :] - tab.evaluate(grid)[..., T.P : T.P + 3], axis=-1).min(axis=1)
     assert np.all(d_t <= dense + 1e-12)
+
+
+def test_table_resolution_is_checked_when_built(monkeypatch):
+    """A reference too detailed for the default grid gets more nodes; one too detailed for an explicit node count
+    (or for the largest table) is refused, naming the node count that would do."""
+    from pf_gym.envs import PoseFollowingEnv
+
+    ref = make_reference("helix", turns=2000)  # 2 nodes per turn at the default 4097 nodes
+    tab = ref.table()
+    assert tab.nodes > DEFAULT_NODES
+    th = np.linspace(0.0, 1.0, 20001)
+    off = np.linalg.norm(tab.evaluate(th)[:, T.P : T.P + 3] - ref.position(th), axis=1).max()
+    assert off < 1e-3  # a body exactly on the path reads (almost) no error; the 4097-node table is off by 0.2 m
+    with pytest.raises(ValueError, match=r"table_nodes: .*too detailed for a table of 4097 nodes.*about \d+ nodes"):
+        PoseFollowingEnv(reference=make_reference("helix", turns=2000), table_nodes=4097)
+    monkeypatch.setattr(T, "MAX_NODES", 8193)
+    with pytest.raises(ValueError, match="split or simplify"):
+        make_reference("helix", turns=2000).table()
+    # the built-in references meet the tolerance at the default size
+    for name in ("sine", "spatial", "helix", "line"):
+        r = make_reference(name)
+        pos, att = r.table().interpolation_error(r)
+        assert r.table().nodes == DEFAULT_NODES and pos < 1e-6 and att < 1e-5

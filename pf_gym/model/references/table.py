@@ -49,6 +49,11 @@ from pf_gym.algebra.compiled import NJIT
 NCH = 20
 P, DP, DDP, Q, W, DW, S = 0, 3, 6, 9, 13, 16, 19
 DEFAULT_NODES = 4097
+#: the largest table (2¹⁸ intervals, 84 MB) a reference may need
+MAX_NODES = 2**18 + 1
+#: interpolation tolerances checked when a table is built: position (× max(1 m, max‖p_d‖)) and attitude (rad)
+POSITION_TOLERANCE = 1e-6
+ATTITUDE_TOLERANCE = 1e-5
 
 
 @nb.njit(**NJIT)
@@ -238,8 +243,31 @@ class ReferenceTable:
         self.h = (self.thetaf - self.theta0) / (self.data.shape[0] - 1)
 
     @classmethod
-    def from_reference(cls, ref, n: int | None = None) -> "ReferenceTable":
-        n = DEFAULT_NODES if n is None else int(n)
+    def from_reference(cls, ref, n: int | None = None, check: bool = True) -> "ReferenceTable":
+        """The table of ``ref`` with ``n`` nodes, its interpolation error checked (:meth:`check_resolution`).
+
+        With ``n=None`` the node count starts at :data:`DEFAULT_NODES` and doubles
+        until the error is within tolerance (at most :data:`MAX_NODES`); an explicit
+        ``n`` that is too coarse, or a reference that needs more than ``MAX_NODES``,
+        is a ``ValueError`` saying how many nodes would do. ``check=False`` builds
+        an explicit ``n`` unchecked (for studying the interpolation itself).
+        """
+        if n is not None:
+            table = cls._build(ref, int(n))
+            if check:
+                table.check_resolution(ref, name="table_nodes")
+            return table
+        n = DEFAULT_NODES
+        while True:
+            table = cls._build(ref, n)
+            pos, att = table.interpolation_error(ref)
+            if table._within_tolerance(ref, pos, att) or n >= MAX_NODES:
+                table.check_resolution(ref, name="the reference's table", errors=(pos, att))
+                return table
+            n = 2 * (n - 1) + 1
+
+    @classmethod
+    def _build(cls, ref, n: int) -> "ReferenceTable":
         if n < 8:
             raise ValueError(f"n (table nodes) must be >= 8, got {n}")
         th = np.linspace(ref.theta0, ref.thetaf, n)
@@ -261,6 +289,47 @@ class ReferenceTable:
         val[:, S] = ref.arc_length(th)
         der[:, S] = np.linalg.norm(dp, axis=1)
         return cls(data, ref.theta0, ref.thetaf)
+
+    def interpolation_error(self, ref) -> tuple[float, float]:
+        """Largest ``‖p_table − p_d‖`` (m) and attitude error (rad) at the midpoints between nodes.
+
+        The midpoint of an interval is where a cubic Hermite interpolant's error
+        peaks; the attitude error is ``2‖q_table − q_d‖`` (sign-aligned), which is
+        the rotation angle between the two to first order.
+        """
+        mid = self.theta0 + (np.arange(self.nodes - 1) + 0.5) * self.h
+        ev = self.evaluate(mid)
+        pos = float(np.max(np.linalg.norm(ev[:, P : P + 3] - ref.position(mid), axis=1)))
+        q, qt = ref.attitude(mid), ev[:, Q : Q + 4]
+        sign = np.where(np.sum(q * qt, axis=1) < 0, -1.0, 1.0)[:, None]
+        att = float(np.max(2.0 * np.linalg.norm(qt - sign * q, axis=1)))
+        return pos, att
+
+    @staticmethod
+    def _tolerances(ref) -> tuple[float, float]:
+        scale = max(1.0, float(np.max(np.linalg.norm(ref.position(np.linspace(ref.theta0, ref.thetaf, 257)), axis=1))))
+        return POSITION_TOLERANCE * scale, ATTITUDE_TOLERANCE
+
+    def _within_tolerance(self, ref, pos: float, att: float) -> bool:
+        tol_p, tol_a = self._tolerances(ref)
+        return pos <= tol_p and att <= tol_a
+
+    def check_resolution(self, ref, name: str = "table_nodes", errors=None) -> None:
+        """``ValueError`` if the table misrepresents ``ref``: a pose error above the tolerances
+        (:data:`POSITION_TOLERANCE` × max(1 m, max‖p_d‖), :data:`ATTITUDE_TOLERANCE` rad) between its nodes."""
+        pos, att = self.interpolation_error(ref) if errors is None else errors
+        if self._within_tolerance(ref, pos, att):
+            return
+        tol_p, tol_a = self._tolerances(ref)
+        # the Hermite error falls as h⁴: the node count that would meet both tolerances
+        ratio = max(pos / tol_p, att / tol_a)
+        need = int(np.ceil((self.nodes - 1) * ratio**0.25 * 1.2)) + 1
+        raise ValueError(
+            f"{name}: the reference {getattr(ref, 'name', ref)!r} is too detailed for a table of {self.nodes} nodes: "
+            f"between nodes its position is off by up to {pos:.3g} m (tolerance {tol_p:.3g} m) and its attitude by "
+            f"{att:.3g} rad (tolerance {tol_a:.3g} rad); about {need} nodes would do"
+            + (f" (more than the {MAX_NODES} allowed: split or simplify the reference)" if need > MAX_NODES else "")
+        )
 
     def closest(self, points, theta_c, half_window: float | None = None, n_coarse: int = 32):
         """``(θ*, distance)`` of the path points closest to ``points`` (…, 3) near ``theta_c`` (…) (:func:`closest_point`).
