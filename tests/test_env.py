@@ -516,16 +516,35 @@ def test_render_without_mode_warns_and_human_mode_returns_none():
     human.close()
 
 
-def test_record_video_writes_a_file(tmp_path):
-    pytest.importorskip("moviepy")
-    from gymnasium.wrappers import RecordVideo
+@pytest.mark.parametrize("fmt", ["mp4", "gif"])
+def test_record_video_plays_in_real_time(tmp_path, fmt):
+    """0.6 s of simulation at dt = 3 ms is a 0.6 s video: every 11th control period at 1/(11 dt) ≈ 30 fps."""
+    import imageio.v3 as iio
 
-    env = gym.make(ENV_ID, reference=SINE, render_mode="rgb_array", max_time=0.1, max_episode_steps=100)
-    env = RecordVideo(env, str(tmp_path), episode_trigger=lambda ep: True, disable_logger=True)
+    from pf_gym.envs.video import RecordVideo
+
+    env = gym.make(ENV_ID, reference=SINE, dt=3e-3, render_mode="rgb_array", max_time=0.6)
+    env = RecordVideo(env, tmp_path, video_format=fmt)
+    assert env.frame_skip == 11 and env.frames_per_sec == pytest.approx(1 / 0.033)
     env.reset(seed=0)
-    done = False
+    steps, done = 0, False
     while not done:
         _, _, term, trunc, _ = env.step(np.zeros(7))
-        done = term or trunc
+        steps, done = steps + 1, term or trunc
     env.close()
-    assert list(tmp_path.glob("*.mp4"))
+    (path,) = env.paths
+    frames = iio.imread(path)
+    assert steps == 200 and frames.shape[0] == 1 + steps // 11 + 1  # reset frame, every 11th, the last one
+    assert frames.shape[1:] == (480, 640, 3)
+    meta = iio.immeta(path)
+    frame_seconds = meta["duration"] / 1000.0 if fmt == "gif" else 1.0 / meta["fps"]
+    assert frames.shape[0] * frame_seconds == pytest.approx(0.6, rel=0.12)  # real time, to within a frame
+
+
+def test_record_video_needs_an_rgb_array_env(tmp_path):
+    from pf_gym.envs.video import RecordVideo
+
+    with pytest.raises(ValueError, match="rgb_array"):
+        RecordVideo(gym.make(ENV_ID, reference=SINE), tmp_path)
+    with pytest.raises(ValueError, match="frame_skip"):
+        RecordVideo(gym.make(ENV_ID, reference=SINE, render_mode="rgb_array"), tmp_path, frame_skip=0)

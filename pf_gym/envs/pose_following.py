@@ -147,8 +147,9 @@ class PoseFollowingEnv(PlantShortcuts, gym.Env):
     frame drawn with matplotlib's Agg canvas (headless): the path with its moving
     frame (``e1, e2, e3`` in red, green, blue) at a few θ and, dashed, at the
     current θ; the body and its axes; the trail so far; the disturbance force as
-    an orange arrow while it is non-zero; ``t`` and ``θ`` in the title. Works
-    with ``gymnasium.wrappers.RecordVideo`` (needs ``moviepy``).
+    an orange arrow while it is non-zero; ``t`` and ``θ`` in the title. For
+    videos that play in real time use ``pf_gym.envs.video.RecordVideo`` (it records
+    every ``frame_skip``-th period; ``pip install 'pf_gym[video]'`` for ``.mp4``).
     ``render_mode="human"`` shows the same frames in a pyplot window about every
     ``1/(render_fps·dt)`` steps (near real time), if the pyplot backend is
     interactive; otherwise it warns once and shows nothing.
