@@ -29,6 +29,7 @@ from pf_gym.model.plant import Plant
 LAW_PARAMS = np.dtype(
     [
         ("mass", "f8"),
+        ("gravity", "f8", (3,)),
         ("J", "f8", (3, 3)),
         ("Jinv", "f8", (3, 3)),
         ("kp", "f8", (8,)),
@@ -44,10 +45,11 @@ LAW_PARAMS = np.dtype(
 
 
 def law_params(plant: Plant, *, kp, kv, k_theta: float, law, lambda_switch: bool, lookahead_dt: float = 0.0) -> np.ndarray:
-    """A one-element :data:`LAW_PARAMS` record: the plant's model, the gains, the law row and the table grid."""
+    """A one-element :data:`LAW_PARAMS` record: the plant's nominal model (mass, gravity, J), the gains, the law row and the table grid."""
     prm = np.zeros(1, dtype=LAW_PARAMS)
     c = prm[0]
     c["mass"] = plant.mass
+    c["gravity"] = plant.gravity
     c["J"] = plant.inertia
     c["Jinv"] = plant.inertia_inv
     c["kp"], c["kv"] = kp, kv

@@ -2,7 +2,10 @@
 
 Position (world frame), with ``e_p = p − p_d(θ)`` and ``e_v = ṗ − θ̇ p_d′``::
 
-    f = m (U_θ p_d′ + θ̇² p_d″ − k_pt e_p − k_vt e_v)
+    f = m (U_θ p_d′ + θ̇² p_d″ − g − k_pt e_p − k_vt e_v)
+
+(``g`` the plant's gravity, zero by default: with ``m p̈ = f + m g`` the term
+``−m g`` is the same feedforward as in the dual-quaternion law's ``−F̂``.)
 
 Attitude, with ``q_e = q ∘ q_d*`` (world), ``λ`` the hemisphere switch,
 ``e_R = 2 ln(λ q_e)`` (rotation vector), ``X = R(q_e) ω_d`` and
@@ -38,6 +41,7 @@ def pd_law_batch(x, uext, out, data, prm):
     """The decoupled law (module docstring) over the rows of ``x`` (N, ≥15); −1, or the first non-finite row.
 
     ``prm`` is a :data:`~baselines.base.LAW_PARAMS` record (``Jinv`` and ``lookahead_dt`` unused).
+    Gravity feedforward: ``−m g`` with the record's (nominal) mass and gravity.
     """
     bad = first_non_finite(x)
     if bad >= 0:
@@ -55,7 +59,7 @@ def pd_law_batch(x, uext, out, data, prm):
         u_th = theta_law(xi, r, c.law, c.k_theta, uext[i])
         ep = vsub(p, pd)
         ev = vsub(v, vscale(thd, dpd))
-        acc = vadd(vscale(u_th, dpd), vscale(thd * thd, ddpd))
+        acc = vsub(vadd(vscale(u_th, dpd), vscale(thd * thd, ddpd)), (c.gravity[0], c.gravity[1], c.gravity[2]))
         f = (
             c.mass * (acc[0] - kp[5] * ep[0] - kv[5] * ev[0]),
             c.mass * (acc[1] - kp[6] * ep[1] - kv[6] * ev[1]),

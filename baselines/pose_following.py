@@ -21,10 +21,19 @@ giving ``ω̂̇_e = −2 k̂p ⊙ ln(λ q̂_e) − k̂v ⊙ ω̂_e`` when ``θ̈
 acts on the twist *error* ``ω̂_e`` (as in [22]); the printed (10) has ``ω̂``.
 ``λ = +1`` if the scalar part of the rotation of ``q̂_e`` is ``≥ 0``, else ``−1``.
 
-Plant terms (12d), all in the world frame: ``F̂ = a + ε(p × a + ṗ × ω_w)`` with
+Plant terms (12d), all in the world frame: ``F̂ = a + ε(p × a + ṗ × ω_w + g)`` with
 ``a = −R J⁻¹(ω × Jω)`` (the sign of (12d)'s ``a`` is a known slip: (1b) gives
 a minus), and ``Û = J_w⁻¹τ_w + ε(f/m + p × J_w⁻¹τ_w)``. So from ``Û = u_r + ε u_d``:
 ``τ = J Rᵀ u_r`` (body frame) and ``f = m (u_d − p × u_r)`` (world frame).
+
+Gravity (the env's ``gravity`` option): the dual part of ω̂̇ (12c) holds ``p̈``,
+and ``m p̈ = f + m g`` puts ``g`` into the state-determined part, ``F̂``'s dual
+part (:func:`pf_gym.model.dynamics.dual_drift`, the one owner of eq. 12d). The
+feedforward ``−F̂`` of (9) cancels it like every other known term, which in
+``f = m (u_d − p × u_r)`` is the hover force ``−m g``; the closed loop is then
+the designed one with gravity on (``tests/test_baselines.py`` checks it by
+finite differences). :func:`plant_terms` evaluates ``F̂`` from the nominal
+model of a :data:`~baselines.base.LAW_PARAMS` record; other laws reuse it.
 
 Pose-parameter law ``U_θ``: Theorem 2 ``−kθ(θ̇ − θ_vd(θ)) + θ̇ θ_vd′(θ)`` for a
 θ-profile, eq. (11) ``−kθ(θ̇ − θ_vd(δ))`` for a δ-profile, or a user law
@@ -64,11 +73,17 @@ import numpy as np
 
 from baselines.base import Controller, dual_gain, law_params
 from baselines.profiles import LAW_MODE, MODE_CLOCK, theta_law
-from pf_gym.algebra.compiled import NJIT, dq_translation, dv_Ad, dv_cross, matvec, qrot, qrot_inv, vadd, vcross, vscale, vsub
+from pf_gym.algebra.compiled import NJIT, dq_translation, dv_Ad, dv_cross, matvec, qrot_inv, vcross, vscale, vsub
 from pf_gym.envs import plant_of
-from pf_gym.model.dynamics import NX, THETA, THETA_DOT, X_P, X_Q, X_V, X_W, _rhs, input_parts, state_parts
+from pf_gym.model.dynamics import NX, THETA, THETA_DOT, X_P, X_Q, X_V, X_W, _rhs, dual_drift, input_parts, state_parts
 from pf_gym.model.errors import body_error, lambda_log, ref_parts, ref_twists
 from pf_gym.model.references.table import NCH, eval_consistent
+
+
+@nb.njit(inline="always")
+def plant_terms(p, v, q, wb, c):
+    """``F̂ = (a, b)`` of eq. (12d) with gravity (world frame) from the nominal model in the :data:`LAW_PARAMS` record ``c``."""
+    return dual_drift(p, v, q, wb, c.J, c.Jinv, (c.gravity[0], c.gravity[1], c.gravity[2]))
 
 
 @nb.njit(**NJIT)
@@ -88,11 +103,7 @@ def dq_law_body(x, r, c, uext, out):
     J = c.J
     kp = c.kp
     kv = c.kv
-    # F̂ (12d): a = −R J⁻¹ (ω × Jω) in the world frame
-    ww = qrot(q, wb)
-    a_w = qrot(q, vscale(-1.0, matvec(c.Jinv, vcross(wb, matvec(J, wb)))))
-    fa = a_w
-    fb = vadd(vcross(p, a_w), vcross(v, ww))
+    fa, fb = plant_terms(p, v, q, wb, c)  # F̂ (12d), world frame, gravity included
     ca, cb = dv_cross(wea, web, xa, xb)
     aa, ab = dv_Ad(er, ed, dtwd[0], dtwd[1])
     th2 = thd * thd

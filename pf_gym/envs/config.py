@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pf_gym._validate import finite_number, integer, positive_number
+from pf_gym._validate import finite_number, float_array, integer, positive_number
 from pf_gym.envs import kernel as K
 from pf_gym.model import disturbances as dist
 from pf_gym.model.dynamics import THETA, THETA_DOT, P, Q, V, W, inertia_matrix
@@ -35,6 +35,10 @@ POSITIVE_LIMITS = (
     "max_speed",
     "max_angular_speed",
 )
+#: the limits that are ``None`` (off) or a positive ``float``
+OPTIONAL_LIMITS = ("force_norm_limit", "torque_norm_limit", "arrival_radius", "tube_radius")
+#: the longest ``action_delay`` (control periods) accepted
+MAX_ACTION_DELAY = 10_000
 
 
 @dataclass
@@ -58,6 +62,12 @@ class TaskConfig:
     max_speed: float = 1e3
     max_angular_speed: float = 1e4
     table_nodes: int | None = None
+    gravity: object = None
+    action_delay: int = 0
+    force_norm_limit: float | None = None
+    torque_norm_limit: float | None = None
+    arrival_radius: float | None = None
+    tube_radius: float | None = None
     plant: Plant = field(init=False, repr=False)
 
     def __post_init__(self):
@@ -77,6 +87,11 @@ class TaskConfig:
         for name in POSITIVE_LIMITS:
             setattr(self, name, positive_number(getattr(self, name), name))
         self.table_nodes = integer(self.table_nodes, "table_nodes", lo=8, allow_none=True)
+        self.gravity = gravity_vector(self.gravity)
+        self.action_delay = integer(self.action_delay, "action_delay", lo=0, hi=MAX_ACTION_DELAY)
+        for name in OPTIONAL_LIMITS:
+            setattr(self, name, _optional_positive(getattr(self, name), name))
+        self._check_hover()
         self.plant = Plant(
             mass=self.mass,
             inertia=self.inertia,
@@ -88,7 +103,29 @@ class TaskConfig:
             timing_law=self.timing_law,
             max_time=self.max_time,
             theta_tolerance=self.theta_tolerance,
+            gravity=np.zeros(3) if self.gravity is None else self.gravity,
+            action_delay=self.action_delay,
+            force_norm_limit=self.force_norm_limit,
+            torque_norm_limit=self.torque_norm_limit,
+            arrival_radius=self.arrival_radius,
+            tube_radius=self.tube_radius,
         )
+
+    def _check_hover(self) -> None:
+        """With gravity, the force limits must admit the hover force ``−m g`` (else the body cannot stay on a path)."""
+        if self.gravity is None:
+            return
+        hover = self.mass * np.abs(self.gravity)
+        if np.max(hover) > self.force_limit:
+            raise ValueError(
+                f"force_limit = {self.force_limit:g} N cannot hold the hover force m·|g_i| = {np.max(hover):g} N "
+                f"(mass {self.mass:g} kg, gravity {self.gravity.tolist()} m/s^2)"
+            )
+        if self.force_norm_limit is not None and float(np.linalg.norm(hover)) > self.force_norm_limit:
+            raise ValueError(
+                f"force_norm_limit = {self.force_norm_limit:g} N cannot hold the hover force m·‖g‖ = "
+                f"{np.linalg.norm(hover):g} N (mass {self.mass:g} kg, gravity {self.gravity.tolist()} m/s^2)"
+            )
 
     @classmethod
     def keywords(cls) -> tuple:
@@ -132,7 +169,44 @@ class TaskConfig:
             h=tab.h,
             thetaf=tab.thetaf,
             t_truncate=(max_episode_steps(self) - 0.5) * self.dt,
+            has_gravity=self.plant.has_gravity,
+            gravity=self.plant.gravity,
+            force_norm_limit=_or_inf(self.force_norm_limit),
+            torque_norm_limit=_or_inf(self.torque_norm_limit),
+            arrival_radius=_or_inf(self.arrival_radius),
+            has_tube=self.tube_radius is not None,
+            tube_radius=_or_inf(self.tube_radius),
+            tube_half_window=K.TUBE_STEP_WINDOW * (tab.thetaf - tab.theta0),
+            tube_coarse=K.TUBE_STEP_COARSE,
         )
+
+
+def _optional_positive(value, name: str) -> float | None:
+    if value is None:
+        return None
+    try:
+        return positive_number(value, name)
+    except ValueError:
+        raise ValueError(f"{name} must be None or a positive finite number, got {value!r}") from None
+
+
+def _or_inf(value) -> float:
+    return math.inf if value is None else float(value)
+
+
+def gravity_vector(value) -> np.ndarray | None:
+    """``gravity`` in canonical form: ``None``, or a world 3-vector (m/s²) from a scalar ``g ≥ 0`` (along −z) or 3 numbers."""
+    if value is None:
+        return None
+    a = float_array(value)
+    if a is not None and a.shape == () and np.isfinite(a) and a >= 0:
+        return np.array([0.0, 0.0, -float(a)])
+    if a is not None and a.shape == (3,) and np.all(np.isfinite(a)):
+        return a.copy()
+    raise ValueError(
+        "gravity must be None, a non-negative number g (m/s^2, pointing along -z) or a world 3-vector of finite numbers, "
+        f"got {value!r}"
+    )
 
 
 def _reward_weights(value) -> dict:

@@ -3,7 +3,8 @@
 Keys (the same at reset and at every step): :data:`INFO_SCALARS` as floats,
 then ``disturbance`` (the wrench ``[f_world, τ_body]`` applied during the last
 period), ``action_clipped`` (bool) and ``failure`` (a name of
-:data:`pf_gym.envs.kernel.FAILURES`, ``""`` if none).
+:data:`pf_gym.envs.kernel.FAILURES`, ``""`` if none). Plant options add the
+keys of :class:`InfoExtras` (only when set, so the default info costs nothing more).
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from pf_gym.envs import kernel as K
+from pf_gym.model import disturbances as dist
 
 #: the float entries of ``info``, in the order of the kernel's aux layout
 INFO_SCALARS = K.AUX_FIELDS[: K.A_DIST]
@@ -38,6 +40,62 @@ def info_from_aux(aux: np.ndarray) -> dict:
 
 
 assert tuple(info_from_aux(np.zeros(K.NAUX))) == INFO_KEYS
+
+
+class InfoExtras:
+    """The ``info`` keys that plant options add, for one :class:`~pf_gym.envs.config.TaskConfig`.
+
+    * ``contour_error`` (float, m) with a ``tube_radius``;
+    * ``applied_action`` (7,) with an ``action_delay`` or a norm limit: the input
+      the plant applied over the last period (after delay and clipping);
+    * ``episode_mass`` (float) and ``episode_inertia`` (3×3) with
+      ``mass_randomization`` or ``model_mismatch``: the simulated body's true
+      values, for analysis only.
+    """
+
+    def __init__(self, cfg):
+        self.contour = cfg.tube_radius is not None
+        self.applied = cfg.action_delay > 0 or cfg.force_norm_limit is not None or cfg.torque_norm_limit is not None
+        self.model = dist.randomizes_model(cfg.disturbances)
+        self.any = self.contour or self.applied or self.model
+
+    @property
+    def keys(self) -> tuple:
+        return (
+            ("contour_error",) * self.contour
+            + ("applied_action",) * self.applied
+            + ("episode_mass", "episode_inertia") * self.model
+        )
+
+    def add(self, info: dict, batch, i: int) -> dict:
+        """Add the keys of body ``i`` of ``batch`` (a :class:`~pf_gym.envs.simulator.Batch`) to ``info``."""
+        aux = batch.aux[i]
+        if self.contour:
+            info["contour_error"] = float(aux[K.A_CONTOUR])
+        if self.applied:
+            info["applied_action"] = aux[K.AUX_U].copy()
+        if self.model:
+            info["episode_mass"] = float(batch.mass[i])
+            info["episode_inertia"] = batch.J[i].copy()
+        return info
+
+    def add_batched(self, info: dict, batch, rows: np.ndarray | None = None) -> dict:
+        """Add the keys as arrays over the bodies of ``batch`` (with ``_key`` masks, as :func:`infos_from_aux`)."""
+        n = batch.aux.shape[0]
+        values = {}
+        if self.contour:
+            values["contour_error"] = batch.aux[:, K.A_CONTOUR].copy()
+        if self.applied:
+            values["applied_action"] = batch.aux[:, K.AUX_U].copy()
+        if self.model:
+            values["episode_mass"] = batch.mass.copy()
+            values["episode_inertia"] = batch.J.copy()
+        for key, value in values.items():
+            if rows is not None:
+                value[~rows] = 0
+            info[key] = value
+            info["_" + key] = np.ones(n, dtype=bool) if rows is None else rows.copy()
+        return info
 
 
 def infos_from_aux(aux: np.ndarray, rows: np.ndarray | None = None) -> dict:

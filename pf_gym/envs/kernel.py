@@ -1,8 +1,13 @@
-"""The compiled step of the pose-following task, for one body or a batch, and its layouts.
+"""The compiled step of the pose-following task, for one body or a batch.
 
-One call advances ``N`` bodies by one control period: clip the action, add the
-disturbance wrench, integrate (:func:`pf_gym.model.dynamics.rk4_body`), detect
-divergence, then compute the observation, the ``info`` scalars and the reward.
+One call advances ``N`` bodies by one control period: take the wrench chosen
+``action_delay`` periods earlier (a ring buffer per body), clip it to the box
+and the norm limits, add gravity ``m g`` and the disturbance wrench, integrate
+(:func:`pf_gym.model.dynamics.rk4_body`), detect divergence, leaving the tube
+and finishing off the path, then compute the observation, the ``info``
+scalars and the reward. The layouts (``OBS_*``, ``A_*``, ``FAIL_*``,
+:data:`STEP_CONFIG`, :class:`Bodies`) live in :mod:`pf_gym.envs.layout` and
+are re-exported here.
 The single env is a batch of one; the vector env and the harness call the same
 routine on the same arrays (:class:`pf_gym.envs.simulator.Batch`).
 
@@ -17,9 +22,17 @@ The kernel takes named structures, not bare positions:
 * the action rows ``u`` ``(N, 7)`` and the reference table's ``data``.
 
 A pulse (rows of ``pulses``, layout ``PULSE_*`` of :mod:`pf_gym.model.disturbances`)
-is evaluated at the start of each control period from the state then, and held
-over the period like the action; "path" is the reference's frame
-``(e1, e2, e3)`` at the current θ.
+and the random wind (rows of ``wind``, layout ``WIND_*`` of
+:mod:`pf_gym.model.random_specs`) are evaluated at the start of each control
+period from the state and clock then, and held over the period like the
+action; "path" is the reference's frame ``(e1, e2, e3)`` at the current θ.
+
+Contour error (only with a tube): the distance from ``p`` to the table's path,
+:func:`pf_gym.model.references.table.closest_point` searched within
+``θ* ± tube_half_window`` of the previous closest parameter ``θ*`` (at reset:
+within :data:`TUBE_RESET_WINDOW` of the domain around θ), so the closest point
+is followed continuously along the path and a far part of a self-approaching
+path is never mistaken for the near one.
 """
 
 from __future__ import annotations
@@ -28,145 +41,65 @@ import math
 
 import numba as nb
 import numpy as np
-from numba.core import types
-from numba.experimental import structref
 
 from pf_gym.algebra.compiled import NJIT, qmul, qrot, qrot_inv, vadd, vnorm, vsub
+from pf_gym.envs.layout import (  # noqa: F401 - re-exported: the layouts of the step
+    A_AD,
+    A_AE,
+    A_CLIP,
+    A_CONTOUR,
+    A_DIST,
+    A_DPERP,
+    A_FAIL,
+    A_IAE,
+    A_IPE,
+    A_PE,
+    A_T,
+    A_TERM,
+    A_THETA,
+    A_THETA_DOT,
+    A_THETA_STAR,
+    A_U,
+    AUX_DIST,
+    AUX_FIELDS,
+    AUX_U,
+    BODY_FIELDS,
+    FAIL_ANGULAR_SPEED,
+    FAIL_NONE,
+    FAIL_NONFINITE,
+    FAIL_OFF_PATH,
+    FAIL_POSITION,
+    FAIL_SPEED,
+    FAIL_TUBE,
+    FAILURES,
+    NAUX,
+    NDELAY,
+    OBS_DIM,
+    OBS_QE,
+    OBS_QE_D,
+    OBS_QE_SLICE,
+    OBS_STATE,
+    OBS_WE,
+    OBS_WE_A,
+    OBS_WE_B,
+    OBS_WE_SLICE,
+    STEP_CONFIG,
+    TIMING_T,
+    TIMING_THETA_START,
+    Bodies,
+    step_config,
+)
 from pf_gym.model import disturbances as D
 from pf_gym.model.dynamics import NU, NX, THETA, THETA_DOT, X_P, X_Q, X_V, X_W, rk4_body
 from pf_gym.model.errors import body_error, error_scalars, transverse_sq
+from pf_gym.model.random_specs import wind_force
 from pf_gym.model.references import table as T
-from pf_gym.model.references.table import NCH, eval_into
+from pf_gym.model.references.table import NCH, closest_point, eval_into
 
-# --- observation layout ---------------------------------------------------------------------
-OBS_QE = NX  #: q̂_e = q̂ ∘ q̂_d*(θ) (eq. 6): rotation part (4) then dual part (4)
-OBS_QE_D = OBS_QE + 4  #: its dual part
-OBS_WE = NX + 8  #: ω̂_e (eq. 15b) as a dual vector [0, a | 0, b]: entries OBS_WE and OBS_WE + 4 are 0
-OBS_WE_A = OBS_WE + 1  #: first entry of its angular part a (world frame)
-OBS_WE_B = OBS_WE + 5  #: first entry of its linear part b
-OBS_DIM = NX + 16
-OBS_STATE = slice(0, NX)  #: the (observed) state, layout of :mod:`pf_gym.model.dynamics`
-OBS_QE_SLICE = slice(OBS_QE, OBS_QE + 8)
-OBS_WE_SLICE = slice(OBS_WE, OBS_WE + 8)
-
-# --- aux layout: the numeric part of ``info``, one row per body --------------------------------
-AUX_FIELDS = (
-    "t",
-    "theta",
-    "theta_dot",
-    "position_error",
-    "attitude_error",
-    "attitude_distance",
-    "transverse_distance",
-    "int_position_error",
-    "int_attitude_error",
-    "dist_fx",
-    "dist_fy",
-    "dist_fz",
-    "dist_tx",
-    "dist_ty",
-    "dist_tz",
-    "action_clipped",
-    "failure",
-    "terminated",
-)
-A_T, A_THETA, A_THETA_DOT, A_PE, A_AE, A_AD, A_DPERP, A_IPE, A_IAE = range(9)
-A_DIST = 9  #: applied disturbance wrench [f_world(3), τ_body(3)], 6 entries
-A_CLIP, A_FAIL, A_TERM = 15, 16, 17
-NAUX = len(AUX_FIELDS)
-AUX_DIST = slice(A_DIST, A_DIST + 6)
-assert AUX_FIELDS[A_DPERP] == "transverse_distance" and AUX_FIELDS[A_CLIP] == "action_clipped" and NAUX == A_TERM + 1
-
-#: ``aux[A_FAIL]`` codes and their names (``info["failure"]``)
-FAIL_NONE, FAIL_NONFINITE, FAIL_POSITION, FAIL_SPEED, FAIL_ANGULAR_SPEED = range(5)
-FAILURES = ("", "non-finite state", "position error bound exceeded", "speed bound exceeded", "angular speed bound exceeded")
-
-#: ``timing`` columns: ``T > 0`` selects the clock-driven timing law ``θ = θ_start + t/T``
-TIMING_T, TIMING_THETA_START = 0, 1
-
-# --- step configuration ------------------------------------------------------------------------
-STEP_CONFIG = np.dtype(
-    [
-        ("dt", "f8"),
-        ("substeps", "i8"),
-        ("theta_tolerance", "f8"),
-        ("max_position_error", "f8"),
-        ("max_speed", "f8"),
-        ("max_angular_speed", "f8"),
-        ("w_progress", "f8"),
-        ("w_position", "f8"),
-        ("w_attitude", "f8"),
-        ("w_effort", "f8"),
-        ("progress_scale", "f8"),
-        ("position_scale", "f8"),
-        ("effort_scale", "f8"),
-        ("action_low", "f8", (NU,)),
-        ("action_high", "f8", (NU,)),
-        ("obs_low", "f8", (OBS_DIM,)),
-        ("obs_high", "f8", (OBS_DIM,)),
-        ("theta0", "f8"),
-        ("h", "f8"),
-        ("thetaf", "f8"),
-        ("t_truncate", "f8"),
-    ]
-)
-
-
-def step_config(**values) -> np.ndarray:
-    """A one-element record array of :data:`STEP_CONFIG`; every field must be given."""
-    missing = sorted(set(STEP_CONFIG.names) - set(values))
-    unknown = sorted(set(values) - set(STEP_CONFIG.names))
-    if missing or unknown:
-        raise ValueError(f"step_config: missing fields {missing}, unknown fields {unknown}")
-    cfg = np.zeros(1, dtype=STEP_CONFIG)
-    for k, v in values.items():
-        cfg[0][k] = v
-    return cfg
-
-
-# --- per-body arrays as one named structure ----------------------------------------------------
-BODY_FIELDS = (
-    "x",
-    "t",
-    "mass",
-    "J",
-    "Jinv",
-    "timing",
-    "pulses",
-    "noise",
-    "obs_noise",
-    "obs",
-    "aux",
-    "reward",
-    "terminated",
-    "truncated",
-)
-
-
-@structref.register
-class _BodiesType(types.StructRef):
-    def preprocess_fields(self, fields):
-        return tuple((name, types.unliteral(typ)) for name, typ in fields)
-
-
-class Bodies(structref.StructRefProxy):
-    """The per-body arrays the kernel reads and writes (one row per body; see :data:`BODY_FIELDS`).
-
-    ``x`` (N, 15) state, ``t`` (N,) clock, ``mass`` (N,), ``J`` and ``Jinv``
-    (N, 3, 3) of the episode, ``timing`` (N, 2), ``pulses`` (N, K, PULSE_WIDTH),
-    ``noise`` (N, 6) and ``obs_noise`` (N, 12) draws of this period, outputs
-    ``obs`` (N, OBS_DIM), ``aux`` (N, NAUX), ``reward`` (N,), ``terminated`` and
-    ``truncated`` (N,) bool. Fields are the arrays themselves (no copies):
-    writing through the kernel writes the caller's arrays.
-    """
-
-    def __new__(cls, *arrays):
-        if len(arrays) != len(BODY_FIELDS):
-            raise TypeError(f"Bodies takes the arrays {BODY_FIELDS}, got {len(arrays)}")
-        return structref.StructRefProxy.__new__(cls, *arrays)
-
-
-structref.define_proxy(Bodies, _BodiesType, list(BODY_FIELDS))
+#: the closest-point search at reset: half window as a fraction of the domain, and its coarse samples
+TUBE_RESET_WINDOW, TUBE_RESET_COARSE = 0.25, 256
+#: the warm-started search of each step: half window as a fraction of the domain, and its coarse samples
+TUBE_STEP_WINDOW, TUBE_STEP_COARSE = 0.02, 8
 
 
 # --- compiled ------------------------------------------------------------------------------------
@@ -237,6 +170,21 @@ def reset_batch(b, rows, data, cfg):
             b.aux[i, k] = 0.0
         observe_row(b.x[i], b.t[i], r, b.obs[i], b.aux[i], b.obs_noise[i])
         _clip_obs(b.obs[i], c)
+        if c.has_tube:
+            xi = b.x[i]
+            span = c.thetaf - c.theta0
+            ts, d = closest_point(
+                data,
+                c.theta0,
+                c.h,
+                c.thetaf,
+                (xi[X_P], xi[X_P + 1], xi[X_P + 2]),
+                xi[THETA],
+                TUBE_RESET_WINDOW * span,
+                TUBE_RESET_COARSE,
+            )
+            b.aux[i, A_THETA_STAR] = ts
+            b.aux[i, A_CONTOUR] = d
 
 
 @nb.njit(inline="always")
@@ -250,23 +198,67 @@ def _clip_obs(o, c):
             o[k] = hi[k]
 
 
+@nb.njit(inline="always")
+def _applied_wrench(b, i, u, ua, c):
+    """Write the wrench the plant applies this period to ``ua[:6]`` (delayed, then clipped); return the clip flag.
+
+    With ``action_delay = k > 0`` the body's ring buffer ``b.delay[i]`` holds the
+    last ``k`` chosen wrenches, ``b.delay_head[i]`` the oldest: it is applied and
+    replaced by the new one. Then the box ``|u_j| ≤ high_j`` and the norm limits
+    ``‖f‖ ≤ F``, ``‖τ‖ ≤ T`` (scaling the vector, so its direction is kept and the
+    box still holds).
+    """
+    kd = b.delay.shape[1]
+    if kd > 0:
+        hd = b.delay_head[i]
+        for k in range(NDELAY):
+            ua[k] = b.delay[i, hd, k]
+            b.delay[i, hd, k] = u[i, k]
+        b.delay_head[i] = hd + 1 if hd + 1 < kd else 0
+    else:
+        for k in range(NDELAY):
+            ua[k] = u[i, k]
+    ua[NDELAY] = u[i, NDELAY]
+    lo = c.action_low
+    hi = c.action_high
+    clipped = 0.0
+    for k in range(NU):
+        v = ua[k]
+        if v < lo[k]:
+            ua[k] = lo[k]
+            clipped = 1.0
+        elif v > hi[k]:
+            ua[k] = hi[k]
+            clipped = 1.0
+    for j, lim in ((0, c.force_norm_limit), (3, c.torque_norm_limit)):
+        if lim < math.inf:
+            nrm = math.sqrt(ua[j] ** 2 + ua[j + 1] ** 2 + ua[j + 2] ** 2)
+            if nrm > lim:
+                s = lim / nrm
+                for k in range(3):
+                    ua[j + k] *= s
+                clipped = 1.0
+    return clipped
+
+
 @nb.njit(**NJIT)
 def step_batch(b, u, data, cfg):
     """Advance every body of ``b`` (:class:`Bodies`) by one control period (see the module docstring).
 
     ``u`` (N, 7) are the actions, ``data`` the reference table, ``cfg`` a
     :data:`STEP_CONFIG` record. ``terminated`` is θ ≥ θf − theta_tolerance or a
-    divergence; ``truncated`` is ``t ≥ t_truncate``. Returns the index of the
-    first body whose action is not finite (nothing is stepped then), or −1.
+    failure (divergence, leaving the tube, or reaching θf farther than
+    ``arrival_radius`` from p_d(θ)); ``truncated`` is ``t ≥ t_truncate``.
+    Returns the index of the first body whose action is not finite (nothing is
+    stepped then), or −1.
     """
     c = cfg[0]
     n = b.x.shape[0]
     dt = c.dt
     substeps = c.substeps
-    ulo = c.action_low
-    uhi = c.action_high
     th0 = c.theta0
     h = c.h
+    g = (c.gravity[0], c.gravity[1], c.gravity[2])
     r = np.empty(NCH)
     xold = np.empty(NX)
     ua = np.empty(NU)
@@ -275,20 +267,12 @@ def step_batch(b, u, data, cfg):
             if not math.isfinite(u[i, k]):
                 return i
     npulse = b.pulses.shape[1]
+    nwind = b.wind.shape[1]
     for i in range(n):
         xi = b.x[i]
         ai = b.aux[i]
         ti = b.t[i]
-        clipped = 0.0
-        for k in range(NU):
-            v = u[i, k]
-            if v < ulo[k]:
-                v = ulo[k]
-                clipped = 1.0
-            elif v > uhi[k]:
-                v = uhi[k]
-                clipped = 1.0
-            ua[k] = v
+        clipped = _applied_wrench(b, i, u, ua, c)
         # --- disturbance at the start of the period
         q = (xi[X_Q], xi[X_Q + 1], xi[X_Q + 2], xi[X_Q + 3])
         qd = q
@@ -306,10 +290,15 @@ def step_batch(b, u, data, cfg):
                 fw = vadd(fw, _to_world(int(pk[D.PULSE_FORCE_FRAME]), (pk[fp], pk[fp + 1], pk[fp + 2]), q, qd))
                 tw = _to_world(int(pk[D.PULSE_TORQUE_FRAME]), (pk[tp], pk[tp + 1], pk[tp + 2]), q, qd)
                 tb = vadd(tb, qrot_inv(q, tw))
+        if nwind > 0:
+            fw = vadd(fw, wind_force(b.wind[i], ti))
         for k in range(3):
             ai[A_DIST + k] = fw[k]
             ai[A_DIST + 3 + k] = tb[k]
         f = (ua[0] + fw[0], ua[1] + fw[1], ua[2] + fw[2])
+        if c.has_gravity:  # m p̈ = f + m g + f_dist, with the episode's (true) mass
+            mi = b.mass[i]
+            f = (f[0] + mi * g[0], f[1] + mi * g[1], f[2] + mi * g[2])
         tau = (ua[3] + tb[0], ua[4] + tb[1], ua[5] + tb[2])
         T_law = b.timing[i, TIMING_T]
         thdd = 0.0 if T_law > 0.0 else ua[6]
@@ -329,13 +318,24 @@ def step_batch(b, u, data, cfg):
             for k in range(NX):
                 xi[k] = xold[k]
         eval_into(data, th0, h, xi[THETA], r)
+        pw = (xi[X_P], xi[X_P + 1], xi[X_P + 2])
+        cart = vnorm(vsub(pw, (r[T.P], r[T.P + 1], r[T.P + 2])))
         if fail == FAIL_NONE:
-            if vnorm(vsub((xi[X_P], xi[X_P + 1], xi[X_P + 2]), (r[T.P], r[T.P + 1], r[T.P + 2]))) > c.max_position_error:
+            if cart > c.max_position_error:
                 fail = FAIL_POSITION
             elif vnorm((xi[X_V], xi[X_V + 1], xi[X_V + 2])) > c.max_speed:
                 fail = FAIL_SPEED
             elif vnorm((xi[X_W], xi[X_W + 1], xi[X_W + 2])) > c.max_angular_speed:
                 fail = FAIL_ANGULAR_SPEED
+        if c.has_tube:
+            ts, dcont = closest_point(data, th0, h, c.thetaf, pw, ai[A_THETA_STAR], c.tube_half_window, c.tube_coarse)
+            ai[A_THETA_STAR] = ts
+            ai[A_CONTOUR] = dcont
+            if fail == FAIL_NONE and dcont > c.tube_radius:
+                fail = FAIL_TUBE
+        at_end = xi[THETA] >= c.thetaf - c.theta_tolerance
+        if at_end and fail == FAIL_NONE and cart > c.arrival_radius:
+            fail = FAIL_OFF_PATH
         pe_old = ai[A_PE]
         ad_old = ai[A_AD]
         observe_row(xi, b.t[i], r, b.obs[i], ai, b.obs_noise[i])
@@ -344,7 +344,11 @@ def step_batch(b, u, data, cfg):
         ai[A_IAE] += 0.5 * dt * (ad_old + ai[A_AD])
         ai[A_CLIP] = clipped
         ai[A_FAIL] = fail
-        term = fail > 0 or xi[THETA] >= c.thetaf - c.theta_tolerance
+        for k in range(NU):
+            ai[A_U + k] = ua[k]
+        if T_law > 0.0:
+            ai[A_U + 6] = 0.0
+        term = fail > 0 or at_end
         ai[A_TERM] = 1.0 if term else 0.0
         b.terminated[i] = term
         b.truncated[i] = b.t[i] >= c.t_truncate

@@ -8,7 +8,7 @@ from gymnasium import spaces
 
 from pf_gym.envs import kernel as K
 from pf_gym.envs.config import PlantShortcuts, TaskConfig, action_high_f32, observation_bounds
-from pf_gym.envs.info import info_from_aux
+from pf_gym.envs.info import InfoExtras, info_from_aux
 from pf_gym.envs.simulator import Batch
 from pf_gym.model.dynamics import NU, P
 
@@ -28,6 +28,22 @@ class PoseFollowingEnv(PlantShortcuts, gym.Env):
     ``m p̈ = f`` and ``J ω̇ = τ − ω × Jω``; the control period ``dt`` is split into
     ``substeps`` RK4 steps with the action held constant.
 
+    Plant options, all off by default (then the plant is the paper's exactly):
+
+    * ``gravity``: ``m p̈ = f + m g + f_dist`` (world ``g``; ``m`` the episode's
+      true mass). ``plant.gravity`` tells controllers; the built-in ones cancel
+      it by feedforward (``−m g``, with the nominal mass).
+    * ``action_delay = k``: the plant applies the wrench ``(f, τ)`` chosen ``k``
+      control periods earlier (a ring buffer per body; at reset it holds the
+      hover wrench ``plant.hover_action`` -- ``−m g`` with the nominal mass, or
+      zeros). ``θ̈`` is the controller's own virtual input and acts at once.
+    * ``force_norm_limit``, ``torque_norm_limit``: after the per-axis box,
+      ``f`` is scaled down to ``‖f‖ ≤ F`` and ``τ`` to ``‖τ‖ ≤ T`` (direction kept).
+    * ``arrival_radius``, ``tube_radius``: see Episode End.
+    * Model mismatch is a disturbance (``model_mismatch``, ``mass_randomization``):
+      the simulated body's mass and inertia differ from ``plant``, which is all
+      a controller is given.
+
     With ``timing_law=T`` the same env becomes a **pose-tracking** task:
     ``θ(t) = θ_start + t/T`` is driven by the clock (``θ̇ = 1/T`` from the
     start) and the action's ``θ̈`` is ignored, so that tracking and following
@@ -38,14 +54,16 @@ class PoseFollowingEnv(PlantShortcuts, gym.Env):
     ``Box(-high, high, (7,), float32)`` in physical units (float64 actions are
     accepted and used at full precision; the float32 bounds are rounded towards
     zero so that they lie inside the clip limits). Out-of-bound actions are
-    clipped to ``±limit`` and ``info["action_clipped"]`` is then ``True``; a
+    clipped to ``±limit`` (then to the norm limits, if set) and
+    ``info["action_clipped"]`` is then ``True`` (with a delay: the action applied
+    in the period, chosen ``action_delay`` periods earlier); a
     non-finite action or a wrong shape is a ``ValueError``. For RL, wrap the env
     in ``gymnasium.wrappers.RescaleAction(env, -1, 1)``.
 
     | Index | Action                 | Frame | Unit   | Bound (default)      |
     |-------|------------------------|-------|--------|----------------------|
-    | 0–2   | force ``f``            | world | N      | ±``force_limit`` (100) |
-    | 3–5   | torque ``τ``           | body  | N·m    | ±``torque_limit`` (10) |
+    | 0–2   | force ``f``            | world | N      | ±``force_limit`` (100); ``‖f‖ ≤ force_norm_limit`` |
+    | 3–5   | torque ``τ``           | body  | N·m    | ±``torque_limit`` (10); ``‖τ‖ ≤ torque_norm_limit`` |
     | 6     | ``θ̈`` (pose-parameter) | –     | 1/s²   | ±``theta_ddot_limit`` (10) |
 
     ## Observation Space
@@ -118,6 +136,14 @@ class PoseFollowingEnv(PlantShortcuts, gym.Env):
       is kept), ``‖p − p_d(θ)‖`` above ``max_position_error``, ``‖ṗ‖`` above
       ``max_speed`` or ``‖ω‖`` above ``max_angular_speed``. ``info["failure"]``
       names the reason (``""`` if none). Observations are never NaN.
+    * With ``tube_radius``: ``terminated`` with ``info["failure"] = "left the
+      tube"`` once the contour error -- the distance from ``p`` to the path, its
+      closest point followed continuously from the start (warm-started search
+      around the last one, ``pf_gym.model.references.table.closest_point``) --
+      exceeds it. A start outside the tube is a ``ValueError``.
+    * With ``arrival_radius``: reaching ``θ ≥ θf − theta_tolerance`` with the
+      Cartesian error ``‖p − p_d(θ)‖`` above it is a failure, ``"finished off the
+      path"``; the episode *arrives* only within it.
     * ``truncated`` when ``t ≥ max_time`` (s), i.e. after ``⌈max_time/dt⌉``
       steps, whatever ``dt``. No ``TimeLimit`` is registered: ``max_time`` is the
       limit (pass ``max_episode_steps`` to ``gym.make`` to add one).
@@ -132,7 +158,13 @@ class PoseFollowingEnv(PlantShortcuts, gym.Env):
     ``int_attitude_error`` (trapezoidal running integrals of ``position_error``
     and ``attitude_distance`` over the episode -- the metrics of the paper's
     authors), ``disturbance`` (the wrench ``[f_world, τ_body]`` applied during
-    the last step; zeros at reset), ``action_clipped``, ``failure``.
+    the last step; zeros at reset), ``action_clipped``, ``failure``. Options
+    add keys (present at reset and every step alike): with ``tube_radius``,
+    ``contour_error`` (m); with ``action_delay`` or a norm limit,
+    ``applied_action`` (the 7 entries the plant applied over the last period,
+    after delay and clipping; zeros at reset); with ``mass_randomization`` or
+    ``model_mismatch``, ``episode_mass`` and ``episode_inertia`` (3×3) -- the
+    true values, for analysis only (controllers see neither info nor them).
 
     ``θ`` itself is not bounded: it may fall below ``θ0`` (negative ``θ̇``);
     the reference is then evaluated at the nearest end of its domain.
@@ -177,6 +209,12 @@ class PoseFollowingEnv(PlantShortcuts, gym.Env):
     | `max_speed`          | `1000.0`             | divergence limit on ‖ṗ‖ (m/s) |
     | `max_angular_speed`  | `10000.0`            | divergence limit on ‖ω‖ (rad/s) |
     | `table_nodes`        | `None`               | nodes of the reference's interpolation table (`None`: 4097) |
+    | `gravity`            | `None`               | `None` (free body), `g` ≥ 0 (m/s², along −z) or a world 3-vector: `m p̈ = f + m g + f_dist` |
+    | `action_delay`       | `0`                  | control periods between choosing a wrench `(f, τ)` and the plant applying it |
+    | `force_norm_limit`   | `None`               | `‖f‖ ≤ F` (N) on top of the box (`None`: box only) |
+    | `torque_norm_limit`  | `None`               | `‖τ‖ ≤ T` (N·m) on top of the box (`None`: box only) |
+    | `arrival_radius`     | `None`               | reaching θf counts as arriving only with `‖p − p_d(θ)‖` ≤ it (m); else failure |
+    | `tube_radius`        | `None`               | a contour error (distance to the path) above it is a failure (m) |
     | `render_mode`        | `None`               | `"rgb_array"`, `"human"` or `None` |
 
     An unknown keyword is a ``TypeError`` naming it and listing the accepted
@@ -209,6 +247,12 @@ class PoseFollowingEnv(PlantShortcuts, gym.Env):
         max_speed: float = 1e3,
         max_angular_speed: float = 1e4,
         table_nodes: int | None = None,
+        gravity=None,
+        action_delay: int = 0,
+        force_norm_limit: float | None = None,
+        torque_norm_limit: float | None = None,
+        arrival_radius: float | None = None,
+        tube_radius: float | None = None,
         render_mode: str | None = None,
         **unknown_keywords,
     ):
@@ -237,6 +281,12 @@ class PoseFollowingEnv(PlantShortcuts, gym.Env):
             max_speed=max_speed,
             max_angular_speed=max_angular_speed,
             table_nodes=table_nodes,
+            gravity=gravity,
+            action_delay=action_delay,
+            force_norm_limit=force_norm_limit,
+            torque_norm_limit=torque_norm_limit,
+            arrival_radius=arrival_radius,
+            tube_radius=tube_radius,
         )
         self.render_mode = render_mode
         high = action_high_f32(cfg)
@@ -244,6 +294,7 @@ class PoseFollowingEnv(PlantShortcuts, gym.Env):
         low, high = observation_bounds(cfg)
         self.observation_space = spaces.Box(low, high, (K.OBS_DIM,), np.float64)
         self._batch = Batch(cfg, 1)
+        self._extras = InfoExtras(cfg)
         self._u = np.zeros((1, NU))
         self._bind_views()
         self._started = False
@@ -286,7 +337,7 @@ class PoseFollowingEnv(PlantShortcuts, gym.Env):
         self._push_trail()
         if self.render_mode == "human":
             self.render()
-        return self._obs0.copy(), info_from_aux(self._aux0)
+        return self._obs0.copy(), self._info()
 
     def step(self, action):
         if not self._started:
@@ -299,7 +350,7 @@ class PoseFollowingEnv(PlantShortcuts, gym.Env):
             raise ValueError(f"action must be {NU} real numbers, got {action!r}") from None
         b = self._batch
         b.step(self._u)
-        info = info_from_aux(self._aux0)
+        info = self._info()
         terminated = bool(b.terminated[0])
         truncated = bool(b.truncated[0])
         if self.render_mode is not None:
@@ -307,6 +358,10 @@ class PoseFollowingEnv(PlantShortcuts, gym.Env):
             if self.render_mode == "human" and (self._trail_n - 1) % self._human_every == 0:
                 self.render()
         return self._obs0.copy(), float(b.reward[0]), terminated, truncated, info
+
+    def _info(self) -> dict:
+        info = info_from_aux(self._aux0)
+        return self._extras.add(info, self._batch, 0) if self._extras.any else info
 
     def _push_trail(self) -> None:
         if self.render_mode is None:

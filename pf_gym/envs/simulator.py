@@ -39,8 +39,11 @@ class Batch:
         "Jinv",
         "timing",
         "pulses",
+        "wind",
         "noise",
         "obs_noise",
+        "delay",
+        "delay_head",
         "wrench_std",
         "obs_std",
         "obs",
@@ -60,8 +63,11 @@ class Batch:
         self.J = np.repeat(plant.inertia[None], n, axis=0)
         self.Jinv = np.repeat(plant.inertia_inv[None], n, axis=0)
         self.timing = np.zeros((n, 2))
-        npulse = sum(isinstance(s, (dist.WrenchPulse, dist.Wind, dist.RandomPulse)) for s in cfg.disturbances)
-        self.pulses = np.zeros((n, npulse, dist.PULSE_WIDTH))
+        self.pulses = np.zeros((n, dist.pulse_count(cfg.disturbances), dist.PULSE_WIDTH))
+        self.wind = np.zeros((n, dist.wind_count(cfg.disturbances), dist.WIND_WIDTH))
+        self.delay = np.zeros((n, plant.action_delay, K.NDELAY))
+        self.delay_head = np.zeros(n, dtype=np.int64)
+        self._hover = plant.hover_action[: K.NDELAY]
         self.noise = np.zeros((n, dist.WRENCH_NOISE_WIDTH))
         self.obs_noise = np.zeros((n, dist.OBS_NOISE_WIDTH))
         self.wrench_std = np.zeros((n, dist.WRENCH_NOISE_WIDTH))
@@ -116,11 +122,14 @@ class Batch:
             self.x[i] = x0
             self.t[i] = 0.0
             self.mass[i] = plant.mass * comp.mass_scale
-            self.J[i] = plant.inertia * comp.inertia_scale
+            self.J[i] = comp.episode_inertia(plant.inertia)
             self.Jinv[i] = np.linalg.inv(self.J[i])
             self.timing[i, K.TIMING_T] = cfg.timing_law or 0.0
             self.timing[i, K.TIMING_THETA_START] = x0[THETA]
             self.pulses[i] = comp.pulses
+            self.wind[i] = comp.wind
+            self.delay[i] = self._hover  # the wrench "chosen" before the episode: hover (zeros without gravity)
+            self.delay_head[i] = 0
             self.wrench_std[i] = comp.wrench_std
             self.obs_std[i] = comp.obs_std
             self.noise[i] = 0.0

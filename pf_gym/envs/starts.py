@@ -14,6 +14,7 @@ import numpy as np
 from pf_gym._validate import finite_number
 from pf_gym.algebra import quat
 from pf_gym.envs.config import TaskConfig, max_theta_dot
+from pf_gym.envs.kernel import TUBE_RESET_COARSE, TUBE_RESET_WINDOW
 from pf_gym.model.dynamics import make_state
 from pf_gym.model.references import table as T
 
@@ -129,6 +130,12 @@ def initial_state(cfg: TaskConfig, rng: np.random.Generator, options: dict | Non
         if value > limit:
             what = "distance to p_d(theta)" if name == "p" else "norm"
             raise ValueError(f"reset option {name!r}: {what} {value:g} exceeds the divergence limit {limit:g}")
+    if cfg.tube_radius is not None:  # the kernel's reset search, so both find the same closest point
+        _, contour = cfg.table.closest(p, theta, half_window=TUBE_RESET_WINDOW * span, n_coarse=TUBE_RESET_COARSE)
+        if float(contour) > cfg.tube_radius:
+            raise ValueError(
+                f"reset: the start's distance to the path {float(contour):g} m exceeds tube_radius = {cfg.tube_radius:g} m"
+            )
     return make_state(p, v, q, w, theta, theta_dot)
 
 

@@ -23,7 +23,7 @@ from gymnasium.vector.utils import batch_space
 from pf_gym._validate import integer
 from pf_gym.envs import kernel as K
 from pf_gym.envs.config import PlantShortcuts, TaskConfig, action_high_f32, observation_bounds
-from pf_gym.envs.info import infos_from_aux
+from pf_gym.envs.info import InfoExtras, infos_from_aux
 from pf_gym.envs.simulator import Batch
 from pf_gym.envs.starts import RESET_OPTIONS, split_options  # noqa: F401 - re-exported
 from pf_gym.model.dynamics import NU
@@ -121,7 +121,10 @@ class PoseFollowingVectorEnv(PlantShortcuts, VectorEnv):
 
     The single env's keys, each an array over the bodies with its ``_key``
     mask: float arrays ``(N,)`` for the scalars, ``disturbance`` ``(N, 6)``,
-    ``action_clipped`` bool ``(N,)``, ``failure`` object ``(N,)`` of strings.
+    ``action_clipped`` bool ``(N,)``, ``failure`` object ``(N,)`` of strings;
+    and the keys plant options add (``contour_error`` ``(N,)``,
+    ``applied_action`` ``(N, 7)``, ``episode_mass`` ``(N,)``,
+    ``episode_inertia`` ``(N, 3, 3)``; :class:`~pf_gym.envs.info.InfoExtras`).
 
     ## Arguments
 
@@ -201,6 +204,7 @@ class PoseFollowingVectorEnv(PlantShortcuts, VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, n)
 
         self._batch = Batch(cfg, n)
+        self._extras = InfoExtras(cfg)
         self._u = np.zeros((n, NU))
         self._rngs: list = [None] * n
         self._seeds: list = [None] * n
@@ -292,7 +296,8 @@ class PoseFollowingVectorEnv(PlantShortcuts, VectorEnv):
     # -- info --------------------------------------------------------------------------
     def _infos(self, rows: np.ndarray | None = None) -> dict:
         """Batched ``info`` (:func:`pf_gym.envs.info.infos_from_aux`); with ``rows`` (bool mask) only those carry values."""
-        return infos_from_aux(self._batch.aux, rows)
+        info = infos_from_aux(self._batch.aux, rows)
+        return self._extras.add_batched(info, self._batch, rows) if self._extras.any else info
 
     def _obs(self) -> np.ndarray:
         return self._batch.obs.copy() if self.copy else self._batch.obs

@@ -13,6 +13,8 @@ a ``ValueError`` naming it. Every random draw uses the env's ``np_random``.
 ``observation_noise`` :class:`ObservationNoise` -- Gaussian noise on the observed state
 ``mass_randomization`` :class:`MassRandomization` -- per-reset scaling of m and J
 ``random_pulse``     :class:`RandomPulse` -- a pulse with random window, direction, size per reset
+``random_wind``      :class:`~pf_gym.model.random_specs.RandomWind` -- a smooth random force process per reset
+``model_mismatch``   :class:`~pf_gym.model.random_specs.ModelMismatch` -- per-reset m and full J, hidden from controllers
 ===================  ===============================================================
 
 Frames: ``"world"``; ``"body"`` (rotated by the body attitude ``q``);
@@ -28,7 +30,10 @@ from typing import Any, Sequence
 import numba as nb
 import numpy as np
 
-from pf_gym._validate import float_array, vector
+from pf_gym.model.random_specs import WIND_WIDTH, ModelMismatch, RandomWind, mismatched_inertia
+from pf_gym.model.random_specs import interval as _interval
+from pf_gym.model.random_specs import std3 as _std3
+from pf_gym.model.random_specs import vec3 as _vec3
 
 FRAMES = {"world": 0, "body": 1, "path": 2}
 WINDOWS = {"always": 0, "theta": 1, "time": 2}
@@ -67,6 +72,12 @@ def pulse_on(row, theta, t):
     return kind == WINDOW_ALWAYS
 
 
+def _frame(value, name: str) -> str:
+    if not isinstance(value, str) or value not in FRAMES:
+        raise ValueError(f"{name} must be one of {sorted(FRAMES)}, got {value!r}")
+    return value
+
+
 def pulse_row(kind: int, window, force, force_frame: int, torque, torque_frame: int) -> np.ndarray:
     """One row of the pulse layout above."""
     row = np.zeros(PULSE_WIDTH)
@@ -78,34 +89,6 @@ def pulse_row(kind: int, window, force, force_frame: int, torque, torque_frame: 
     row[PULSE_TORQUE_FRAME] = torque_frame
     row[PULSE_ENABLED] = 1.0
     return row
-
-
-def _vec3(value, name: str) -> tuple:
-    return tuple(float(v) for v in vector(value, 3, name))
-
-
-def _std3(value, name: str) -> tuple:
-    a = float_array(value)
-    if a is not None and a.shape in ((), (1,)):
-        a = np.broadcast_to(a.reshape(()), (3,))
-    if a is None or a.shape != (3,) or not np.all(np.isfinite(a)) or np.any(a < 0):
-        raise ValueError(f"{name} must be a non-negative number or 3 non-negative numbers, got {value!r}")
-    return tuple(float(v) for v in a)
-
-
-def _interval(value, name: str, positive: bool = False) -> tuple:
-    a = float_array(value)
-    if a is None or a.shape != (2,) or not np.all(np.isfinite(a)) or a[1] < a[0]:
-        raise ValueError(f"{name} must be an interval (lo, hi) with lo <= hi, got {value!r}")
-    if positive and a[0] < 0:
-        raise ValueError(f"{name} must be non-negative, got {value!r}")
-    return float(a[0]), float(a[1])
-
-
-def _frame(value, name: str) -> str:
-    if not isinstance(value, str) or value not in FRAMES:
-        raise ValueError(f"{name} must be one of {sorted(FRAMES)}, got {value!r}")
-    return value
 
 
 @dataclass(frozen=True)
@@ -259,6 +242,8 @@ SPECS = {
     "observation_noise": ObservationNoise,
     "mass_randomization": MassRandomization,
     "random_pulse": RandomPulse,
+    "random_wind": RandomWind,
+    "model_mismatch": ModelMismatch,
 }
 
 
@@ -309,10 +294,13 @@ class Compiled:
     """Per-episode arrays the kernel consumes (see :mod:`pf_gym.envs.kernel`)."""
 
     pulses: np.ndarray = field(default_factory=lambda: np.zeros((0, PULSE_WIDTH)))
+    wind: np.ndarray = field(default_factory=lambda: np.zeros((0, WIND_WIDTH)))
     wrench_std: np.ndarray = field(default_factory=lambda: np.zeros(WRENCH_NOISE_WIDTH))
     obs_std: np.ndarray = field(default_factory=lambda: np.zeros(OBS_NOISE_WIDTH))
     mass_scale: float = 1.0
     inertia_scale: float = 1.0
+    #: :class:`ModelMismatch` draws (moment scales, axes rotation), in the order of the specs
+    mismatch: list = field(default_factory=list)
 
     @property
     def has_wrench_noise(self) -> bool:
@@ -322,10 +310,33 @@ class Compiled:
     def has_obs_noise(self) -> bool:
         return bool(np.any(self.obs_std > 0))
 
+    def episode_inertia(self, inertia: np.ndarray) -> np.ndarray:
+        """The episode's inertia from the nominal one: ``inertia_scale · J``, then each mismatch draw."""
+        j = inertia * self.inertia_scale
+        for scales, rotation in self.mismatch:
+            j = mismatched_inertia(j, scales, rotation)
+        return j
+
+
+def pulse_count(specs) -> int:
+    """Rows of the ``pulses`` array that ``specs`` fill (one per pulse, wind and random pulse)."""
+    return sum(isinstance(s, (WrenchPulse, Wind, RandomPulse)) for s in specs)
+
+
+def wind_count(specs) -> int:
+    """Rows of the ``wind`` array that ``specs`` fill (:attr:`RandomWind.n_rows` each)."""
+    return sum(s.n_rows for s in specs if isinstance(s, RandomWind))
+
+
+def randomizes_model(specs) -> bool:
+    """Whether ``specs`` make the episode's mass or inertia differ from the nominal plant."""
+    return any(isinstance(s, (MassRandomization, ModelMismatch)) for s in specs)
+
 
 def compile_episode(specs, rng: np.random.Generator) -> Compiled:
-    """Draw this episode's random parts and flatten the specs for the kernel."""
+    """Draw this episode's random parts and flatten the specs for the kernel (draws in the order of ``specs``)."""
     rows = []
+    wind = []
     c = Compiled()
     ws = np.zeros(WRENCH_NOISE_WIDTH)
     os_ = np.zeros(OBS_NOISE_WIDTH)
@@ -341,7 +352,14 @@ def compile_episode(specs, rng: np.random.Generator) -> Compiled:
         elif isinstance(s, MassRandomization):
             c.mass_scale *= rng.uniform(*s.mass_range)
             c.inertia_scale *= rng.uniform(*s.inertia_range)
+        elif isinstance(s, RandomWind):
+            wind.append(s.rows(rng))
+        elif isinstance(s, ModelMismatch):
+            ms, scales, rot = s.sample(rng)
+            c.mass_scale *= ms
+            c.mismatch.append((scales, rot))
     c.pulses = np.array(rows).reshape(-1, PULSE_WIDTH) if rows else np.zeros((0, PULSE_WIDTH))
+    c.wind = np.concatenate(wind) if wind else np.zeros((0, WIND_WIDTH))
     c.wrench_std = ws
     c.obs_std = os_
     return c

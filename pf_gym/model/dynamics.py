@@ -9,9 +9,12 @@ State ``x_Γ = [p, ṗ, q, ω, θ, θ̇]`` (15 floats) and input
 * ``f`` -- force in the **world** frame (N); ``τ`` -- torque in the **body** frame (N·m);
 * ``θ``, ``θ̇``, ``θ̈`` -- the pose parameter and its derivatives (the virtual states/input).
 
-Equations (eq. 1, 4; no gravity)::
+Equations (eq. 1, 4; with an optional uniform gravity ``g``, world frame)::
 
-    ṗ = v,   v̇ = f / m,   q̇ = ½ q ∘ [0, ω],   ω̇ = J⁻¹ (τ − ω × J ω),   θ̇ = θ̇,   θ̈ = u_θ
+    ṗ = v,   v̇ = f / m + g,   q̇ = ½ q ∘ [0, ω],   ω̇ = J⁻¹ (τ − ω × J ω),   θ̇ = θ̇,   θ̈ = u_θ
+
+(the env adds ``m g`` to the force it integrates, so :func:`rk4_body` sees the
+total force; ``g = 0`` is the paper's free body).
 
 for any mass and any symmetric positive-definite ``J`` (not only ``J ∝ I``).
 Integration: classical RK4 with the input held over the step (zero-order hold),
@@ -24,7 +27,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from pf_gym.algebra.compiled import NJIT, matvec, qmul, vadd, vcross, vscale, vsub
+from pf_gym.algebra.compiled import NJIT, matvec, qmul, qrot, vadd, vcross, vscale, vsub
 
 # --- state and input layout (the one definition; kernels index with the X_*/U_* offsets) ----
 NX = 15  #: length of the state vector
@@ -128,6 +131,23 @@ def _rhs(v, q, w, thd, f, tau, thdd, minv, J, Jinv):
 
 
 @nb.njit(inline="always")
+def dual_drift(p, v, q, wb, J, Jinv, g):
+    """``F̂ = a + ε(p × a + ṗ × ω_w + g)`` of eq. (12d), world frame, with ``a = −R J⁻¹(ω × Jω)``.
+
+    The dual twist ``ω̂ = [0, ω_w] + ε[0, ṗ + p × ω_w]`` (eq. 12b) has
+    ``ω̂̇ = ω̇_w + ε(p̈ + ṗ × ω_w + p × ω̇_w)`` (12c). With eq. (1b) ``ω̇_w = a +
+    R J⁻¹τ`` (the sign of (12d)'s ``a`` is a known slip: (1b) gives a minus) and
+    ``p̈ = f/m + g``, the terms fixed by the state are ``F̂`` and the input terms
+    ``Û = R J⁻¹τ + ε(f/m + p × R J⁻¹τ)``: ``ω̂̇ = F̂ + Û``. Gravity enters only
+    the dual part of ``F̂``. Returns ``(a, b)`` with ``F̂ = [0, a] + ε[0, b]``;
+    ``p, v, g`` world, ``q`` body → world, ``wb`` body frame.
+    """
+    ww = qrot(q, wb)
+    a = qrot(q, vscale(-1.0, matvec(Jinv, vcross(wb, matvec(J, wb)))))
+    return a, vadd(vadd(vcross(p, a), vcross(v, ww)), g)
+
+
+@nb.njit(inline="always")
 def _q_axpy(q, s, d):
     return (q[0] + s * d[0], q[1] + s * d[1], q[2] + s * d[2], q[3] + s * d[3])
 
@@ -190,11 +210,12 @@ def rk4_batch(x, u, mass, J, Jinv, dt, substeps):
 
 
 # --- Python API --------------------------------------------------------------
-def integrate(x, u, dt: float, mass: float = 1.0, inertia=(0.01, 0.01, 0.01), substeps: int = 1) -> np.ndarray:
+def integrate(x, u, dt: float, mass: float = 1.0, inertia=(0.01, 0.01, 0.01), substeps: int = 1, gravity=None) -> np.ndarray:
     """Return the state(s) ``x`` advanced by ``dt`` under the held input(s) ``u``.
 
     ``x`` has shape ``(..., 15)`` and ``u`` ``(..., 7)`` (broadcasting); ``dt``
-    may be negative (integrates backwards). Same compiled RK4 as the envs.
+    may be negative (integrates backwards). ``gravity`` (world 3-vector, m/s²,
+    default none) adds ``m g`` to the force. Same compiled RK4 as the envs.
     """
     x = np.asarray(x, dtype=np.float64)
     u = np.asarray(u, dtype=np.float64)
@@ -217,6 +238,12 @@ def integrate(x, u, dt: float, mass: float = 1.0, inertia=(0.01, 0.01, 0.01), su
         raise ValueError(f"the batch shapes of x {x.shape} and u {u.shape} do not broadcast") from None
     xb = np.ascontiguousarray(np.broadcast_to(x, shape + (NX,)).reshape(-1, NX)).copy()
     ub = np.ascontiguousarray(np.broadcast_to(u, shape + (NU,)).reshape(-1, NU))
+    if gravity is not None:
+        g = np.asarray(gravity, dtype=np.float64)
+        if g.shape != (3,) or not np.all(np.isfinite(g)):
+            raise ValueError(f"gravity must be None or 3 finite numbers (world frame, m/s^2), got {gravity!r}")
+        ub = ub.copy()
+        ub[:, F] += float(mass) * g
     n = xb.shape[0]
     rk4_batch(
         xb,

@@ -9,7 +9,9 @@ and publishes it as ``env.unwrapped.plant`` (and ``vector_env.plant``);
 controllers read it through :func:`pf_gym.envs.plant_of`, whatever wraps the env.
 
 The values are *nominal*: a disturbance that randomizes the mass or inertia per
-episode changes the simulated body, not this description.
+episode (``mass_randomization``, ``model_mismatch``) changes the simulated body,
+not this description, and neither the observation nor anything a controller is
+given carries the episode's true values.
 """
 
 from __future__ import annotations
@@ -57,6 +59,18 @@ class Plant:
         Episode time limit (s).
     theta_tolerance : float
         The episode ends when ``θ ≥ θf − theta_tolerance``.
+    gravity : ndarray (3,)
+        Uniform gravity ``g`` (world frame, m/s²; zeros: the paper's free body):
+        ``m p̈ = f + m g + f_dist`` (read-only).
+    action_delay : int
+        The plant applies the wrench ``(f, τ)`` chosen this many control periods
+        earlier (``θ̈`` acts at once: it is the controller's own virtual input).
+    force_norm_limit, torque_norm_limit : float or None
+        ``‖f‖ ≤ F``, ``‖τ‖ ≤ T`` on top of the per-axis box (``None``: box only).
+    arrival_radius : float or None
+        Reaching θf counts as arriving only within this Cartesian error (m).
+    tube_radius : float or None
+        A contour error (distance to the path) above it ends the episode as a failure (m).
     """
 
     mass: float
@@ -69,14 +83,33 @@ class Plant:
     timing_law: float | None = None
     max_time: float = 120.0
     theta_tolerance: float = 1e-3
+    gravity: np.ndarray = (0.0, 0.0, 0.0)
+    action_delay: int = 0
+    force_norm_limit: float | None = None
+    torque_norm_limit: float | None = None
+    arrival_radius: float | None = None
+    tube_radius: float | None = None
 
     def __post_init__(self):
         object.__setattr__(self, "inertia", _frozen(self.inertia))
         object.__setattr__(self, "action_high", _frozen(self.action_high))
-        if self.inertia.shape != (3, 3) or self.action_high.shape != (NU,):
+        object.__setattr__(self, "gravity", _frozen(self.gravity))
+        if self.inertia.shape != (3, 3) or self.action_high.shape != (NU,) or self.gravity.shape != (3,):
             raise ValueError(
-                f"Plant: inertia must be 3x3 and action_high ({NU},), got {self.inertia.shape}, {self.action_high.shape}"
+                f"Plant: inertia must be 3x3, action_high ({NU},) and gravity (3,), got "
+                f"{self.inertia.shape}, {self.action_high.shape}, {self.gravity.shape}"
             )
+
+    @property
+    def has_gravity(self) -> bool:
+        return bool(np.any(self.gravity != 0.0))
+
+    @property
+    def hover_action(self) -> np.ndarray:
+        """The action that holds the body at rest against gravity: ``[−m g, 0, 0]`` (7,) (zeros without gravity)."""
+        u = np.zeros(NU)
+        u[:3] = -self.mass * self.gravity
+        return u
 
     @cached_property
     def inertia_inv(self) -> np.ndarray:
@@ -110,5 +143,7 @@ class Plant:
     def __repr__(self) -> str:
         return (
             f"Plant(mass={self.mass:g}, inertia={self.inertia.tolist()}, dt={self.dt:g}, substeps={self.substeps}, "
-            f"reference={self.reference.name!r}, timing_law={self.timing_law}, max_time={self.max_time:g})"
+            f"reference={self.reference.name!r}, timing_law={self.timing_law}, max_time={self.max_time:g}, "
+            f"gravity={self.gravity.tolist()}, action_delay={self.action_delay}, force_norm_limit={self.force_norm_limit}, "
+            f"torque_norm_limit={self.torque_norm_limit}, arrival_radius={self.arrival_radius}, tube_radius={self.tube_radius})"
         )
