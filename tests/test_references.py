@@ -28,7 +28,7 @@ from pf_gym.model.references import (
     make_reference,
 )
 
-BUILTINS = ["sine", "spatial", "helix", "line"]
+BUILTINS = ["sine", "spatial", "helix", "line", "track", "figure8", "climb"]
 _CACHE: dict = {}
 
 

@@ -14,6 +14,7 @@ import inspect
 from pf_gym.model.references.base import Frame, Path, Reference
 from pf_gym.model.references.curves import CallablePath, Helix, Line, SinePath, WaypointSpline
 from pf_gym.model.references.frames import AttitudeFunction, PlanarFrame, RotationMinimizingFrame
+from pf_gym.model.references.tracks import ClimbPath, CurvatureTrack, FigureEight
 
 __all__ = [
     "Reference",
@@ -24,6 +25,9 @@ __all__ = [
     "Helix",
     "Line",
     "CallablePath",
+    "CurvatureTrack",
+    "FigureEight",
+    "ClimbPath",
     "PlanarFrame",
     "RotationMinimizingFrame",
     "AttitudeFunction",
@@ -70,12 +74,36 @@ def _line(*, start=(0.0, 0.0, 0.0), end=(1.0, 0.0, 0.0), up=(0.0, 0.0, 1.0)):
     return Reference(Line(start, end), RotationMinimizingFrame(up, 64), name="line")
 
 
+def _track(*, ramp=0.3, climb=1.5, up=(0.0, 0.0, 1.0), n_steps=20000):
+    """Closed track (:class:`CurvatureTrack`): straights, a tight (0.6 m) and a wide (2 m) 90° turn per half,
+    a 1.5 m climb and descent; about 24.2 m; rotation-minimising frame."""
+    return Reference(CurvatureTrack(ramp=ramp, climb=climb), RotationMinimizingFrame(up, n_steps), name="track")
+
+
+def _figure8(*, a=2.5, b=2.0, h=0.5, center=(0.0, 0.0, 0.0), up=(0.0, 0.0, 1.0), n_steps=20000):
+    """3-D figure-eight (:class:`FigureEight`) + rotation-minimising frame."""
+    return Reference(FigureEight(a, b, h, center), RotationMinimizingFrame(up, n_steps), name="figure8")
+
+
+def _climb(*, length=6.0, height=3.0, weave=1.0, up=(0.0, 0.0, 1.0), n_steps=20000):
+    """Climbing path (:class:`ClimbPath`): 3 m up over 6 m, weaving ±1 m; rotation-minimising frame."""
+    return Reference(ClimbPath(length, height, weave), RotationMinimizingFrame(up, n_steps), name="climb")
+
+
 #: name → factory (keyword-only arguments) of the built-in references.
-REFERENCES = {"sine": _sine, "spatial": _spatial, "helix": _helix, "line": _line}
+REFERENCES = {
+    "sine": _sine,
+    "spatial": _spatial,
+    "helix": _helix,
+    "line": _line,
+    "track": _track,
+    "figure8": _figure8,
+    "climb": _climb,
+}
 
 
 def make_reference(name: str, **kwargs) -> Reference:
-    """Built-in reference by name (``"sine"``, ``"spatial"``, ``"helix"``, ``"line"``).
+    """Built-in reference by name (``"sine"``, ``"spatial"``, ``"helix"``, ``"line"``, ``"track"``, ``"figure8"``, ``"climb"``).
 
     ``kwargs`` go to the factory in :data:`REFERENCES`; unknown names raise
     ``ValueError`` listing the valid ones, unknown keyword arguments ``TypeError``
