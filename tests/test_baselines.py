@@ -121,10 +121,10 @@ def random_states(ref, rng, n, theta_dot=(0.02, 0.3), knot_margin=0.0):
     return make_state(p, rng.standard_normal((n, 3)), q, rng.standard_normal((n, 3)), th, rng.uniform(*theta_dot, n))
 
 
-def time_derivative(f, x, u, inertia, h=1e-4):
+def time_derivative(f, x, u, inertia, h=1e-4, gravity=None, mass=1.0):
     """d/dt f(x(t)) at t = 0 along the plant under the held input ``u``: 5-point central
     difference of states integrated forwards and backwards (RK4, 4 substeps each)."""
-    fs = {k: f(integrate(x, u, k * h, inertia=inertia, substeps=4)) for k in (-2, -1, 1, 2)}
+    fs = {k: f(integrate(x, u, k * h, mass=mass, inertia=inertia, substeps=4, gravity=gravity)) for k in (-2, -1, 1, 2)}
     return (8.0 * (fs[1] - fs[-1]) - (fs[2] - fs[-2])) / (12.0 * h)
 
 
@@ -214,6 +214,41 @@ def test_decoupled_pd_imposes_two_pd_loops():
     assert rel_err(time_derivative(e_v, x, u, ANISO), target_p) <= 1e-6
     assert rel_err(time_derivative(e_w, x, u, ANISO), target_w) <= 1e-6
     np.testing.assert_allclose(u[:, 6], THETA_LAWS["sinusoidal"][1](ref, x, 1.0), rtol=1e-7, atol=1e-9)
+
+
+GRAVITY = (0.5, -1.0, -9.81)
+
+
+def test_pose_following_with_gravity_imposes_the_designed_error_dynamics():
+    """With ``m p̈ = f + m g`` the law cancels g through F̂'s dual part (eq. 12d): the closed loop is still
+    ω̂̇_e = −2k̂p⊙ln(λq̂_e) − k̂v⊙ω̂_e (anisotropic J, mass 1.7); a law that ignores g misses it by ~g."""
+    kw = dict(reference="spatial", inertia=ANISO, mass=1.7)
+    env = env_of(gravity=GRAVITY, **kw)
+    ref = env.unwrapped.reference
+    x = random_states(ref, np.random.default_rng(17), 16, knot_margin=4 * env.unwrapped.config.table.h)
+    qe, we = state_to_error(x, ref)
+    for gains in (GAINS, {"kp": 3.0, "kv": 3.0}):
+        u, _ = baselines.make("pose-following", env, profile="sinusoidal", **gains).predict(x)
+        dwe = time_derivative(lambda s: state_to_error(s, ref)[1], x, u, ANISO, gravity=GRAVITY, mass=1.7)
+        kp, kv = (KP, KV) if gains is GAINS else (3.0, 3.0)
+        assert rel_err(dwe, dq_error_target(kp, kv, qe, we)) <= 1e-6
+    blind, _ = baselines.make("pose-following", env_of(**kw), profile="sinusoidal", **GAINS).predict(x)
+    dwe = time_derivative(lambda s: state_to_error(s, ref)[1], x, blind, ANISO, gravity=GRAVITY, mass=1.7)
+    assert rel_err(dwe, dq_error_target(KP, KV, qe, we)) > 1e-2
+
+
+def test_decoupled_pd_with_gravity_imposes_two_pd_loops():
+    """The decoupled position loop's −m g feedforward: ë_p = −k_pt e_p − k_vt e_v with gravity on."""
+    env = env_of(reference="sine", inertia=ANISO, mass=0.8, gravity=GRAVITY)
+    ref = env.unwrapped.reference
+    x = random_states(ref, np.random.default_rng(19), 16)
+    u, _ = baselines.make("decoupled-pd", env, profile="sinusoidal", **GAINS).predict(x)
+
+    def e_v(s):
+        return s[:, 3:6] - s[:, 14:15] * ref.d_position(s[:, 13])
+
+    target = -3.0 * (x[:, :3] - ref.position(x[:, 13])) - 5.0 * e_v(x)
+    assert rel_err(time_derivative(e_v, x, u, ANISO, gravity=GRAVITY, mass=0.8), target) <= 1e-6
 
 
 def test_feedforward_rates_integrate_to_the_tabulated_reference():

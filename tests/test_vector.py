@@ -33,6 +33,17 @@ NOISY = [
 ]
 # pose-following with failures (max_position_error) and truncation (max_time)
 FOLLOW = dict(reference="sine", dt=5e-3, max_time=0.2, max_position_error=0.5, disturbances=NOISY, table_nodes=257)
+# every plant option on at once: gravity, delay, norm limits, tube, arrival radius, model mismatch, random wind
+OPTIONS = dict(
+    FOLLOW,
+    gravity=9.81,
+    action_delay=2,
+    force_norm_limit=40.0,
+    torque_norm_limit=2.0,
+    tube_radius=0.31,
+    arrival_radius=0.05,
+    disturbances=[*NOISY, dist.ModelMismatch(), dist.RandomWind(std=20.0, time_scale=0.05, harmonics=4)],
+)
 # pose-tracking on a fast clock: episodes end by reaching θf (T = 0.1 s)
 TRACK = dict(reference="sine", dt=5e-3, timing_law=0.1, max_time=1.0, disturbances=NOISY[:2], table_nodes=257)
 
@@ -118,10 +129,14 @@ def test_bad_arguments_are_named():
 
 # --------------------------------------------------------------------------- equivalence with single envs
 @pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP, AutoresetMode.DISABLED])
-@pytest.mark.parametrize("task", ["follow", "track"])
+@pytest.mark.parametrize("task", ["follow", "track", "options"])
 def test_trajectories_equal_sync_vector_env_of_single_envs(mode, task):
     n, steps = 5, 110
-    kwargs, ctrl_name, limit = (FOLLOW, "pose-following", None) if task == "follow" else (TRACK, "pose-tracking", 15)
+    kwargs, ctrl_name, limit = {
+        "follow": (FOLLOW, "pose-following", None),
+        "track": (TRACK, "pose-tracking", 15),
+        "options": (OPTIONS, "pose-following", None),
+    }[task]
     venv, sync = make_pair(n, kwargs, mode, max_episode_steps=limit)
     ctrl = baselines.make(ctrl_name, venv)
     rng = np.random.default_rng(1)
@@ -150,7 +165,7 @@ def test_trajectories_equal_sync_vector_env_of_single_envs(mode, task):
             obs = out_v[0]
     # the run must exercise the episode ends it is meant to test
     assert ends["truncated"] > 0
-    assert ends["failure" if task == "follow" else "theta_end"] > 0, ends
+    assert ends["failure" if task != "track" else "theta_end"] > 0, ends
 
 
 def test_next_step_autoreset_semantics():
@@ -213,10 +228,11 @@ def test_reset_mask_resets_only_masked_bodies():
     assert info["t"][1] == 0.0 and venv.time[0] > 0.0 and venv.time[1] == 0.0
 
 
-def test_threaded_step_equals_serial_step(monkeypatch):
+@pytest.mark.parametrize("options", [False, True])
+def test_threaded_step_equals_serial_step(monkeypatch, options):
     monkeypatch.setattr(vector, "MIN_ROWS_PER_THREAD", 32)  # thread even a small batch
     n = 100  # 3 threads: chunks of 33, 34, 33 bodies
-    kw = dict(FOLLOW, disturbances=NOISY[:4], max_position_error=5.0)  # incl. per-body mass and inertia
+    kw = dict(OPTIONS if options else FOLLOW, disturbances=NOISY[:4], max_position_error=5.0)  # incl. per-body mass and inertia
     serial, threaded = PoseFollowingVectorEnv(n, **kw), PoseFollowingVectorEnv(n, threads=3, **kw)
     assert [rows for _, rows in threaded._chunks] == [slice(0, 33), slice(33, 67), slice(67, 100)]
     ctrl = baselines.make("pose-following", serial)

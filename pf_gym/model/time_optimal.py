@@ -17,8 +17,10 @@ time-optimal path parameterization based on reachability analysis", IEEE T-RO
   (body frame) and, if set, ``‖τ‖ ≤ torque_norm_limit``.
 
 A norm limit is replaced by the circumscribed polyhedron ``n_k · w ≤ limit``
-over ``norm_faces`` unit directions (a Fibonacci sphere), which contains the
-ball: the feasible set only grows. Dropped: the action bound on ``θ̈`` (a
+over the six axis directions and ``norm_faces`` unit directions of a
+Fibonacci sphere (covering angle under 4° for the default 512: the polyhedron
+reaches at most ``limit / cos 4°`` in any direction, exactly ``limit`` along
+the axes), which contains the ball: the feasible set only grows. Dropped: the action bound on ``θ̈`` (a
 virtual input), the divergence limits, disturbances, the actuator delay. Every
 dropped or relaxed constraint keeps the result a lower bound on the time of an
 exact traversal; :attr:`TimeOptimalProfile.constraints` lists those used. (A
@@ -94,9 +96,9 @@ def _polytope(box: float, norm: float | None, faces: int) -> tuple:
     """Rows ``F`` and bounds ``g`` of ``|w_i| ≤ box`` and the polyhedron around ``‖w‖ ≤ norm``."""
     rows = [np.eye(3), -np.eye(3)]
     bounds = [np.full(6, box)]
-    if norm is not None:
-        rows.append(sphere_directions(faces))
-        bounds.append(np.full(faces, norm))
+    if norm is not None:  # the axes (exact along them) and a Fibonacci sphere
+        rows += [np.eye(3), -np.eye(3), sphere_directions(faces)]
+        bounds.append(np.full(6 + faces, norm))
     return np.vstack(rows), np.concatenate(bounds)
 
 
