@@ -42,7 +42,7 @@ def test_straight_line_from_rest_is_the_closed_form_bang_time(end, kw, accel):
 
 def test_a_norm_limit_relaxed_to_a_polyhedron_still_gives_a_lower_bound():
     """Up a slanted line with ‖f‖ ≤ 12 N: the circumscribed polyhedron admits up to 12/cos(α) N in a
-    direction (α its covering angle, < 4° with 512 faces), so the bound lies between the bang times for
+    direction (α its covering angle, 3.2° with the default 2048 faces), so the bound lies between the bang times for
     12/cos(4°) N and 12 N (the acceleration along the line solves ‖a d − g‖ = F/m)."""
     d = np.array([1.0, 0.5, 3.0])
     plant = TaskConfig(reference=make_reference("line", end=d), force_norm_limit=12.0, gravity=9.81).plant
@@ -54,6 +54,15 @@ def test_a_norm_limit_relaxed_to_a_polyhedron_still_gives_a_lower_bound():
         return math.sqrt(2.0 * length / (-b + math.sqrt(b * b - (g @ g - force**2))))
 
     assert bang(12.0 / math.cos(math.radians(4.0))) <= time_optimal_bound(plant) <= bang(12.0) * (1 + 1e-4)
+
+
+def test_the_norm_polyhedron_covers_every_direction_within_its_stated_angle():
+    from pf_gym.model.time_optimal import DEFAULT_NORM_FACES, sphere_directions
+
+    d = np.vstack([np.eye(3), -np.eye(3), sphere_directions(DEFAULT_NORM_FACES)])
+    v = np.random.default_rng(0).normal(size=(100_000, 3))
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    assert np.degrees(np.arccos(np.clip((v @ d.T).max(axis=1), -1, 1))).max() < 3.3
 
 
 def test_circle_speed_settles_on_the_centripetal_limit():
@@ -80,7 +89,7 @@ def test_the_profile_respects_the_limits_and_converges_in_the_grid():
     f = plant.mass * (ref.d_position(th) * u[:, None] + ref.dd_position(th) * x[:, None] - plant.gravity)
     inner = slice(5, -5)  # one-sided differences at the ends
     assert np.abs(f[inner]).max() <= 12.0 * 1.01
-    assert np.linalg.norm(f[inner], axis=1).max() <= 13.0 * 1.01 / math.cos(math.radians(6))
+    assert np.linalg.norm(f[inner], axis=1).max() <= 13.0 * 1.01 / math.cos(math.radians(3.3))
     fine = time_optimal(plant, n_grid=4000).total_time
     assert abs(prof.total_time - fine) <= 1e-3 * fine
     assert time_optimal(plant, rotational=False).total_time <= prof.total_time * (1 + 1e-9)

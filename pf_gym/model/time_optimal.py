@@ -18,9 +18,9 @@ time-optimal path parameterization based on reachability analysis", IEEE T-RO
 
 A norm limit is replaced by the circumscribed polyhedron ``n_k · w ≤ limit``
 over the six axis directions and ``norm_faces`` unit directions of a
-Fibonacci sphere (covering angle under 4° for the default 512: the polyhedron
-reaches at most ``limit / cos 4°`` in any direction, exactly ``limit`` along
-the axes), which contains the ball: the feasible set only grows. Dropped: the action bound on ``θ̈`` (a
+Fibonacci sphere (covering angle 3.2° for the default 2048, measured: the
+polyhedron reaches at most ``limit / cos 3.2° ≈ 1.0016 limit`` in any
+direction, exactly ``limit`` along the axes), which contains the ball: the feasible set only grows. Dropped: the action bound on ``θ̈`` (a
 virtual input), the divergence limits, disturbances, the actuator delay. Every
 dropped or relaxed constraint keeps the result a lower bound on the time of an
 exact traversal; :attr:`TimeOptimalProfile.constraints` lists those used. (A
@@ -46,7 +46,7 @@ from pf_gym._validate import finite_number, integer
 from pf_gym.algebra import quat
 
 #: directions of the polyhedron that replaces a norm limit
-DEFAULT_NORM_FACES = 512
+DEFAULT_NORM_FACES = 2048
 DEFAULT_GRID = 2000
 
 
