@@ -43,7 +43,9 @@ def run(cfg: TaskConfig, profile, seeds: int, radius: float, **law) -> dict:
     while active.any():
         u, _ = ctrl.predict(b.obs)
         u[~active] = cfg.plant.hover_action
-        peak = np.maximum(peak, [np.abs(u[active, :3]).max(), np.linalg.norm(u[active, :3], axis=1).max(), np.abs(u[active, 3:6]).max()])
+        peak = np.maximum(
+            peak, [np.abs(u[active, :3]).max(), np.linalg.norm(u[active, :3], axis=1).max(), np.abs(u[active, 3:6]).max()]
+        )
         b.step(u)
         steps += active
         clipped += active & (b.aux[:, K.A_CLIP] > 0)
@@ -81,7 +83,9 @@ def main(argv=None) -> None:
     except ValueError as e:
         bound = f"none ({e})"
     print(f"task {kw}; length {plant.reference.length:.2f} m; time-optimal bound {bound}")
-    print(f"{'profile':>12} {'clip frac':>9} {'worst ep':>8} {'max|f_i|':>8} {'max‖f‖':>7} {'max|τ_i|':>8} {'arrival':>8}  failures")
+    print(
+        f"{'profile':>12} {'clip frac':>9} {'worst ep':>8} {'max|f_i|':>8} {'max‖f‖':>7} {'max|τ_i|':>8} {'arrival':>8}  failures"
+    )
     for name in ns.profiles.split(","):
         spec = float(name) if name.replace(".", "", 1).isdigit() else name
         r = run(cfg, spec, ns.seeds, ns.radius)

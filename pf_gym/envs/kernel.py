@@ -199,7 +199,19 @@ def _clip_obs(o, c):
 
 
 @nb.njit(inline="always")
-def _applied_wrench(b, i, u, ua, c):
+def _scale_to_norm(ua, j, lim):
+    """Scale ``ua[j:j+3]`` down to norm ``lim`` if it is longer; whether it was."""
+    nrm = math.sqrt(ua[j] ** 2 + ua[j + 1] ** 2 + ua[j + 2] ** 2)
+    if nrm <= lim:
+        return False
+    s = lim / nrm
+    for k in range(3):
+        ua[j + k] *= s
+    return True
+
+
+@nb.njit(inline="always")
+def _applied_wrench(delay, head, i, u, ua, lo, hi, flim, tlim):
     """Write the wrench the plant applies this period to ``ua[:6]`` (delayed, then clipped); return the clip flag.
 
     With ``action_delay = k > 0`` the body's ring buffer ``b.delay[i]`` holds the
@@ -208,19 +220,17 @@ def _applied_wrench(b, i, u, ua, c):
     ``‖f‖ ≤ F``, ``‖τ‖ ≤ T`` (scaling the vector, so its direction is kept and the
     box still holds).
     """
-    kd = b.delay.shape[1]
+    kd = delay.shape[1]
     if kd > 0:
-        hd = b.delay_head[i]
+        hd = head[i]
         for k in range(NDELAY):
-            ua[k] = b.delay[i, hd, k]
-            b.delay[i, hd, k] = u[i, k]
-        b.delay_head[i] = hd + 1 if hd + 1 < kd else 0
+            ua[k] = delay[i, hd, k]
+            delay[i, hd, k] = u[i, k]
+        head[i] = hd + 1 if hd + 1 < kd else 0
     else:
         for k in range(NDELAY):
             ua[k] = u[i, k]
     ua[NDELAY] = u[i, NDELAY]
-    lo = c.action_low
-    hi = c.action_high
     clipped = 0.0
     for k in range(NU):
         v = ua[k]
@@ -230,14 +240,10 @@ def _applied_wrench(b, i, u, ua, c):
         elif v > hi[k]:
             ua[k] = hi[k]
             clipped = 1.0
-    for j, lim in ((0, c.force_norm_limit), (3, c.torque_norm_limit)):
-        if lim < math.inf:
-            nrm = math.sqrt(ua[j] ** 2 + ua[j + 1] ** 2 + ua[j + 2] ** 2)
-            if nrm > lim:
-                s = lim / nrm
-                for k in range(3):
-                    ua[j + k] *= s
-                clipped = 1.0
+    if flim < math.inf and _scale_to_norm(ua, 0, flim):
+        clipped = 1.0
+    if tlim < math.inf and _scale_to_norm(ua, 3, tlim):
+        clipped = 1.0
     return clipped
 
 
@@ -259,6 +265,15 @@ def step_batch(b, u, data, cfg):
     th0 = c.theta0
     h = c.h
     g = (c.gravity[0], c.gravity[1], c.gravity[2])
+    has_g = c.has_gravity
+    has_tube = c.has_tube
+    arrival = c.arrival_radius
+    ulo = c.action_low
+    uhi = c.action_high
+    flim = c.force_norm_limit
+    tlim = c.torque_norm_limit
+    delay = b.delay
+    head = b.delay_head
     r = np.empty(NCH)
     xold = np.empty(NX)
     ua = np.empty(NU)
@@ -272,7 +287,7 @@ def step_batch(b, u, data, cfg):
         xi = b.x[i]
         ai = b.aux[i]
         ti = b.t[i]
-        clipped = _applied_wrench(b, i, u, ua, c)
+        clipped = _applied_wrench(delay, head, i, u, ua, ulo, uhi, flim, tlim)
         # --- disturbance at the start of the period
         q = (xi[X_Q], xi[X_Q + 1], xi[X_Q + 2], xi[X_Q + 3])
         qd = q
@@ -296,7 +311,7 @@ def step_batch(b, u, data, cfg):
             ai[A_DIST + k] = fw[k]
             ai[A_DIST + 3 + k] = tb[k]
         f = (ua[0] + fw[0], ua[1] + fw[1], ua[2] + fw[2])
-        if c.has_gravity:  # m p̈ = f + m g + f_dist, with the episode's (true) mass
+        if has_g:  # m p̈ = f + m g + f_dist, with the episode's (true) mass
             mi = b.mass[i]
             f = (f[0] + mi * g[0], f[1] + mi * g[1], f[2] + mi * g[2])
         tau = (ua[3] + tb[0], ua[4] + tb[1], ua[5] + tb[2])
@@ -327,14 +342,14 @@ def step_batch(b, u, data, cfg):
                 fail = FAIL_SPEED
             elif vnorm((xi[X_W], xi[X_W + 1], xi[X_W + 2])) > c.max_angular_speed:
                 fail = FAIL_ANGULAR_SPEED
-        if c.has_tube:
+        if has_tube:
             ts, dcont = closest_point(data, th0, h, c.thetaf, pw, ai[A_THETA_STAR], c.tube_half_window, c.tube_coarse)
             ai[A_THETA_STAR] = ts
             ai[A_CONTOUR] = dcont
             if fail == FAIL_NONE and dcont > c.tube_radius:
                 fail = FAIL_TUBE
         at_end = xi[THETA] >= c.thetaf - c.theta_tolerance
-        if at_end and fail == FAIL_NONE and cart > c.arrival_radius:
+        if at_end and fail == FAIL_NONE and cart > arrival:
             fail = FAIL_OFF_PATH
         pe_old = ai[A_PE]
         ad_old = ai[A_AD]
