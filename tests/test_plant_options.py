@@ -65,7 +65,7 @@ def test_hover_action_holds_the_body_at_rest():
 # --------------------------------------------------------------------------- delay
 def test_delay_applies_the_wrench_chosen_k_periods_earlier_and_theta_ddot_at_once():
     k, n = 3, 40
-    kw = dict(gravity=9.81, dt=5e-3, reference=TRACK, table_nodes=513)
+    kw = dict(gravity=9.81, dt=5e-3, reference=TRACK, table_nodes=1025)
     delayed, plain = make(action_delay=k, **kw), make(**kw)
     rng = np.random.default_rng(0)
     chosen = rng.normal(0.0, 2.0, (n, 7)) + delayed.plant.hover_action
