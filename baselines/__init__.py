@@ -14,12 +14,14 @@ from __future__ import annotations
 
 from baselines.decoupled_pd import DecoupledPD
 from baselines.pose_following import PoseFollowing, PoseTracking
+from baselines.pose_following_local import PoseFollowingLocal
 from baselines.profiles import PRESETS, CallableProfile, Constant, DistanceProfile, Profile, Sinusoidal, make_profile
 
 REGISTRY = {
     "pose-following": PoseFollowing,
     "pose-tracking": PoseTracking,
     "decoupled-pd": DecoupledPD,
+    "pose-following-local": PoseFollowingLocal,
 }
 
 
@@ -43,6 +45,7 @@ __all__ = [
     "PoseFollowing",
     "PoseTracking",
     "DecoupledPD",
+    "PoseFollowingLocal",
     "Profile",
     "Constant",
     "Sinusoidal",

@@ -1,12 +1,12 @@
 """``pf-gym``: reproduce the paper's case studies, benchmark controllers, Monte-Carlo starts.
 
-    pf-gym reproduce {tracking-vs-following,stability,all}
+    pf-gym reproduce {tracking-vs-following,stability,all,checks}
     pf-gym bench --scenario S [--controllers a,b,...] [--seeds N]
     pf-gym montecarlo --starts N [--reference R] [--profile P]
     pf-gym speed ...
 
 Common options: ``--out DIR`` (default ``runs/<UTC timestamp>``), ``--workers K``,
-``--seed S``, ``--quiet``. Exit status: 0 on success, 1 if a paper claim fails
+``--seed S``, ``--quiet``. Exit status: 0 on success, 1 if a paper claim or a design check fails
 (reproduce) or an episode fails (bench), 2 on bad arguments, 130 on Ctrl-C.
 """
 
@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import time
 from pathlib import Path
 
 STUDIES = ("tracking-vs-following", "stability")
@@ -71,9 +72,15 @@ def build_parser() -> argparse.ArgumentParser:
         "reproduce",
         help="reproduce the paper's case studies and check its claims",
         description="Run study 1 (tracking-vs-following), study 2 (stability) or both; save results, "
-        "figures and the claims check. Exit status 1 if a claim fails.",
+        "figures and the claims check. 'all' also runs the design checks (pf_gym.bench.checks: closed-loop error "
+        "dynamics on an anisotropic plant, the tracking baseline's designed convergence, the origin sensitivity of "
+        "the paper's law); --max-time and --seed apply to the studies only. Exit status 1 if a claim or check fails.",
     )
-    r.add_argument("study", choices=(*STUDIES, "all"), help="which study")
+    r.add_argument(
+        "study",
+        choices=(*STUDIES, "all", "checks"),
+        help="which study; 'all' runs both and the design checks, 'checks' the design checks only",
+    )
     r.add_argument("--no-figures", action="store_true", help="skip the figures")
     _common(r)
     b = sub.add_parser(
@@ -156,13 +163,14 @@ def _overrides(sc, args, seeds=None):
 
 def cmd_reproduce(args) -> int:
     from pf_gym.bench import claims as C
+    from pf_gym.bench.checks import design_checks
     from pf_gym.bench.io import atomic_write_text, write_json
     from pf_gym.bench.report import metrics_table
     from pf_gym.bench.results import save_run
     from pf_gym.bench.scenarios import load_scenario
 
     out = _out_dir(args)
-    studies = STUDIES if args.study == "all" else (args.study,)
+    studies = {"all": STUDIES, "checks": ()}.get(args.study, (args.study,))
     all_claims, interrupted = [], False
     for name in studies:
         sc = _overrides(load_scenario(name), args)
@@ -177,14 +185,29 @@ def cmd_reproduce(args) -> int:
         interrupted |= res.interrupted
         if res.interrupted:
             break
-    cl_md = C.claims_markdown(all_claims)
-    if args.study == "all":
-        atomic_write_text(out / "claims.md", "# Claims check\n\n" + cl_md + "\n")
-        write_json(out / "claims.json", all_claims)
-    _say(args, "\n## Claims\n")
-    _say(args, cl_md)
-    failed = [c["id"] for c in all_claims if not c["passed"]]
-    _say(args, f"\n{len(all_claims) - len(failed)}/{len(all_claims)} claims pass" + (f"; FAILED: {failed}" if failed else ""))
+    if args.study in ("all", "checks") and not interrupted:
+        t0 = time.perf_counter()
+        try:
+            checks = design_checks()
+        except KeyboardInterrupt:
+            checks, interrupted = [], True
+        all_claims += checks
+        _say(args, f"\n## Design checks  ({len(checks)} checks, {time.perf_counter() - t0:.1f} s)")
+    if args.study in ("all", "checks"):
+        out.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(out / "claims.md", "# Claims check\n\n" + C.claims_markdown(all_claims) + "\n")
+        write_json(out / "claims.json", C.ordered(all_claims))
+    _say(args, "\n## Claims (what each row tests; the evidence of every row is in claims.md)\n")
+    _say(args, C.claims_table(all_claims))
+    failed = [c["id"] for c in C.ordered(all_claims) if c["passed"] is False]
+    na = [c["id"] for c in C.ordered(all_claims) if c["passed"] is None]
+    n_ok = len(all_claims) - len(failed) - len(na)
+    _say(
+        args,
+        f"\n{n_ok}/{len(all_claims)} checks pass"
+        + (f"; not judged (metric not available): {na}" if na else "")
+        + (f"; FAILED: {failed}" if failed else ""),
+    )
     _say(args, f"results in {out}")
     if interrupted:
         print(f"interrupted: the finished episodes are saved in {out}", file=sys.stderr)

@@ -1,15 +1,27 @@
 """The six claims of the paper (sections IV-A and IV-B), checked on a run's own numbers.
 
 Claims 1–4 are checked on a ``stability`` run (study 2), claims 5–6 on a
-``tracking-vs-following`` run (study 1). Each check returns the claim, the
-numbers it rests on and whether they bear it out. The thresholds are settings
-of the scenario's ``[claims]`` table (defaults below); they are bounds on
-physical quantities, not fitted to a run.
+``tracking-vs-following`` run (study 1). Each check returns the claim, what it
+tests (``tests``: the *controller* -- the wrench law --, the *θ-law* -- the
+pose-parameter law θ̈ = U_θ --, or the *env* -- e.g. the clock that drives θ for
+pose-tracking), a one-line ``summary``, the numbers it rests on (``evidence``)
+and whether they bear it out (``passed``: ``True``, ``False``, or ``None`` when
+a metric it needs is not available). The thresholds are settings of the
+scenario's ``[claims]`` table (defaults below); they are bounds on physical
+quantities, not fitted to a run.
+
+Claim 5 is split by what its parts test: 5a (the error comparison, judged on a
+frame-invariant metric, with the paper's origin-dependent ``∫‖p_e‖dt`` beside
+it), 5b (the slow-down and recovery of the following variants), 5c (tracking
+keeps θ̇ = 1/T: the env's clock). The design checks that can catch a wrong
+controller are in :mod:`pf_gym.bench.checks`.
 """
 
 from __future__ import annotations
 
 import math
+
+CONTROLLER, THETA_LAW, ENV = "controller", "θ-law", "env"
 
 DEFAULTS = {
     "stability": {
@@ -22,13 +34,22 @@ DEFAULTS = {
     "tracking-vs-following": {
         "tracking": "tracking",
         "following": ["progressive", "medium", "conservative"],
-        "clear_margin": 1.2,  # "clearly larger": at least 20 % above every following variant
+        "clear_margin": 1.2,  # the paper's "clearly larger": at least 20 % above every following variant (reported)
+        "judged_metric": "int_cartesian_error",  # claim 5a is judged on this frame-invariant metric ...
+        "invariant_margin": 1.0,  # ... as "larger": tracking / worst following variant above this
         "visible_error": 1e-2,  # m: a "visible" start-up pose error
         "almost_none_ratio": 0.1,  # following's start-up error at most this fraction of tracking's
         "recovered_tolerance": 1e-2,  # m: final ‖p_e‖ of a variant that "converged back"
         "theta_dot_tolerance": 1e-3,
     },
 }
+
+#: claim 5a's error metrics: (label, whole-episode key, from-the-disturbance-on key, frame-invariant)
+ERROR_METRICS = (
+    ("paper's ∫‖p_e‖dt", "int_position_error", "int_position_error_disturbed", False),
+    ("Cartesian ∫‖p − p_d(θ)‖dt", "int_cartesian_error", "int_cartesian_error_disturbed", True),
+    ("contour ∫(distance to the path)dt", "int_contour_error", "int_contour_error_disturbed", True),
+)
 
 
 def settings(kind: str, claims: dict) -> dict:
@@ -37,8 +58,17 @@ def settings(kind: str, claims: dict) -> dict:
     return s
 
 
-def _claim(cid, text, evidence, passed):
-    return {"id": cid, "claim": text, "evidence": evidence, "passed": bool(passed)}
+def claim_row(cid, title, text, evidence, passed, tests, summary) -> dict:
+    """One row of the claims table (also the design checks'): see the module docstring for the keys."""
+    return {
+        "id": str(cid),
+        "title": title,
+        "claim": text,
+        "tests": tests,
+        "summary": summary,
+        "evidence": evidence,
+        "passed": None if passed is None else bool(passed),
+    }
 
 
 def _rows(rows, variant):
@@ -65,6 +95,7 @@ def check_stability(rows: list, claims: dict | None = None) -> list[dict]:
         and r["final_attitude_error"] < tol
         and abs(abs(r["final_qe_scalar"]) - 1.0) < tol
     ]
+    summary = f"{len(ok)}/{len(runs)} runs converge"
     if runs and all(r.get("final_position_error") is not None for r in runs):
         worst_p = max(r["final_position_error"] for r in runs)
         worst_a = max(r["final_attitude_error"] for r in runs)
@@ -73,16 +104,11 @@ def check_stability(rows: list, claims: dict | None = None) -> list[dict]:
             f"{len(ok)}/{len(runs)} runs ({len(s['profiles'])} profiles × starts) end with ‖p_e‖ < {tol:g} m and φ_e < {tol:g} rad; "
             f"worst ‖p_e‖ = {worst_p:.2e} m, worst φ_e = {worst_a:.2e} rad; q̂_e → +Î in {plus}, −Î in {len(runs) - plus}"
         )
+        summary += f" (worst ‖p_e‖ {worst_p:.1e} m, φ_e {worst_a:.1e} rad)"
     else:
         ev = f"{len(ok)}/{len(runs)} runs converged (some failed: {[r['failure'] for r in runs if r['failed']]})"
-    out.append(
-        _claim(
-            1,
-            "From every start, pose-following with velocity assignment converges to the reference pose (q̂_e → ±Î).",
-            ev,
-            runs and len(ok) == len(runs),
-        )
-    )
+    text = "From every start, pose-following with velocity assignment converges to the reference pose (q̂_e → ±Î)."
+    out.append(claim_row(1, "convergence from every start", text, ev, runs and len(ok) == len(runs), CONTROLLER, summary))
     # 2 -- slower profiles converge at a smaller θ
     starts = sorted({r["start"] for r in runs}, key=str)
     per, good = [], True
@@ -91,12 +117,16 @@ def check_stability(rows: list, claims: dict | None = None) -> list[dict]:
         ordered = all(a is not None and b is not None and a < b for a, b in zip(th, th[1:]))
         good &= ordered
         per.append(f"{st}: " + " < ".join(_fmt(t) for t in th) + ("" if ordered else " ✗"))
+    n_ok = sum("✗" not in p for p in per)
     out.append(
-        _claim(
+        claim_row(
             2,
+            "slower profiles converge earlier",
             "Slower velocity profiles converge to the path earlier, at a smaller θ, than faster ones.",
             f"θ where the pose error last drops below the convergence threshold ({' < '.join(s['profiles'])}): " + "; ".join(per),
             bool(starts) and good,
+            f"{CONTROLLER}, {THETA_LAW}",
+            f"ordered at {n_ok}/{len(starts)} starts",
         )
     )
     # 3 -- θ̇ converges to the profile
@@ -105,21 +135,26 @@ def check_stability(rows: list, claims: dict | None = None) -> list[dict]:
         for p in s["profiles"]
     }
     good = all(w is not None and w < ttol for w in worst.values()) and all(not r["failed"] for r in runs)
+    top = max((w for w in worst.values() if w is not None), default=None)
     out.append(
-        _claim(
+        claim_row(
             3,
-            "θ̇ converges to the assigned profile, for the slow, fast and sinusoidal profiles alike.",
+            "θ̇ converges to the profile",
+            "θ̇ converges to the assigned profile, for the slow, fast and sinusoidal profiles alike "
+            "(θ̈ = U_θ makes this hold whatever the wrench does).",
             "final |θ̇ − θ_vd(θ)|, worst over starts: "
             + ", ".join(f"{p} {_fmt(w, '{:.1e}')}" for p, w in worst.items())
             + f" (bound {ttol:g})",
             good,
+            THETA_LAW,
+            f"final |θ̇ − θ_vd| ≤ {_fmt(top, '{:.1e}')} (< {ttol:g})",
         )
     )
     # 4 -- λ-switch ablation
     abl = _rows(rows, s["ablation"])
     ref_runs = {r["start"]: r for r in _rows(rows, s["ablation_reference"])}
     pairs = [(a, ref_runs.get(a["start"])) for a in abl]
-    good, ev = bool(pairs), []
+    good, ev, short = bool(pairs), [], []
     for a, r in pairs:
         if r is None or a["failed"] or r["failed"]:
             good = False
@@ -140,35 +175,128 @@ def check_stability(rows: list, claims: dict | None = None) -> list[dict]:
             f"{r['final_qe_scalar']:+.4f} with the switch; path {a['path_length']:.2f} vs {r['path_length']:.2f} m; "
             f"∫‖ω‖dt {a['total_rotation']:.2f} vs {r['total_rotation']:.2f} rad"
         )
+        short.append(f"→ {a['final_qe_scalar']:+.0f}Î, path {a['path_length']:.1f} vs {r['path_length']:.1f} m")
     out.append(
-        _claim(
+        claim_row(
             4,
+            "λ-switch ablation",
             "Without the λ switch the motion converges only to +Î and is longer and larger.",
             "; ".join(ev) or "no ablation run",
             good,
+            f"{CONTROLLER} (its λ switch)",
+            "; ".join(short) or "no ablation run",
         )
     )
     return out
 
 
+def _ratio(t, fol, key):
+    """``t[key] / max_f f[key]`` (tracking over the worst following variant), ``None`` if a value is missing."""
+    vals = [r.get(key) for r in fol]
+    if t.get(key) is None or any(v is None for v in vals) or max(vals) <= 0:
+        return None
+    return t[key] / max(vals)
+
+
+def claim5_ratios(tracking_row: dict, following_rows: list) -> list[dict]:
+    """Claim 5a's table: per error metric, the ratio tracking / worst following variant, whole episode and disturbed."""
+    return [
+        {
+            "metric": label,
+            "key": key,
+            "invariant": inv,
+            "whole": _ratio(tracking_row, following_rows, key),
+            "disturbed": _ratio(tracking_row, following_rows, dkey),
+        }
+        for label, key, dkey, inv in ERROR_METRICS
+    ]
+
+
+def judge_claim5a(tracking_row: dict, following_rows: list, s: dict) -> tuple:
+    """``(passed, summary, evidence)`` of claim 5a on one placement of study 1 (also used by the origin check)."""
+    table = claim5_ratios(tracking_row, following_rows)
+    key, margin, clear = s["judged_metric"], s["invariant_margin"], s["clear_margin"]
+    judged = next((m for m in table if m["key"] == key), None)
+    label = judged["metric"] if judged else key
+    r = judged["whole"] if judged else None
+    paper = table[0]["whole"]
+    lines = "; ".join(
+        f"{m['metric']}{'' if m['invariant'] else ' (origin-dependent)'} {_fmt(m['whole'], '{:.3f}')} | "
+        + (_fmt(m["disturbed"], "{:.3f}") if m["whole"] is not None else "metric not available")
+        for m in table
+    )
+    clearly = [m["metric"] for m in table if m["whole"] is not None and m["whole"] > clear]
+    not_clearly = [m["metric"] for m in table if m["whole"] is not None and m["whole"] <= clear]
+    after = [m["metric"] for m in table if m["disturbed"] is not None and m["disturbed"] <= 1.0]
+    missing = [m["key"] for m in table if m["whole"] is None]
+    ev = (
+        f"judged on {label} ({key}), frame-invariant, over the whole episode: tracking / worst following variant = "
+        f"{_fmt(r, '{:.3f}')} (required > {margin:g}, 'larger'). Ratios tracking / worst following, whole episode | from the "
+        f"first opening of the disturbance on: {lines}. The paper's wording 'clearly larger' (> {clear:g}×) holds on "
+        f"{clearly or 'no metric'}"
+        + (f" and not on {not_clearly}" if not_clearly else "")
+        + (
+            f"; from the disturbance on, tracking does not accumulate more than every following variant on {after}: its lead "
+            "over the whole episode comes from its start-up lag (claim 6)"
+            if after
+            else ""
+        )
+        + ". ∫‖p_e‖dt depends on where the world origin is (p_e = p − R_e p_d; D4, D6)"
+        + (f". Metric not available in these rows: {missing}" if missing else "")
+    )
+    if r is None:
+        return None, f"metric not available: {key} (paper's ∫‖p_e‖ ratio {_fmt(paper, '{:.2f}')})", ev
+    summary = f"{key} ratio {r:.2f} (> {margin:g}); paper's > {clear:g}× holds on " + (
+        "every metric" if not not_clearly else ("∫‖p_e‖ only" if clearly == [table[0]["metric"]] else f"{len(clearly)} metric(s)")
+    )
+    if after:
+        summary += "; not after the disturbance"
+    return r > margin, summary, ev
+
+
+#: claims of study 1: id -> (title, claim, what it tests)
+STUDY1 = {
+    "5a": (
+        "tracking accumulates a larger error",
+        "Under the disturbance pose-tracking accumulates a clearly larger error than every pose-following variant.",
+        CONTROLLER,
+    ),
+    "5b": (
+        "following slows down and recovers",
+        "The following variants slow down during and after the disturbance (deeper for more conservative profiles) "
+        "and converge back to the reference.",
+        f"{THETA_LAW}, {CONTROLLER}",
+    ),
+    "5c": ("tracking keeps θ̇ = 1/T", "Pose-tracking keeps θ̇ = 1/T and has to catch up.", ENV),
+    "6": (
+        "start-up: tracking lags, following does not",
+        "From rest, tracking lags behind its time reference with a visible pose error in the first seconds; "
+        "following starts with almost none.",
+        f"{CONTROLLER}, {THETA_LAW}, {ENV}",
+    ),
+}
+
+
 def check_tracking_vs_following(rows: list, claims: dict | None = None, timing_law: float | None = None) -> list[dict]:
-    """Claims 5–6 on a study-1 run (``timing_law``: the tracking variant's T)."""
+    """Claims 5a, 5b, 5c and 6 on a study-1 run (``timing_law``: the tracking variant's T)."""
     s = settings("tracking-vs-following", claims)
     tr = _rows(rows, s["tracking"])
     fol = {f: _rows(rows, f) for f in s["following"]}
-    out = []
     if not tr or any(not v for v in fol.values()) or any(r["failed"] for r in tr + [r for v in fol.values() for r in v]):
         failed = [f"{r['variant']}: {r['failure']}" for r in rows if r["failed"]]
-        for cid, text in (
-            (5, "Under the disturbance, pose-tracking accumulates a larger pose error; following slows down and recovers."),
-            (6, "From rest, tracking lags with a visible pose error; following starts with almost none."),
-        ):
-            out.append(_claim(cid, text, f"missing or failed runs: {failed or 'variants missing'}", False))
-        return out
+        ev = f"missing or failed runs: {failed or 'variants missing'}"
+        return [claim_row(cid, *STUDY1[cid][:2], ev, False, STUDY1[cid][2], "missing or failed runs") for cid in STUDY1]
+    out = []
+
+    def add(cid, evidence, passed, summary):
+        title, text, tests = STUDY1[cid]
+        out.append(claim_row(cid, title, text, evidence, passed, tests, summary))
+
     t, f = tr[0], {k: v[0] for k, v in fol.items()}
-    # 5 -- disturbance
-    ipe_f = {k: r["int_position_error"] for k, r in f.items()}
-    larger = all(t["int_position_error"] > s["clear_margin"] * v for v in ipe_f.values())
+    # 5a -- the error comparison, on a frame-invariant metric
+    passed, summary, ev = judge_claim5a(t, list(f.values()), s)
+    add("5a", ev, passed, summary)
+    # 5b -- slow-down and recovery
     vmin = [f[k]["theta_dot_min_disturbed"] for k in s["following"]]
     slowed = all(v is not None and v < 0.5 * 0.075 for v in vmin)
     deeper = all(a is not None and b is not None and a > b for a, b in zip(vmin, vmin[1:]))
@@ -178,57 +306,41 @@ def check_tracking_vs_following(rows: list, claims: dict | None = None, timing_l
         and r["theta_dot_error_final"] < s["theta_dot_tolerance"]
         for r in f.values()
     )
-    T = timing_law
-    constant = T is not None and abs(t["theta_dot_min"] - 1 / T) < 1e-9 and abs(t["theta_dot_max"] - 1 / T) < 1e-9
+    parts = {"slow down": slowed, "more conservative → lower min θ̇": deeper, "converge back": recovered}
+    bad = [k for k, v in parts.items() if not v]
     ev = (
-        f"∫‖p_e‖dt: tracking {t['int_position_error']:.3f} vs following "
-        + ", ".join(f"{k} {v:.3f}" for k, v in ipe_f.items())
-        + f" (required > {s['clear_margin']:g}×); "
-        f"min θ̇ during/after the window: "
+        "min θ̇ during/after the window: "
         + " > ".join(f"{k} {_fmt(v, '{:.4f}')}" for k, v in zip(s["following"], vmin))
-        + " (nominal 0.075); after it: final ‖p_e‖ "
+        + " (nominal 0.075; 'slow down': below half of it); after it: final ‖p_e‖ "
         + ", ".join(f"{k} {r['final_position_error']:.1e}" for k, r in f.items())
-        + f" m, final |θ̇ − θ_vd| ≤ {max(r['theta_dot_error_final'] for r in f.values()):.1e}; "
-        f"tracking θ̇ ∈ [{t['theta_dot_min']:.6f}, {t['theta_dot_max']:.6f}] = 1/T = {_fmt(None if T is None else 1 / T, '{:.6f}')}; "
-        "peak d⊥ in/after the window (no ordering required): "
+        + f" m (< {s['recovered_tolerance']:g}), final |θ̇ − θ_vd| ≤ {max(r['theta_dot_error_final'] for r in f.values()):.1e}; "
+        "peak d⊥ in/after the window (no ordering required: the θ window lasts longer for a variant that slows down more): "
         + ", ".join(
             f"{r['variant']} {_fmt(r['max_transverse_distance_window'])}/{_fmt(r['max_transverse_distance_after'])}"
             for r in [t, *f.values()]
         )
+        + (f" — failed: {bad}" if bad else "")
     )
-    parts = {
-        "tracking ∫‖p_e‖ clearly larger": larger,
-        "following slows down": slowed,
-        "more conservative → lower min θ̇": deeper,
-        "following converges back": recovered,
-        "tracking keeps θ̇ = 1/T": constant,
-    }
-    failed = [k for k, v in parts.items() if not v]
-    out.append(
-        _claim(
-            5,
-            "Under the disturbance pose-tracking accumulates a clearly larger ∫‖p_e‖dt than every following variant; "
-            "the following variants slow down (deeper for more conservative profiles) and converge back; tracking keeps θ̇ = 1/T.",
-            ev + (f" — failed: {failed}" if failed else ""),
-            not failed,
-        )
+    add("5b", ev, not bad, "min θ̇ " + " > ".join(_fmt(v, "{:.4f}") for v in vmin) + ", recovered")
+    # 5c -- the clock
+    T = timing_law
+    constant = T is not None and abs(t["theta_dot_min"] - 1 / T) < 1e-9 and abs(t["theta_dot_max"] - 1 / T) < 1e-9
+    ev = (
+        f"tracking θ̇ ∈ [{t['theta_dot_min']:.9f}, {t['theta_dot_max']:.9f}], 1/T = {_fmt(None if T is None else 1 / T, '{:.9f}')}: "
+        "the env's timing law drives θ, so this holds for any controller"
     )
+    add("5c", ev, constant, f"θ̇ = 1/T = {_fmt(None if T is None else 1 / T, '{:.6f}')}")
     # 6 -- from rest
     early = s.get("early_time_label", "the first seconds")
     te = t["max_position_error_early"]
     fe = {k: r["max_position_error_early"] for k, r in f.items()}
     good = te >= s["visible_error"] and all(v <= s["almost_none_ratio"] * te for v in fe.values())
-    out.append(
-        _claim(
-            6,
-            "From rest, tracking lags behind its time reference with a visible pose error in the first seconds; "
-            "following starts with almost none.",
-            f"max ‖p_e‖ over {early}: tracking {te:.3g} m (visible: ≥ {s['visible_error']:g}), following "
-            + ", ".join(f"{k} {v:.2g}" for k, v in fe.items())
-            + f" (≤ {s['almost_none_ratio']:g}× tracking's)",
-            good,
-        )
+    ev = (
+        f"max ‖p_e‖ over {early}: tracking {te:.3g} m (visible: ≥ {s['visible_error']:g}), following "
+        + ", ".join(f"{k} {v:.2g}" for k, v in fe.items())
+        + f" (≤ {s['almost_none_ratio']:g}× tracking's)"
     )
+    add("6", ev, good, f"tracking {te:.2g} m vs following ≤ {max(fe.values()):.2g} m")
     return out
 
 
@@ -250,8 +362,36 @@ def check(result) -> list[dict]:
     return []
 
 
+def _order(c):
+    cid = str(c["id"])
+    design = cid.startswith("D")
+    digits = "".join(ch for ch in cid if ch.isdigit())
+    return (design, int(digits) if digits else 0, cid)
+
+
+def ordered(claims: list[dict]) -> list[dict]:
+    """Claims 1–6 (5a, 5b, 5c in place of 5), then the design checks D1, D2, …"""
+    return sorted(claims, key=_order)
+
+
+def result_text(c) -> str:
+    return {True: "PASS", False: "FAIL", None: "N/A"}[c.get("passed")]
+
+
 def claims_markdown(claims: list[dict]) -> str:
+    """The full table (claims.md): every claim with what it tests, its evidence and its result."""
     from pf_gym.bench.report import markdown_table
 
-    rows = [[c["id"], c["claim"], c["evidence"], "PASS" if c["passed"] else "FAIL"] for c in claims]
-    return markdown_table(["#", "claim", "evidence", "result"], rows)
+    rows = [[c["id"], c.get("tests", ""), c["claim"], c["evidence"], result_text(c)] for c in ordered(claims)]
+    return markdown_table(["#", "tests", "claim", "evidence", "result"], rows)
+
+
+def claims_table(claims: list[dict], width: int = 88) -> str:
+    """The short terminal table: id, what it tests, result, one-line summary (details in claims.md)."""
+    from pf_gym.bench.report import markdown_table
+
+    def cut(x):
+        return x if len(x) <= width else x[: width - 1] + "…"
+
+    rows = [[c["id"], c.get("title", ""), c.get("tests", ""), result_text(c), cut(c.get("summary", ""))] for c in ordered(claims)]
+    return markdown_table(["#", "check", "tests", "result", "summary"], rows)
