@@ -49,7 +49,7 @@ def _vec(x):
 
 
 class NumpyPoseFollowing:
-    """The paper's law (θ-profiles only), batched over rows, evaluated with numpy (module docstring)."""
+    """The paper's law, batched over rows, evaluated with numpy (module docstring); θ- and δ-profiles (Theorem 2, eq. 11)."""
 
     def __init__(
         self,
@@ -74,7 +74,6 @@ class NumpyPoseFollowing:
         self.Jinv = np.linalg.inv(self.J)
         self.kp, self.kv, self.k_theta = dual_gain(kp, "kp"), dual_gain(kv, "kv"), float(k_theta)
         self.profile = make_profile(profile)
-        assert self.profile.depends_on == "theta"
         self.lookahead = float(lookahead)
         self.drift_sign, self.printed, self.log_t = float(drift_sign), bool(printed_conjugates), float(log_translation)
         self.damp_twist, self.lambda_switch = bool(damp_twist), bool(lambda_switch)
@@ -92,7 +91,13 @@ class NumpyPoseFollowing:
         pd, dpd, ddpd, qd, wd, dwd = (
             r[:, s : s + n] for s, n in ((T.P, 3), (T.DP, 3), (T.DDP, 3), (T.Q, 4), (T.W, 3), (T.DW, 3))
         )
-        u_th = -self.k_theta * (thd - self.profile.value(th)) + thd * self.profile.derivative(th)
+        if self.profile.depends_on == "distance":  # eq. (11): δ = d⊥², the part of p − p_d across the tangent
+            d = p - pd
+            t = dpd / np.linalg.norm(dpd, axis=1, keepdims=True)
+            delta = np.sum((d - np.sum(d * t, axis=1, keepdims=True) * t) ** 2, axis=1)
+            u_th = -self.k_theta * (thd - self.profile.value(delta))
+        else:  # Theorem 2
+            u_th = -self.k_theta * (thd - self.profile.value(th)) + thd * self.profile.derivative(th)
         c = thd[:, None]
         qe = dq.mul(dq.from_pose(p, q), dq.conj(dq.from_pose(pd, qd)))  # eq. 6
         ww = quat.rotate(q, wb)

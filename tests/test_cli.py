@@ -96,20 +96,35 @@ def test_reproduce_smoke_each_study_writes_the_claims(tmp_path, capsys):
     rc, stdout, _ = run(["reproduce", "all", "--max-time", "0.6", "--out", str(out), "--quiet", "--workers", "2"], capsys)
     assert rc == 1  # truncated runs cannot bear the claims out
     claims = json.loads((out / "claims.json").read_text())
-    assert [c["id"] for c in claims] == [5, 6, 1, 2, 3, 4]
-    assert all(set(c) == {"id", "claim", "evidence", "passed"} for c in claims)
+    assert [c["id"] for c in claims] == ["1", "2", "3", "4", "5a", "5b", "5c", "6", "D1", "D2", "D3", "D4", "D5", "D6"]
+    keys = {"id", "title", "claim", "tests", "summary", "evidence", "passed"}
+    assert all(set(c) - {"seconds"} == keys for c in claims)
+    # --max-time truncates the studies, not the design checks: those still pass (D6 needs the invariant metrics)
+    assert all(c["passed"] is not False for c in claims if c["id"].startswith("D"))
+    assert all(c["passed"] is False for c in claims if c["id"] in ("1", "3", "5b"))
     for study, n_claims, figs in (
-        ("tracking-vs-following", 2, ["fig2_tracking_vs_following.png"]),
+        ("tracking-vs-following", 4, ["fig2_tracking_vs_following.png"]),
         ("stability", 4, ["fig1a_motions.png", "fig1b_theta_dot.png", "fig1c_lambda_ablation.png"]),
     ):
         d = out / study
         assert len(json.loads((d / "claims.json").read_text())) == n_claims
-        assert "| # | claim" in (d / "claims.md").read_text()
+        assert "| # " in (d / "claims.md").read_text() and "| evidence" in (d / "claims.md").read_text()
         doc = json.loads((d / "results.json").read_text())
         assert doc["scenario"]["name"] == study and doc["run"]["workers"] == 2
         for f in figs:
             assert (d / "figures" / f).stat().st_size > 10_000
-    assert "## Claims" in stdout and "FAIL" in stdout
+    assert "## Claims" in stdout and "FAIL" in stdout and "## Design checks" in stdout
+    assert "| tests " in stdout and "controller" in stdout and "θ-law" in stdout
+
+
+def test_reproduce_checks_runs_the_design_checks_only(tmp_path, capsys):
+    out = tmp_path / "checks"
+    rc, stdout, _ = run(["reproduce", "checks", "--out", str(out), "--quiet"], capsys)
+    assert rc == 0
+    claims = json.loads((out / "claims.json").read_text())
+    assert [c["id"] for c in claims] == ["D1", "D2", "D3", "D4", "D5", "D6"]
+    assert not (out / "stability").exists() and "## Design checks  (6 checks" in stdout
+    assert all(c["evidence"] in (out / "claims.md").read_text() for c in claims)
 
 
 def test_montecarlo_smoke(tmp_path, capsys):

@@ -49,7 +49,7 @@ import baselines
 from baselines.base import dual_gain
 from pf_gym.algebra import dq, quat
 from pf_gym.bench import invariance
-from pf_gym.bench.claims import CONTROLLER, claim_row
+from pf_gym.bench.claims import CONTROLLER, claim_row, merged_settings
 from pf_gym.bench.predictor import Predictor
 from pf_gym.bench.scenarios import load_scenario
 from pf_gym.envs import kernel as K
@@ -64,8 +64,9 @@ DEFAULTS = {
     "error_dynamics": {
         "scenario": "anisotropic-stability",
         "duration": 2.5,  # s from each start: θ̇ rises to 0.069, the attitude errors are still large
-        # measured (lookahead 0.5, Δt = 1 ms): 5.2e-6 (pose-following), 5.2e-6 (pose-following-local); the
-        # residual is O(Δt²) (2.1e-5 at 2 ms, 1.3e-6 at 0.5 ms); without the lookahead 1.5e-3 (O(Δt))
+        # measured on this scenario (lookahead 0.5, Δt = 1 ms): 7.7e-6 (pose-following), 8.7e-6 (pose-following-local);
+        # O(Δt²): 3.1e-5 / 3.5e-5 at 2 ms, 1.9e-6 / 2.2e-6 at 0.5 ms; without the lookahead O(Δt): 2.5e-3 at 1 ms.
+        # The known breaks of the law give 0.24 to 1.2 (tests/test_mutations.py).
         "threshold": 5e-5,
     },
     "tracking_convergence": {
@@ -73,17 +74,16 @@ DEFAULTS = {
         "duration": 12.0,  # s (θ reaches 0.83 of 1)
         "window": [1e-7, 1e-2],  # fit where ‖δξ‖ / ‖δξ(0)‖ lies in this range (linear regime, above round-off)
         "sample_every": 0.03,  # s between the samples of the fit
-        # measured at Δt = 3 ms: fitted decay rate 1.5039 vs 1.5 designed (+0.26 %, the sample-and-hold's
-        # O(Δt) shift: +0.09 % at 1 ms, < 1e-5 with the lookahead), poles within 0.25 % of |s|
+        # measured at Δt = 3 ms: fitted decay rates 1.5045 (rotation) and 1.5040 (translation) vs 1.5 designed
+        # (+0.30 %, +0.27 %; poles within 0.26 % of |s|): the sample-and-hold's O(Δt) shift (+0.10 % at 1 ms,
+        # +0.01 % with the lookahead at 3 ms). Gains 1 give 0.49 /s; k_p = 4 the same rate with poles 27 % away.
         "tolerance": 0.02,
     },
 }
 
 
 def _settings(name: str, over: dict | None = None) -> dict:
-    s = copy.deepcopy(DEFAULTS[name])
-    s.update(over or {})
-    return s
+    return merged_settings(DEFAULTS, name, over)
 
 
 def resolve_factory(factory):
@@ -218,10 +218,12 @@ def check_error_dynamics(factory=None, *, variant: str = "pose-following", error
         + f" (threshold {thr:g}); {int(knots.sum())} of {knots.size} periods at spline knots excluded"
         + (f"; runs stopped: {failures}" if failures else "")
     )
-    summary = f"residual {rel[worst]:.1e} (start {names[worst]}; ≤ {thr:g})" + (" — runs stopped" if failures else "")
+    summary = f"residual {rel[worst]:.1e} {'≤' if rel[worst] <= thr else '>'} {thr:g} (worst: start {names[worst]})" + (
+        " — runs stopped" if failures else ""
+    )
     return claim_row(
         cid,
-        f"error dynamics of {v.controller}, anisotropic J",
+        f"error dynamics: {v.controller}, aniso. J",
         f"{v.controller} realises its designed error dynamics ω̂̇ = −2k̂p⊙ln(λq̂) − k̂v⊙ω̂ (error {label}) on an anisotropic plant",
         evidence,
         passed,
@@ -274,7 +276,7 @@ def check_tracking_convergence(factory=None, *, variant: str = "tracking", setti
     stride = max(1, int(round(s["sample_every"] / cfg.dt)))
     tol = s["tolerance"]
     parts, ok = [], not failures
-    rate_fit = None
+    rate_fit, pole_dev = None, 0.0
     if inside.size < 6 * stride:
         ok = False
         parts.append(
@@ -291,6 +293,7 @@ def check_tracking_convergence(factory=None, *, variant: str = "tracking", setti
             good = abs(rate / rate_d - 1.0) <= tol and dev <= tol
             ok &= bool(good)
             rate_fit = rate if rate_fit is None else min(rate_fit, rate)
+            pole_dev = max(pole_dev, dev)
             parts.append(
                 f"{group}: fitted poles {', '.join(f'{z.real:.4f}{z.imag:+.4f}i' for z in sf)} vs designed "
                 f"{', '.join(f'{z.real:.4f}{z.imag:+.4f}i' for z in sd)} (k_p = {kpi:g}, k_v = {kvi:g}); decay rate "
@@ -306,7 +309,9 @@ def check_tracking_convergence(factory=None, *, variant: str = "tracking", setti
         + (f"; runs stopped: {failures}" if failures else "")
     )
     summary = (
-        f"decay rate {rate_fit:.3f} /s vs designed {rd:.3f} (±{100 * tol:g} %)" if rate_fit is not None else "no decay fitted"
+        f"decay rate {rate_fit:.3f} /s vs designed {rd:.3f} ± {100 * tol:g} %; poles within {100 * pole_dev:.2g} %"
+        if rate_fit is not None
+        else "no decay fitted"
     )
     return claim_row(
         cid,
@@ -338,6 +343,10 @@ def design_checks(controllers: dict | None = None, settings: dict | None = None,
         raise ValueError(f"unknown controller role(s) {bad}; expected some of {list(ROLES)}")
     f = {r: resolve_factory(ctl.get(r, r)) for r in ROLES}
     ov = dict(settings or {})
+    known = set(DEFAULTS) | set(invariance.DEFAULTS)
+    bad = sorted(set(ov) - known)
+    if bad:
+        raise ValueError(f"unknown check name(s) {bad} in settings; expected some of {sorted(known)}")
     jobs = {
         "D1": lambda: check_error_dynamics(
             f["pose-following"], variant="pose-following", settings=ov.get("error_dynamics"), cid="D1"
@@ -352,12 +361,21 @@ def design_checks(controllers: dict | None = None, settings: dict | None = None,
         "D5": lambda: invariance.check_frame_invariance(f["pose-following-local"], ov.get("frame_invariance"), cid="D5"),
         "D6": lambda: invariance.check_claim5_moved(f, ov.get("claim5_moved"), cid="D6"),
     }
+    if only is not None and not set(only) <= set(jobs):
+        raise ValueError(f"unknown check id(s) {sorted(set(only) - set(jobs))}; expected some of {list(jobs)}")
+    for name, over in ov.items():  # validate every override before any check runs
+        merged_settings(DEFAULTS if name in DEFAULTS else invariance.DEFAULTS, name, over)
     out = []
     for cid, job in jobs.items():
         if only is not None and cid not in only:
             continue
         t0 = time.perf_counter()
-        row = job()
+        try:
+            row = job()
+        except Exception as e:  # a controller that cannot be built or run fails its check, not the others
+            row = claim_row(
+                cid, "error", f"design check {cid} could not run", f"{type(e).__name__}: {e}", False, CONTROLLER, str(e)
+            )
         row["seconds"] = round(time.perf_counter() - t0, 3)
         out.append(row)
     return out

@@ -19,6 +19,7 @@ controller are in :mod:`pf_gym.bench.checks`.
 
 from __future__ import annotations
 
+import copy
 import math
 
 CONTROLLER, THETA_LAW, ENV = "controller", "θ-law", "env"
@@ -58,6 +59,17 @@ def settings(kind: str, claims: dict) -> dict:
     return s
 
 
+def merged_settings(defaults: dict, name: str, over: dict | None) -> dict:
+    """``defaults[name]`` updated by ``over``; an unknown key is a ``ValueError`` naming it and the valid ones."""
+    s = copy.deepcopy(defaults[name])
+    over = dict(over or {})
+    bad = sorted(set(over) - set(s))
+    if bad:
+        raise ValueError(f"settings of {name!r}: unknown key(s) {bad}; expected some of {sorted(s)}")
+    s.update(over)
+    return s
+
+
 def claim_row(cid, title, text, evidence, passed, tests, summary) -> dict:
     """One row of the claims table (also the design checks'): see the module docstring for the keys."""
     return {
@@ -79,6 +91,36 @@ def _fmt(x, f="{:.3g}"):
     return "n/a" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f.format(x)
 
 
+#: claims of study 2: id -> (title, claim, what it tests)
+STUDY2 = {
+    "1": (
+        "convergence from every start",
+        "From every start, pose-following with velocity assignment converges to the reference pose (q̂_e → ±Î).",
+        CONTROLLER,
+    ),
+    "2": (
+        "slower profiles converge earlier",
+        "Slower velocity profiles converge to the path earlier, at a smaller θ, than faster ones.",
+        f"{CONTROLLER}, {THETA_LAW}",
+    ),
+    "3": (
+        "θ̇ converges to the profile",
+        "θ̇ converges to the assigned profile, for the slow, fast and sinusoidal profiles alike "
+        "(θ̈ = U_θ makes this hold whatever the wrench does).",
+        THETA_LAW,
+    ),
+    "4": ("λ-switch ablation", "Without the λ switch the motion converges only to +Î and is longer and larger.", CONTROLLER),
+}
+
+
+def _adder(out, table):
+    def add(cid, evidence, passed, summary):
+        title, text, tests = table[cid]
+        out.append(claim_row(cid, title, text, evidence, passed, tests, summary))
+
+    return add
+
+
 def check_stability(rows: list, claims: dict | None = None) -> list[dict]:
     """Claims 1–4 on a study-2 run."""
     s = settings("stability", claims)
@@ -86,6 +128,7 @@ def check_stability(rows: list, claims: dict | None = None) -> list[dict]:
     prof = {p: _rows(rows, p) for p in s["profiles"]}
     runs = [r for p in s["profiles"] for r in prof[p]]
     out = []
+    add = _adder(out, STUDY2)
     # 1 -- convergence from every start
     ok = [
         r
@@ -107,8 +150,7 @@ def check_stability(rows: list, claims: dict | None = None) -> list[dict]:
         summary += f" (worst ‖p_e‖ {worst_p:.1e} m, φ_e {worst_a:.1e} rad)"
     else:
         ev = f"{len(ok)}/{len(runs)} runs converged (some failed: {[r['failure'] for r in runs if r['failed']]})"
-    text = "From every start, pose-following with velocity assignment converges to the reference pose (q̂_e → ±Î)."
-    out.append(claim_row(1, "convergence from every start", text, ev, runs and len(ok) == len(runs), CONTROLLER, summary))
+    add("1", ev, runs and len(ok) == len(runs), summary)
     # 2 -- slower profiles converge at a smaller θ
     starts = sorted({r["start"] for r in runs}, key=str)
     per, good = [], True
@@ -118,17 +160,8 @@ def check_stability(rows: list, claims: dict | None = None) -> list[dict]:
         good &= ordered
         per.append(f"{st}: " + " < ".join(_fmt(t) for t in th) + ("" if ordered else " ✗"))
     n_ok = sum("✗" not in p for p in per)
-    out.append(
-        claim_row(
-            2,
-            "slower profiles converge earlier",
-            "Slower velocity profiles converge to the path earlier, at a smaller θ, than faster ones.",
-            f"θ where the pose error last drops below the convergence threshold ({' < '.join(s['profiles'])}): " + "; ".join(per),
-            bool(starts) and good,
-            f"{CONTROLLER}, {THETA_LAW}",
-            f"ordered at {n_ok}/{len(starts)} starts",
-        )
-    )
+    ev = f"θ where the pose error last drops below the convergence threshold ({' < '.join(s['profiles'])}): " + "; ".join(per)
+    add("2", ev, bool(starts) and good, f"ordered at {n_ok}/{len(starts)} starts")
     # 3 -- θ̇ converges to the profile
     worst = {
         p: max((r["theta_dot_error_final"] for r in prof[p] if r["theta_dot_error_final"] is not None), default=None)
@@ -136,20 +169,8 @@ def check_stability(rows: list, claims: dict | None = None) -> list[dict]:
     }
     good = all(w is not None and w < ttol for w in worst.values()) and all(not r["failed"] for r in runs)
     top = max((w for w in worst.values() if w is not None), default=None)
-    out.append(
-        claim_row(
-            3,
-            "θ̇ converges to the profile",
-            "θ̇ converges to the assigned profile, for the slow, fast and sinusoidal profiles alike "
-            "(θ̈ = U_θ makes this hold whatever the wrench does).",
-            "final |θ̇ − θ_vd(θ)|, worst over starts: "
-            + ", ".join(f"{p} {_fmt(w, '{:.1e}')}" for p, w in worst.items())
-            + f" (bound {ttol:g})",
-            good,
-            THETA_LAW,
-            f"final |θ̇ − θ_vd| ≤ {_fmt(top, '{:.1e}')} (< {ttol:g})",
-        )
-    )
+    ev = "final |θ̇ − θ_vd(θ)|, worst over starts: " + ", ".join(f"{p} {_fmt(w, '{:.1e}')}" for p, w in worst.items())
+    add("3", ev + f" (bound {ttol:g})", good, f"final |θ̇ − θ_vd| ≤ {_fmt(top, '{:.1e}')} (< {ttol:g})")
     # 4 -- λ-switch ablation
     abl = _rows(rows, s["ablation"])
     ref_runs = {r["start"]: r for r in _rows(rows, s["ablation_reference"])}
@@ -176,17 +197,7 @@ def check_stability(rows: list, claims: dict | None = None) -> list[dict]:
             f"∫‖ω‖dt {a['total_rotation']:.2f} vs {r['total_rotation']:.2f} rad"
         )
         short.append(f"→ {a['final_qe_scalar']:+.0f}Î, path {a['path_length']:.1f} vs {r['path_length']:.1f} m")
-    out.append(
-        claim_row(
-            4,
-            "λ-switch ablation",
-            "Without the λ switch the motion converges only to +Î and is longer and larger.",
-            "; ".join(ev) or "no ablation run",
-            good,
-            f"{CONTROLLER} (its λ switch)",
-            "; ".join(short) or "no ablation run",
-        )
-    )
+    add("4", "; ".join(ev) or "no ablation run", good, "; ".join(short) or "no ablation run")
     return out
 
 
@@ -287,11 +298,7 @@ def check_tracking_vs_following(rows: list, claims: dict | None = None, timing_l
         ev = f"missing or failed runs: {failed or 'variants missing'}"
         return [claim_row(cid, *STUDY1[cid][:2], ev, False, STUDY1[cid][2], "missing or failed runs") for cid in STUDY1]
     out = []
-
-    def add(cid, evidence, passed, summary):
-        title, text, tests = STUDY1[cid]
-        out.append(claim_row(cid, title, text, evidence, passed, tests, summary))
-
+    add = _adder(out, STUDY1)
     t, f = tr[0], {k: v[0] for k, v in fol.items()}
     # 5a -- the error comparison, on a frame-invariant metric
     passed, summary, ev = judge_claim5a(t, list(f.values()), s)
@@ -386,7 +393,7 @@ def claims_markdown(claims: list[dict]) -> str:
     return markdown_table(["#", "tests", "claim", "evidence", "result"], rows)
 
 
-def claims_table(claims: list[dict], width: int = 88) -> str:
+def claims_table(claims: list[dict], width: int = 64) -> str:
     """The short terminal table: id, what it tests, result, one-line summary (details in claims.md)."""
     from pf_gym.bench.report import markdown_table
 

@@ -30,7 +30,7 @@ import numpy as np
 
 from pf_gym.algebra import quat
 from pf_gym.bench import claims as C
-from pf_gym.bench.claims import CONTROLLER, claim_row
+from pf_gym.bench.claims import CONTROLLER, claim_row, merged_settings
 from pf_gym.bench.episodes import run_batch
 from pf_gym.bench.moved import moved_options, moved_reference
 from pf_gym.bench.scenarios import cached_reference, load_scenario
@@ -95,9 +95,7 @@ _HELIX_CACHE: dict = {}
 
 
 def _settings(name, over):
-    s = copy.deepcopy(DEFAULTS[name])
-    s.update(over or {})
-    return s
+    return merged_settings(DEFAULTS, name, over)
 
 
 def _helix(center, kw):
@@ -158,10 +156,8 @@ def check_origin_sensitivity(factories: dict, settings=None, cid="D4") -> dict:
         + (f" — failed: {bad}" if bad else "")
     )
     pf = signed.get("pose-following", math.nan)
-    summary = (
-        f"∫d⊥dt moved/origin − 1: pose-following {pf:+.1%}, decoupled-pd {signed.get('decoupled-pd', math.nan):+.0e}, "
-        f"local {signed.get('pose-following-local', math.nan):+.0e}"
-    )
+    others = max((abs(v) for k, v in signed.items() if k != "pose-following"), default=math.nan)
+    summary = f"∫d⊥dt moved vs origin: paper's law {pf:+.1%}, invariant laws ≤ {others:.0e}"
     return claim_row(
         cid,
         "origin sensitivity (reported)",
@@ -262,10 +258,11 @@ def check_claim5_moved(factories: dict, settings=None, cid="D6") -> dict:
     failed = [f"{k}: {r['failure']}" for k, r in rows.items() if r["failed"]]
     passed, summary, ev = C.judge_claim5a(rows[cs["tracking"]], [rows[k] for k in cs["following"]], cs)
     paper = C.claim5_ratios(rows[cs["tracking"]], [rows[k] for k in cs["following"]])[0]["whole"]
-    summary = f"origin moved by {t} m: " + summary.replace("; paper's", f"; paper's ∫‖p_e‖ ratio {paper:.2f},", 1)
+    judged = summary.split(";")[0] if passed is not None else "metric not available"
+    summary = f"{judged}; ∫‖p_e‖ ratio {paper:.2f} (flips below 1)" if paper < 1 else f"{judged}; ∫‖p_e‖ ratio {paper:.2f}"
     return claim_row(
         cid,
-        "claim 5a at a moved world origin",
+        "claim 5a, world origin moved",
         f"Claim 5a holds with study 1 moved by {t} m (the metric is frame-invariant, the controllers are not).",
         f"scenario {sc.name!r} with the reference and starts moved by {t} m: "
         + ev
