@@ -33,6 +33,12 @@ Conventions
   (``d/dθ Ad_{q̂_d*} = −ω̂_d^r ×`` cancels on ``ω̂_d`` itself).
 * Everything the law computes lives in the reference frame; the wrench it
   returns is the env's: ``f`` world, ``τ`` body.
+* Body twists: ``q̂̇ = ½ q̂ ∘ ω̂^b`` with ``ω̂^b = Ad_{q̂*} ω̂ = [ω | Rᵀṗ]``. The
+  error also obeys ``q̂̇_l = ½ q̂_l ∘ ω̂_l^b`` with the body-frame twist error
+  ``ω̂_l^b = Ad_{q̂_l*} ω̂_l`` (the form of Wang & Yu's tracking [22]); that form
+  pairs with the *body-frame* translation ``Rᵀ(p − p_d)``. This law uses the
+  reference-frame form below, which pairs with the translation ``p_l`` of
+  Wang & Yu's log exactly as eqs. (7a), (16) do for ``q̂_e``.
 
 Kinematics (cf. eqs. 7a–b, 15–16)
 ---------------------------------

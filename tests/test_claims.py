@@ -181,7 +181,7 @@ def test_claim_5a_says_plainly_where_the_papers_wording_fails():
     c = claim(check_tracking_vs_following(tracking_rows(), timing_law=T), "5a")
     assert c["passed"] is True
     ev = c["evidence"]
-    assert "holds on [\"paper's ∫‖p_e‖dt\"] and not on ['Cartesian ∫‖p − p_d(θ)‖dt', 'contour ∫(distance to the path)dt']" in ev
+    assert "holds on paper's ∫‖p_e‖dt and not on Cartesian ∫‖p − p_d(θ)‖dt, contour ∫(distance to the path)dt" in ev
     assert "from the disturbance on, tracking does not accumulate more than every following variant" in ev
     assert "Cartesian ∫‖p − p_d(θ)‖dt 1.120 | 0.924" in ev  # whole | disturbed, computed from the rows
     assert "not after the disturbance" in c["summary"] and "∫‖p_e‖ only" in c["summary"]

@@ -32,7 +32,10 @@ def test_help_on_every_command(cmd, capsys):
     "argv, message",
     [
         (["bench", "--scenario", "stability", "--seeds", "0"], "--seeds must be a positive integer"),
-        (["bench", "--scenario", "nowhere"], "--scenario: unknown scenario 'nowhere'; valid names: ['stability'"),
+        (
+            ["bench", "--scenario", "nowhere"],
+            "--scenario: unknown scenario 'nowhere'; valid names: ['anisotropic-stability', 'stability'",
+        ),
         (
             ["bench", "--scenario", "stability", "--controllers", "fast,lqr"],
             "--controllers: unknown controller 'lqr'; valid: the scenario's variants",

@@ -116,7 +116,7 @@ def test_each_break_of_a_compiled_law_fails_a_design_check(name, base, role, cid
 
 
 class WeakTracking(PoseTracking):
-    """The weakened baseline of the issue: its gains set to 1 whatever it is asked for."""
+    """A weakened baseline: its gains set to 1 whatever it is asked for."""
 
     def __init__(self, env, kp=3.0, kv=3.0, **params):
         super().__init__(env, kp=1.0, kv=1.0, **params)

@@ -209,6 +209,10 @@ def _ratio(t, fol, key):
     return t[key] / max(vals)
 
 
+def _names(labels) -> str:
+    return ", ".join(labels)
+
+
 def claim5_ratios(tracking_row: dict, following_rows: list) -> list[dict]:
     """Claim 5a's table: per error metric, the ratio tracking / worst following variant, whole episode and disturbed."""
     return [
@@ -244,16 +248,16 @@ def judge_claim5a(tracking_row: dict, following_rows: list, s: dict) -> tuple:
         f"judged on {label} ({key}), frame-invariant, over the whole episode: tracking / worst following variant = "
         f"{_fmt(r, '{:.3f}')} (required > {margin:g}, 'larger'). Ratios tracking / worst following, whole episode | from the "
         f"first opening of the disturbance on: {lines}. The paper's wording 'clearly larger' (> {clear:g}×) holds on "
-        f"{clearly or 'no metric'}"
-        + (f" and not on {not_clearly}" if not_clearly else "")
+        f"{_names(clearly) or 'no metric'}"
+        + (f" and not on {_names(not_clearly)}" if not_clearly else "")
         + (
-            f"; from the disturbance on, tracking does not accumulate more than every following variant on {after}: its lead "
-            "over the whole episode comes from its start-up lag (claim 6)"
+            f"; from the disturbance on, tracking does not accumulate more than every following variant on {_names(after)}: "
+            "its lead over the whole episode comes from its start-up lag (claim 6)"
             if after
             else ""
         )
         + ". ∫‖p_e‖dt depends on where the world origin is (p_e = p − R_e p_d; D4, D6)"
-        + (f". Metric not available in these rows: {missing}" if missing else "")
+        + (f". Metric not available in these rows: {', '.join(missing)}" if missing else "")
     )
     if r is None:
         return None, f"metric not available: {key} (paper's ∫‖p_e‖ ratio {_fmt(paper, '{:.2f}')})", ev
