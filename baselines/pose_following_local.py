@@ -77,7 +77,7 @@ axes). To realise ``Ẑ = [z_r | z_d]``: from (12c),
 
     ω̇_w = R_d z_r,   v̇ = R_d z_d − ṗ × ω_w − (p − p_d) × ω̇_w,
     τ = J Rᵀ ω̇_w + ω × J ω   (body; ω̇_w = R ω̇ because ω_w × ω_w = 0, and (1b) has −ω × Jω),
-    f = m v̇                  (world).
+    f = m (v̇ − g)            (world; p̈ = f/m + g with the plant's known gravity g, as in eq. 12d).
 
 Every term is a free vector or a difference of positions: nothing is
 multiplied by the distance to the world origin. The θ law ``U_θ`` is the
@@ -130,7 +130,8 @@ def local_law_body(x, r, c, uext, out):
     alpha = qrot(qd, (za0[0], za0[1], za0[2]))  # ω̇_w
     acc = vsub(vsub(qrot(qd, (zb0[0], zb0[1], zb0[2])), vcross(v, ww)), vcross(rel, alpha))
     tau = vadd(matvec(c.J, qrot_inv(q, alpha)), vcross(wb, matvec(c.J, wb)))
-    write_action(out, vscale(c.mass, acc), tau, u_th)
+    g = (c.gravity[0], c.gravity[1], c.gravity[2])
+    write_action(out, vscale(c.mass, vsub(acc, g)), tau, u_th)  # p̈ = f/m + g: cancel the known gravity
 
 
 @nb.njit(**NJIT)

@@ -50,9 +50,9 @@ def local_error(x, ref):
     return ql, dq.Ad(dq.conj(qd), dq.twist(p, v, quat.rotate(q, wb)) - thd[:, None] * ref.twist(th))
 
 
-def time_derivative(f, x, u, inertia, h=1e-4):
+def time_derivative(f, x, u, inertia, h=1e-4, gravity=None, mass=1.0):
     """d/dt f(x(t)) at t = 0 under the held input ``u``: 5-point central differences (RK4, 4 substeps)."""
-    fs = {k: f(integrate(x, u, k * h, inertia=inertia, substeps=4)) for k in (-2, -1, 1, 2)}
+    fs = {k: f(integrate(x, u, k * h, mass=mass, inertia=inertia, substeps=4, gravity=gravity)) for k in (-2, -1, 1, 2)}
     return (8.0 * (fs[1] - fs[-1]) - (fs[2] - fs[-2])) / (12.0 * h)
 
 
@@ -101,6 +101,23 @@ def test_local_law_imposes_its_designed_error_dynamics(reference, law):
     assert np.abs(dwl - target).max() / np.abs(target).max() < 1e-6
     dql = time_derivative(lambda s: local_error(s, ref)[0], x, u, J_ANISO)
     np.testing.assert_allclose(dql, 0.5 * dq.mul(wl, ql), rtol=0, atol=1e-7 * np.abs(wl).max())
+
+
+def test_local_law_cancels_gravity_from_the_plant_model():
+    """With ``m p̈ = f + m g`` (and a mass other than 1) the designed error dynamics still hold; the same law made
+    for a plant without gravity misses them (so gravity enters through the feedforward, f = m(v̇ − g))."""
+    g, mass = (0.5, -1.0, -9.81), 1.7
+    env = env_of(reference="spatial", inertia=J_ANISO, mass=mass, gravity=g)
+    ref = env.unwrapped.reference
+    x = random_states(ref, np.random.default_rng(11), 16, knot_margin=4 * env.unwrapped.config.table.h)
+    ql, wl = local_error(x, ref)
+    lam = np.where(ql[:, :1] >= 0.0, 1.0, -1.0)
+    target = -2.0 * dq.gain(KP, dq.log(lam * ql)) - dq.gain(KV, wl)
+    for plant_env, ok in ((env, True), (env_of(reference="spatial", inertia=J_ANISO, mass=mass), False)):
+        u, _ = baselines.make("pose-following-local", plant_env, profile="sinusoidal", **GAINS).predict(x)
+        dwl = time_derivative(lambda s: local_error(s, ref)[1], x, u, J_ANISO, gravity=g, mass=mass)
+        err = np.abs(dwl - target).max() / np.abs(target).max()
+        assert (err < 1e-6) if ok else (err > 1e-2), err
 
 
 def test_the_check_is_sensitive_to_the_drift_term():
