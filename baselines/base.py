@@ -1,15 +1,28 @@
 """The controller protocol and the shared machinery of the hand-designed controllers.
 
-Every controller implements Stable-Baselines3's policy interface::
+The protocol -- what the harness (``pf_gym.bench``), ``pf-gym bench`` and any
+SB3 tool accept, for these controllers and for a user's own:
 
-    action, state = controller.predict(obs, state=None, episode_start=None, deterministic=True)
+* ``action, state = controller.predict(observation, state=None, episode_start=None, deterministic=True)``
+  (Stable-Baselines3's policy interface), ``action`` the 7 numbers ``[f, τ, θ̈]``;
+* optionally ``reset()``, called at the start of each batch of episodes;
+* optionally a batch: ``observation`` ``(N, obs_dim)`` → actions ``(N, 7)``, one
+  row per episode (``episode_start`` marks the rows that just started);
+  ``batched = True``/``False`` declares it, otherwise the harness tries;
+  a per-observation controller gets its own instance per episode;
+* a class or factory is called as ``factory(env, **params)`` and reads the
+  model it needs -- mass, inertia, reference table, timing law -- from the
+  env's typed plant (:func:`pf_gym.envs.plant_of`: the nominal
+  :class:`~pf_gym.model.plant.Plant`, through wrappers and vector envs), never
+  from the simulator's ground truth;
+* optionally ``tunable = {name: (low, high, "log" | "linear") | [choices]}``,
+  the parameters a tuner may search.
 
-for one observation ``(obs_dim,)`` or a batch ``(N, obs_dim)``, plus
-``reset()``. It reads the model it needs -- mass, inertia, reference table,
-timing law -- from the env's typed plant (:func:`pf_gym.envs.plant_of`: the
-nominal :class:`~pf_gym.model.plant.Plant`, through wrappers and vector envs),
-never from the simulator's ground truth. Only the physical state
-``obs[..., :NX]`` (15 entries) is used.
+The harness names a controller by a spec: a built-in name, ``package.module:attr``,
+``path/to/file.py:attr`` or an entry point of the group ``pf_gym.controllers``
+(:mod:`pf_gym.bench.controllers`). The controllers here accept one
+observation or a batch and use only the physical state ``obs[..., :NX]``
+(15 entries).
 """
 
 from __future__ import annotations

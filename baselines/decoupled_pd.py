@@ -87,6 +87,9 @@ class DecoupledPD(Controller):
     drives θ; ``lambda_switch``.
     """
 
+    #: the search space of a tuner: the gains
+    tunable = {"kp": (0.1, 100.0, "log"), "kv": (0.1, 100.0, "log")}
+
     def __init__(self, env, kp=3.0, kv=3.0, k_theta: float = 1.0, profile="fast", theta_law=None, lambda_switch: bool = True):
         if plant_of(env).timing_law is not None:
             profile, theta_law = None, None

@@ -198,6 +198,14 @@ class PoseFollowing(Controller):
         docstring).
     """
 
+    #: the search space of a tuner: the gains, kθ and the velocity profile (a preset)
+    tunable = {
+        "kp": (0.1, 100.0, "log"),
+        "kv": (0.1, 100.0, "log"),
+        "k_theta": (0.1, 30.0, "log"),
+        "profile": ["slow", "fast", "sinusoidal", "progressive", "medium", "conservative"],
+    }
+
     def __init__(
         self,
         env,
@@ -251,6 +259,8 @@ class PoseTracking(PoseFollowing):
     """
 
     uses_clock = True
+    #: the gains only: the timing law's T is the scenario's (the comparison stays the paper's)
+    tunable = {"kp": (0.1, 100.0, "log"), "kv": (0.1, 100.0, "log")}
 
     def __init__(self, env, kp=3.0, kv=3.0, lambda_switch: bool = True, lookahead: float = 0.0):
         if plant_of(env).timing_law is None:

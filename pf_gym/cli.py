@@ -1,13 +1,17 @@
 """``pf-gym``: reproduce the paper's case studies, benchmark controllers, Monte-Carlo starts.
 
     pf-gym reproduce {tracking-vs-following,stability,all}
-    pf-gym bench --scenario S [--controllers a,b,...] [--seeds N]
-    pf-gym montecarlo --starts N [--reference R] [--profile P]
+    pf-gym bench --scenario S [--controllers a,NAME=SPEC,...] [--param NAME.key=value ...] [--seeds N]
+    pf-gym montecarlo --starts N [--reference R] [--profile P] [--controller SPEC]
+    pf-gym rerun PATH/results.json [--index K]
     pf-gym speed ...
 
 Common options: ``--out DIR`` (default ``runs/<UTC timestamp>``), ``--workers K``,
 ``--seed S``, ``--quiet``. Exit status: 0 on success, 1 if a paper claim fails
-(reproduce) or an episode fails (bench), 2 on bad arguments, 130 on Ctrl-C.
+(reproduce), an episode raised (bench, montecarlo; after everything is saved;
+``--keep-going`` makes it 0) or a re-run does not match (rerun), 2 on bad
+arguments (every controller spec and parameter is checked before any episode
+runs), 130 on Ctrl-C. Diverged and timed-out episodes are results, not errors.
 """
 
 from __future__ import annotations
@@ -62,11 +66,24 @@ def _common(p):
     g.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
+def _compare_options(p):
+    g = p.add_argument_group("controllers")
+    g.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="NAME.key=value",
+        help='a controller parameter of variant NAME (repeatable); value as in TOML ([3, 6], true, 0.5, "fast") '
+        "or a bare string (fast)",
+    )
+    g.add_argument("--keep-going", action="store_true", help="exit 0 even if episodes raised (they are saved as errors)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="pf-gym", description="Pose-following with dual quaternions: reproduce, benchmark, Monte-Carlo."
     )
-    sub = p.add_subparsers(dest="command", metavar="{reproduce,bench,montecarlo,speed}")
+    sub = p.add_subparsers(dest="command", metavar="{reproduce,bench,montecarlo,rerun,speed}")
     r = sub.add_parser(
         "reproduce",
         help="reproduce the paper's case studies and check its claims",
@@ -83,10 +100,12 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument(
         "--controllers",
         default=None,
-        help="comma-separated variant names of the scenario or controller specs (default: all variants)",
+        help="comma-separated variant names of the scenario, controller specs (pose-following, package.module:attr, "
+        "path/to/file.py:attr, an entry-point name, sb3:PATH, learned-theta[:PATH]) or NAME=SPEC (default: all variants)",
     )
     b.add_argument("--seeds", type=_int_at_least("--seeds", 1), default=None, help="episodes per start (default: the scenario's)")
     b.add_argument("--no-figures", action="store_true", help="skip the figures")
+    _compare_options(b)
     _common(b)
     m = sub.add_parser(
         "montecarlo",
@@ -110,7 +129,21 @@ def build_parser() -> argparse.ArgumentParser:
         default=1e-3,
         help="|θ̇ − θ_vd| bound (default 1e-3)",
     )
+    _compare_options(m)
     _common(m)
+    rr = sub.add_parser(
+        "rerun",
+        help="re-run a saved run and compare every number",
+        description="Re-run the episodes of a results.json with the same controllers, seeds and env and compare every "
+        "per-episode number bit for bit: prints 'match' or a table of differences, and any changed source or "
+        "variant that cannot be re-created. Exit status 0 on a match, 1 otherwise.",
+    )
+    rr.add_argument("results", type=Path, help="path to a results.json (or the folder holding it)")
+    rr.add_argument("--index", type=_int_at_least("--index", 0), default=None, help="re-run only the row with this index")
+    rr.add_argument(
+        "--workers", type=_int_at_least("--workers", 1), default=None, help="worker processes (default: the recorded)"
+    )
+    rr.add_argument("--quiet", action="store_true", help="no progress bars")
     s = sub.add_parser("speed", help="speed benchmarks (pf_gym.bench.speed)", add_help=False)
     s.add_argument("args", nargs=argparse.REMAINDER)
     return p
@@ -192,8 +225,23 @@ def cmd_reproduce(args) -> int:
     return 1 if failed else 0
 
 
+def _report_errors(res, args, out) -> int:
+    """The exit status of a finished bench/montecarlo run: 1 if episodes raised (0 with --keep-going)."""
+    from pf_gym.bench.results import error_summary
+
+    groups = error_summary(res.rows)
+    if not groups:
+        return 0
+    n = sum(len(g["episodes"]) for g in groups)
+    print(f"{n} episode(s) raised (saved as status 'error' in {out}):", file=sys.stderr)
+    for g in groups:
+        idx = g["episodes"]
+        shown = ", ".join(map(str, idx[:8])) + (", …" if len(idx) > 8 else "")
+        print(f"  {g['variant']}: {len(idx)} episode(s) [{shown}]: {g['failure']}", file=sys.stderr)
+    return 0 if args.keep_going else 1
+
+
 def cmd_bench(args) -> int:
-    from pf_gym.bench import controllers as CT
     from pf_gym.bench.report import metrics_table
     from pf_gym.bench.results import save_run
     from pf_gym.bench.scenarios import load_scenario
@@ -202,47 +250,32 @@ def cmd_bench(args) -> int:
         sc = load_scenario(args.scenario)
     except ValueError as e:
         raise UsageError(f"--scenario: {e}") from None
-    if args.controllers is not None:
-        names = [c.strip() for c in args.controllers.split(",") if c.strip()]
-        if not names:
-            raise UsageError("--controllers: give at least one name")
-        if len(set(names)) != len(names):
-            raise UsageError(f"--controllers: repeated name(s) in {names}")
-        known = {v.name: v for v in sc.variants}
-        variants = []
-        for n in names:
-            if n in known:
-                variants.append(known[n])
-                continue
-            try:
-                kind, arg = CT.parse_spec(n)
-            except ValueError:
-                raise UsageError(
-                    f"--controllers: unknown controller {n!r}; valid: the scenario's variants "
-                    f"{sorted(known)} or the specs {CT.valid_specs()}"
-                ) from None
-            # a saved model must exist before any episode runs (SB3 appends ".zip" when missing)
-            if kind in CT.LEARNED_KINDS and arg is not None and not (os.path.isfile(arg) or os.path.isfile(arg + ".zip")):
-                raise UsageError(f"--controllers: {n!r}: no saved model at {arg!r}")
-            variants.append({"name": n, "controller": n})
-        try:
-            sc = sc.replace(variants=variants)
-        except ValueError as e:
-            raise UsageError(f"--controllers: {e}") from None
+    from pf_gym.bench.selection import parse_params, select_variants
+
+    try:
+        params = parse_params(args.param)
+        if args.controllers is not None or params:
+            sc = sc.replace(variants=select_variants(sc, args.controllers, params))  # every spec loaded, constructed once
+    except ValueError as e:
+        raise UsageError(str(e)) from None
     sc = _overrides(sc, args, seeds=args.seeds)
     out = _out_dir(args)
     res = _run(sc, args)
     save_run(res, out, figures=not args.no_figures, argv=sys.argv)
     _say(args, f"\n## {sc.name}  ({len(res.rows)} episodes, {res.wall_time:.1f} s)\n")
-    _say(args, metrics_table(res.rows, sc.kind, {v.name: v.display for v in sc.variants}))
-    failed = [r for r in res.rows if r["failed"]]
-    for r in failed:
-        _say(args, f"failed: {r['variant']} start {r['start']} seed {r['seed']}: {r['status']} ({r['failure']})")
+    labels = {v.name: v.display for v in sc.variants}
+    _say(args, "Frame-invariant metrics (ranking):\n")
+    _say(args, metrics_table(res.rows, "compare", labels))
+    _say(args, f"\n{sc.kind} metrics (the paper's ∫‖p_e‖dt is not frame-invariant):\n")
+    _say(args, metrics_table(res.rows, sc.kind, labels))
+    for r in res.rows:
+        if r["failed"] and r["status"] != "error":
+            _say(args, f"failed: {r['variant']} start {r['start']} seed {r['seed']}: {r['status']} ({r['failure']})")
     _say(args, f"results in {out}")
     if res.interrupted:
         print(f"interrupted: the finished episodes are saved in {out}", file=sys.stderr)
         return 130
-    return 1 if failed else 0
+    return _report_errors(res, args, out)
 
 
 def cmd_montecarlo(args) -> int:
@@ -260,6 +293,7 @@ def cmd_montecarlo(args) -> int:
             radius=args.radius,
             dt=args.dt,
             max_time=args.max_time or 120.0,
+            params=_montecarlo_params(args),
         )
     except ValueError as e:
         raise UsageError(str(e)) from None
@@ -288,7 +322,32 @@ def cmd_montecarlo(args) -> int:
     if res.interrupted:
         print(f"interrupted: the finished episodes are saved in {out}", file=sys.stderr)
         return 130
-    return 0
+    return _report_errors(res, args, out)
+
+
+def _montecarlo_params(args) -> dict:
+    from pf_gym.bench.selection import parse_params
+
+    try:
+        params = parse_params(args.param)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    unknown = sorted(set(params) - {args.controller})
+    if unknown:
+        raise UsageError(f"--param: unknown variant(s) {unknown}; the run's only variant is {args.controller!r}")
+    return params.get(args.controller, {})
+
+
+def cmd_rerun(args) -> int:
+    from pf_gym.bench.rerun import rerun_run
+
+    path = args.results / "results.json" if args.results.is_dir() else args.results
+    try:
+        report = rerun_run(path, args.index, workers=args.workers, progress=not args.quiet)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    print(report.text() or "nothing to re-run", flush=True)
+    return 0 if report.match else 1
 
 
 def cmd_speed(args) -> int:
@@ -316,7 +375,7 @@ def main(argv=None) -> int:
     if ns.command is None:
         parser.print_help()
         return 2
-    cmds = {"reproduce": cmd_reproduce, "bench": cmd_bench, "montecarlo": cmd_montecarlo, "speed": cmd_speed}
+    cmds = {"reproduce": cmd_reproduce, "bench": cmd_bench, "montecarlo": cmd_montecarlo, "rerun": cmd_rerun, "speed": cmd_speed}
     try:
         return cmds[ns.command](ns)
     except UsageError as e:

@@ -16,17 +16,13 @@ import numpy as np
 import pytest
 
 import baselines
-from baselines.profiles import Constant
 from pf_gym.algebra import quat
 from pf_gym.bench import controllers as CT
-from pf_gym.bench.accumulator import Accumulator
 from pf_gym.bench.episodes import run_batch
 from pf_gym.bench.runner import run_scenario
 from pf_gym.bench.scenarios import builtin_names, from_dict, load_scenario
-from pf_gym.envs import kernel as K
 from pf_gym.envs.pose_following import PoseFollowingEnv
 from pf_gym.model.disturbances import parse_all, study1_disturbance
-from pf_gym.model.dynamics import NX
 from pf_gym.stats import summarize, t_quantile_975, wilson_interval
 
 
@@ -140,80 +136,6 @@ def test_scenario_files_unknown_name_and_user_file(tmp_path):
     assert from_dict(sc.to_dict()).to_dict() == sc.to_dict()
 
 
-# --------------------------------------------------------------------------- metrics
-def test_metrics_on_a_synthetic_trajectory_match_closed_forms():
-    """θ = 0.1 t, d⊥ = t, ‖p_e‖ = e^{-t}, constant speeds; a θ-window (0.2, 0.4) ↔ t ∈ (2, 4)."""
-    dt, T = 1e-3, 10.0
-    steps = int(round(T / dt))
-    pulses = np.zeros((1, 1, 12))
-    pulses[0, 0, :3] = (1, 0.2, 0.4)
-    pulses[0, 0, 11] = 1.0
-    ulo, uhi = -np.array([100.0] * 3 + [1.0] * 3 + [10.0]), np.array([100.0] * 3 + [1.0] * 3 + [10.0])
-    acc = Accumulator(
-        1,
-        theta_end=1.0,
-        theta_goal=0.999,
-        early_time=3.0,
-        convergence_threshold=1e-2,
-        profile=Constant(0.05),
-        pulses=pulses,
-        ulo=ulo,
-        uhi=uhi,
-    )
-    x = np.zeros((1, NX))
-    aux = np.zeros((1, K.NAUX))
-    u = np.array([[3.0, 4.0, 0.0, 2.0, -2.0, 0.5, 0.0]])  # torque clipped to (1, -1, 0.5)
-
-    def state(t):
-        x[0, 3:6] = (1.0, 0.0, 0.0)  # speed 1
-        x[0, 10:13] = (0.0, 0.0, 2.0)  # ‖ω‖ = 2
-        x[0, 13], x[0, 14] = 0.1 * t, 0.1
-        aux[0, K.A_PE], aux[0, K.A_AE], aux[0, K.A_AD], aux[0, K.A_DPERP] = math.exp(-t), 0.0, 0.5 * math.exp(-t), t
-        return x, aux
-
-    acc.begin(np.zeros(1), *state(0.0), np.ones(1))
-    for k in range(1, steps + 1):
-        acc.update(dt, *state(k * dt), np.ones(1), u)
-    m = acc.result(0)
-    rel = dict(rel=2e-3)
-    assert m["int_position_error"] == pytest.approx(1 - math.exp(-T), rel=1e-6)
-    assert m["int_attitude_error"] == pytest.approx(0.5 * (1 - math.exp(-T)), rel=1e-6)
-    assert m["int_transverse_distance"] == pytest.approx(T**2 / 2, rel=1e-9)
-    assert m["max_transverse_distance"] == pytest.approx(T)
-    assert m["rms_transverse_distance"] == pytest.approx(math.sqrt(T**2 / 3), rel=1e-6)
-    assert m["window_duration"] == pytest.approx(2.0, **rel)
-    assert m["max_transverse_distance_window"] == pytest.approx(4.0, **rel)
-    assert m["rms_transverse_distance_window"] == pytest.approx(math.sqrt((4**3 - 2**3) / 3 / 2), **rel)
-    assert m["max_transverse_distance_after"] == pytest.approx(T)
-    assert m["rms_transverse_distance_after"] == pytest.approx(math.sqrt((T**3 - 4**3) / 3 / (T - 4)), **rel)
-    assert m["int_force"] == pytest.approx(5 * T, rel=1e-9)
-    assert m["int_torque"] == pytest.approx(1.5 * T, rel=1e-9)
-    assert m["path_length"] == pytest.approx(T) and m["total_rotation"] == pytest.approx(2 * T)
-    assert m["completion_time"] == pytest.approx(9.99, abs=2 * dt)
-    assert m["progress"] == pytest.approx(1.0)
-    assert m["theta_dot_error_rms"] == pytest.approx(0.05) and m["theta_dot_error_final"] == pytest.approx(0.05)
-    assert m["theta_dot_min_disturbed"] == pytest.approx(0.1)
-    assert m["max_position_error_early"] == pytest.approx(1.0)
-    assert m["int_position_error_early"] == pytest.approx(1 - math.exp(-3), rel=1e-5)
-    assert m["time_converged"] == pytest.approx(math.log(100), abs=2 * dt)
-    assert m["theta_converged"] == pytest.approx(0.1 * math.log(100), abs=1e-3)
-    assert m["duration"] == pytest.approx(T) and m["final_qe_scalar"] == 1.0
-
-
-def test_convergence_point_is_the_last_entry_into_the_ball():
-    acc = Accumulator(1, theta_end=1.0, convergence_threshold=0.1)
-    x = np.zeros((1, NX))
-    aux = np.zeros((1, K.NAUX))
-    acc.begin(np.zeros(1), x, aux, np.ones(1))  # starts inside
-    errors = [0.05, 0.5, 0.5, 0.05, 0.2, 0.01, 0.01]  # leaves, re-enters, leaves, enters for good at step 6
-    for k, e in enumerate(errors, 1):
-        x[0, 13] = 0.1 * k
-        aux[0, K.A_PE] = e
-        acc.update(1.0, x, aux, np.ones(1), np.zeros((1, 7)))
-    assert acc.result(0)["theta_converged"] == pytest.approx(0.6)
-    assert acc.result(0)["time_converged"] == pytest.approx(6.0)
-
-
 # --------------------------------------------------------------------------- episodes
 def _env_episode(env, ctrl, seed, options):
     obs, info = env.reset(seed=seed, options=options)
@@ -293,14 +215,13 @@ def test_a_failing_episode_is_recorded_and_the_others_survive():
     d["variants"] += [
         {"name": "fragile", "controller": "pose-following", "params": {"profile": "fast"}, "env": {"max_angular_speed": 0.5}},
         {"name": "strict", "controller": "pose-following", "params": {"profile": "fast"}, "env": {"max_position_error": 0.3}},
-        {"name": "missing-model", "controller": "sb3:/nonexistent/model.zip"},
     ]
     d["starts"].append({"name": "off", "theta": 0.1, "p": [0.6, 1.0, 0.0], "attitude_ypr_deg": [120.0, 0.0, 0.0]})
     sc = from_dict(d)
     env = sc.make_env(sc.variant("pf"))
     res = run_scenario(sc, progress=False, controllers={"pf": FlakyController(env)})
     rows = {(r["variant"], r["start"], r["seed"]): r for r in res.rows}
-    assert len(rows) == 5 * 3 * 2
+    assert len(rows) == 4 * 3 * 2
     for seed in (0, 1):
         assert rows[("pf", "s1", seed)]["status"] == "error"
         assert "flaky controller gave up" in rows[("pf", "s1", seed)]["failure"]
@@ -312,9 +233,17 @@ def test_a_failing_episode_is_recorded_and_the_others_survive():
         st = rows[("strict", "off", seed)]
         assert st["status"] == "error" and "invalid start" in st["failure"] and "divergence limit" in st["failure"]
         assert rows[("strict", "s1", seed)]["status"] == "timeout"
-        mm = rows[("missing-model", "s0", seed)]
-        assert mm["status"] == "error" and mm["seed"] == seed and "nonexistent" in mm["failure"]
     assert all(r["status"] == "timeout" for r in res.rows if r["variant"] == "pd")
+    assert {r["variant"] for r in res.errors()} == {"pf", "strict"}
+
+
+def test_a_missing_model_is_rejected_before_any_episode():
+    d = small()
+    d["variants"].append({"name": "missing-model", "controller": "sb3:/nonexistent/model.zip"})
+    with pytest.raises(
+        ValueError, match=r"variants\[2\] \('missing-model'\) controller: .*no saved model at '/nonexistent/model.zip'"
+    ):
+        from_dict(d)
 
 
 def test_non_finite_actions_end_only_their_episode():

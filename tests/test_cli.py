@@ -74,7 +74,7 @@ def test_bench_smoke(tmp_path, capsys):
         ],
         capsys,
     )
-    assert rc == 1  # every episode times out at 1.5 s
+    assert rc == 0  # every episode times out at 1.5 s: timeouts are results, not errors
     with open(out / "results.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     assert [(r["variant"], r["seed"]) for r in rows] == [

@@ -25,7 +25,7 @@ from gymnasium.utils import seeding
 
 from pf_gym.bench.accumulator import Accumulator
 from pf_gym.bench.controllers import profile_of
-from pf_gym.bench.predictor import Predictor
+from pf_gym.bench.predictor import Predictor, non_finite_rows
 from pf_gym.envs import kernel as K
 from pf_gym.envs.simulator import Batch
 from pf_gym.model.dynamics import NU, NX, THETA, THETA_DOT
@@ -59,6 +59,11 @@ class Interrupted(KeyboardInterrupt):
         return (Interrupted, (self.results,))
 
 
+def _ours(controller) -> bool:
+    """A controller of this project (baselines, learned): it keeps no reference to the observation it is given."""
+    return type(controller).__module__.split(".")[0] in ("baselines", "pf_gym")
+
+
 def run_batch(
     env,
     controller,
@@ -70,6 +75,8 @@ def run_batch(
     convergence_threshold: float = 1e-2,
     success=None,
     report=None,
+    factory=None,
+    contour_check_every: int | None = None,
 ) -> list[dict]:
     """Run ``len(seeds)`` episodes of ``controller`` in ``env``'s task as one batch.
 
@@ -77,8 +84,10 @@ def run_batch(
     (position_tol, attitude_tol, theta_dot_tol)`` stops an episode as
     ``"converged"`` once ‖p_e‖, the attitude angle and |θ̇ − θ_vd| are all below
     them (θ̇ condition skipped without a profile). ``report(sim_seconds)`` is
-    called now and then with the simulated time done. Returns, per episode, a
-    dict with ``status``, ``failure``, the metrics of :mod:`pf_gym.bench.metrics`,
+    called now and then with the simulated time done. ``factory()`` makes a
+    fresh controller, for a per-observation controller's one-instance-per-episode
+    (:mod:`pf_gym.bench.predictor`). Returns, per episode, a dict with
+    ``status``, ``failure``, the metrics of :mod:`pf_gym.bench.accumulator`,
     ``score``, ``start_*`` values and ``trajectory`` (dict of arrays, or ``None``
     when ``record_every`` is 0).
     """
@@ -87,20 +96,25 @@ def run_batch(
     if len(options) != n:
         raise ValueError(f"options and seeds must have the same length, got {len(options)} and {n}")
     dt, max_time, ref = cfg.dt, cfg.max_time, cfg.reference
+    plant = cfg.plant
     theta_goal = ref.thetaf - cfg.theta_tolerance
     b = Batch(cfg, n)
+    b.strict_disturbances = False  # a failing user disturbance ends its episode only
     rngs = [seeding.np_random(int(s))[0] for s in seeds]
     bad_start = _reset(b, rngs, list(options), seeds)
-    ulo, uhi = cfg.plant.action_low, cfg.plant.action_high
+    ulo, uhi = plant.action_low, plant.action_high
     profile = profile_of(controller)
     if hasattr(controller, "reset"):
         controller.reset()
     ids = np.arange(n)
     out: list = [None] * n
-    pred = Predictor(controller, n)
+    share = (env, getattr(env, "unwrapped", env), cfg, plant, plant.reference, plant.table, plant.table.data)
+    pred = Predictor(controller, n, factory=factory, share=share, copy_obs=not _ours(controller))
     acc = Accumulator(
         n,
-        theta_end=ref.thetaf,
+        plant.table,
+        dt=dt,
+        closed=ref.closed,
         theta_goal=theta_goal,
         early_time=early_time,
         convergence_threshold=convergence_threshold,
@@ -108,8 +122,10 @@ def run_batch(
         pulses=b.pulses,
         ulo=ulo,
         uhi=uhi,
+        success=success,
+        contour_check_every=contour_check_every,
     )
-    acc.begin(b.t, b.x, b.aux, b.obs[:, K.OBS_QE])
+    acc.begin(b.t, b.x, b.aux, b.obs)
     start_info = [
         {
             "start_theta": float(b.x[i, THETA]),
@@ -128,12 +144,14 @@ def run_batch(
             rec_rows.append(_record_rows(b, np.clip(u_applied[rows], ulo, uhi), acc.theta_dot_error(), rows))
 
     active = np.ones(n, dtype=bool)
+    idx = list(range(n))  # the active rows, in order
+    bad = np.zeros(n, dtype=bool)
     n_active = n
     record(np.arange(n))
     step = 0
 
     def finish(rows, status, failures):
-        nonlocal n_active
+        nonlocal n_active, idx
         for j, r in enumerate(rows):
             m = acc.result(r)
             i = int(ids[r])
@@ -154,58 +172,61 @@ def run_batch(
             if report is not None:
                 report(max(0.0, max_time - m["duration"]))
         active[rows] = False
+        pred.out[rows] = 0.0
         n_active = int(active.sum())
+        idx = np.flatnonzero(active).tolist()
+
+    def finish_errors(errors):
+        rows = np.array(sorted(errors))
+        finish(rows, ["error"] * rows.size, [errors[int(r)] for r in rows])
 
     try:
         if bad_start:
-            rows = np.array(sorted(bad_start))
-            finish(rows, ["error"] * rows.size, [bad_start[int(r)] for r in rows])
+            finish_errors(bad_start)
         while n_active:
-            acts, errors = pred(b.obs, active)
+            acts, errors = pred(b.obs, active, idx)
+            if n_active < b.n and pred.batched:
+                acts[~active] = 0.0
             if errors:
-                rows = np.array(sorted(errors))
-                finish(rows, ["error"] * rows.size, [errors[int(r)] for r in rows])
+                finish_errors(errors)
+                acts[~active] = 0.0
                 if not n_active:
                     break
-            if n_active < b.n:
-                acts[~active] = 0.0
             u_applied = acts
-            b.step(acts)
+            try:
+                b.step(acts)
+            except ValueError:  # a non-finite action: nothing was stepped, this period's noise is drawn
+                if not non_finite_rows(acts, active, bad):
+                    raise
+                finish_errors({int(r): f"non-finite action {acts[r].tolist()}" for r in np.flatnonzero(bad)})
+                acts[~active] = 0.0
+                if not n_active:
+                    break
+                b.advance(acts)  # the step without new noise draws: the other episodes' draws are unchanged
+            if b.disturbance_errors:
+                finish_errors({r: m for r, m in b.disturbance_errors.items() if active[r]})
+                if not n_active:
+                    break
             step += 1
-            acc.update(dt, b.x, b.aux, b.obs[:, K.OBS_QE], acts)
-            aux = b.aux
-            term = b.terminated
-            done = active & (term | b.truncated)
-            conv = None
-            if success is not None:
-                tw = b.obs[:, K.OBS_WE_SLICE]
-                conv = (aux[:, K.A_PE] < success[0]) & (aux[:, K.A_AE] < success[1]) & ~term
-                conv &= np.sqrt(np.einsum("ij,ij->i", tw, tw)) < success[0]
-                tde = acc.theta_dot_error()
-                if tde is not None:
-                    conv &= np.abs(tde) < success[2]
-                done |= active & conv
+            n_done = acc.update(b.x, b.aux, b.obs, acts, active, b.terminated, b.truncated)
             if record_every and step % record_every == 0:
-                record(np.flatnonzero(active & ~done))
-            if done.any():
-                rows = np.flatnonzero(done)
+                record(np.flatnonzero(active & ~acc.done))
+            if n_done:
+                rows = np.flatnonzero(acc.done)
                 record(rows)
-                fail = aux[:, K.A_FAIL].astype(int)
+                fail = b.aux[:, K.A_FAIL].astype(int)
+                term, conv = b.terminated, acc.conv
                 st, why = [], []
                 for r in rows:
                     if fail[r] > 0:
                         st.append("diverged"), why.append(K.FAILURES[fail[r]])
                     elif term[r]:
                         st.append("completed"), why.append("")
-                    elif conv is not None and conv[r]:
+                    elif conv[r]:
                         st.append("converged"), why.append("")
                     else:
-                        (
-                            st.append("timeout"),
-                            why.append(
-                                f"theta did not reach {ref.thetaf} - {cfg.theta_tolerance} within max_time = {max_time} s"
-                            ),
-                        )
+                        st.append("timeout")
+                        why.append(f"theta did not reach {ref.thetaf} - {cfg.theta_tolerance} within max_time = {max_time} s")
                 finish(rows, st, why)
                 if n_active and n_active <= 0.75 * b.n and pred.keep(active):
                     keep = active.copy()
@@ -214,6 +235,8 @@ def run_batch(
                     ids = ids[keep]
                     u_applied = u_applied[keep]
                     active = np.ones(b.n, dtype=bool)
+                    bad = np.zeros(b.n, dtype=bool)
+                    idx = list(range(b.n))
             if report is not None and step % 1000 == 0:
                 report(1000 * dt * n_active)
     except KeyboardInterrupt:

@@ -41,7 +41,7 @@ def atomic_write_text(path, text: str) -> Path:
 
 
 def jsonable(x):
-    """Plain JSON data: numpy scalars/arrays to Python, NaN/inf to ``None``."""
+    """Plain JSON data: numpy scalars/arrays to Python, NaN/inf to ``None``, any other object to its ``repr``."""
     if isinstance(x, dict):
         return {str(k): jsonable(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
@@ -55,7 +55,9 @@ def jsonable(x):
     if isinstance(x, (np.floating, float)):
         v = float(x)
         return v if math.isfinite(v) else None
-    return x
+    if x is None or isinstance(x, str):
+        return x
+    return repr(x)  # a user's object: its description, never a crash
 
 
 def write_json(path, obj) -> Path:

@@ -1,38 +1,27 @@
-"""Per-episode metrics, accumulated at the full control rate for a batch of bodies.
+"""Per-episode metrics, accumulated at the full control rate for a batch of bodies (compiled).
 
-:class:`Accumulator` is updated once per control period from the batch's
-arrays *after* the period (state ``x``, kernel ``aux`` columns, the scalar part
-of q̂_e) and the action held during it; one compiled call updates all rows.
-Integrals of sampled values use the trapezoid rule; integrals of the action
-are exact for the zero-order hold (the action is constant over the period).
-The disturbance window is open during a period when a θ- or time-windowed
-pulse is on at its start (the kernel's rule, :mod:`pf_gym.envs.kernel`).
+:func:`acc_update` runs once per control period over all rows, from the
+batch's arrays *after* the period (state ``x``, kernel ``aux`` columns, the
+observation) and the action held during it. Integrals of sampled values use
+the trapezoid rule; integrals of the action are exact for the zero-order hold
+(the action is constant over the period). The disturbance window is open during
+a period when a θ- or time-windowed pulse is on at its start (the kernel's
+rule, :func:`pf_gym.model.disturbances.pulse_on`); "disturbed" integrals run
+from its first opening to the end.
 
-Metrics (one dict per episode; :data:`METRICS` lists the keys):
+Errors (every period; the names, units and frame invariance of all metrics are
+in :mod:`pf_gym.bench.metric_info`):
 
-* ``int_position_error`` ∫‖p_e‖dt and ``int_attitude_error``
-  ∫min(‖r_e−1‖, ‖r_e+1‖)dt -- the metrics the paper's authors printed;
-* ``int_transverse_distance`` ∫d⊥dt (the composite score's deviation term),
-  ``max_transverse_distance``, ``rms_transverse_distance`` = (∫d⊥²dt / t)^½,
-  and the same restricted to the disturbance window (``*_window``) and to
-  after it (``*_after``: from the window's first closing to the end);
-* ``completion_time`` (t at which θ reached θf − tol; ``None`` if it did not),
-  ``progress`` = (θ_end − θ_start)/(θf − θ_start) (at most 1), ``theta_end``;
-* ``int_force`` ∫‖f‖dt, ``int_torque`` ∫‖τ‖dt (applied, i.e. after clipping);
-* ``theta_dot_error_rms`` / ``theta_dot_error_final``: θ̇ against the
-  controller's profile θ_vd -- θ_vd(θ) for θ-profiles (Theorem 2), θ_vd(d⊥²)
-  for δ-profiles (eq. 11); ``None`` without a profile (pose-tracking);
-* ``theta_dot_min`` / ``theta_dot_max`` after t = 0 and
-  ``theta_dot_min_disturbed`` from the window's opening to the end;
-* ``max_position_error_early`` / ``int_position_error_early`` over the first
-  ``early_time`` seconds (start-up behaviour, claim 6);
-* ``theta_converged`` / ``time_converged``: θ and t at which ‖p_e‖ and the
-  attitude angle both last dropped below ``convergence_threshold`` (``None``
-  if the episode ends outside);
-* ``path_length`` ∫‖ṗ‖dt and ``total_rotation`` ∫‖ω‖dt (size of the motion, claim 4);
-* final values ``final_position_error``, ``final_attitude_error`` (rad),
-  ``final_qe_scalar`` (scalar part of the rotation of q̂_e, → ±1),
-  ``final_theta_dot``, and ``duration``.
+* ``cartesian_error`` ‖p − p_d(θ)‖ (table position at θ, clamped to the domain);
+* ``attitude_angle`` the rotation angle of q ∘ q_d*(θ) in [0, π] (the kernel's ``A_AE``);
+* ``contour_error`` / ``lag_error``: the closest path point near θ
+  (:mod:`pf_gym.bench.contour`), ``|s(θ) − s(θ*)|`` for the metrics;
+* the paper's ``‖p_e‖`` (translation of q̂_e, eq. 6) and min‖r_e ∓ 1‖ (kernel's ``A_PE``, ``A_AD``);
+* ``d⊥``, the transverse distance of eq. (11) (kernel's ``A_DPERP``).
+
+The same call also decides which rows are done this period (terminated,
+truncated, or converged under the success criterion), so that the harness
+loop makes no other per-period array operation.
 """
 
 from __future__ import annotations
@@ -44,44 +33,16 @@ import numpy as np
 
 from baselines.profiles import vd_of_row
 from pf_gym.algebra.compiled import NJIT
-from pf_gym.envs.kernel import A_AD, A_AE, A_DPERP, A_PE
+from pf_gym.bench.contour import contour_lag
+from pf_gym.envs.kernel import A_AD, A_AE, A_CLIP, A_DPERP, A_PE, OBS_QE, OBS_WE
 from pf_gym.model.disturbances import PULSE_KIND, WINDOW_ALWAYS, pulse_on
-from pf_gym.model.dynamics import THETA, THETA_DOT, U_F, U_TAU, X_V, X_W
+from pf_gym.model.dynamics import NU, THETA, THETA_DOT, U_F, U_TAU, X_P, X_V, X_W
+from pf_gym.model.references.table import NCH, P
 
-METRICS = (
-    "int_position_error",
-    "int_attitude_error",
-    "int_transverse_distance",
-    "max_transverse_distance",
-    "rms_transverse_distance",
-    "max_transverse_distance_window",
-    "rms_transverse_distance_window",
-    "max_transverse_distance_after",
-    "rms_transverse_distance_after",
-    "window_duration",
-    "completion_time",
-    "progress",
-    "theta_end",
-    "int_force",
-    "int_torque",
-    "theta_dot_error_rms",
-    "theta_dot_error_final",
-    "theta_dot_min",
-    "theta_dot_max",
-    "theta_dot_min_disturbed",
-    "max_position_error",
-    "max_position_error_early",
-    "int_position_error_early",
-    "theta_converged",
-    "time_converged",
-    "path_length",
-    "total_rotation",
-    "final_position_error",
-    "final_attitude_error",
-    "final_qe_scalar",
-    "final_theta_dot",
-    "duration",
-)
+#: the four frame-invariant errors, each with the statistics of :data:`E_STATS` (slots ``S_<ERR> + E_*``)
+ERRORS = ("cartesian_error", "attitude_angle", "contour_error", "lag_error")
+E_NOW, E_INT, E_INT2, E_MAX, E_INTD = range(5)
+E_STATS = 5
 
 # --- the accumulator state S (n, NS): one row per episode, one named slot per running quantity ---------
 _S = (
@@ -123,53 +84,71 @@ _S = (
     "qe0",
     "theta_start",
     "t_done",
-)
-(
-    S_T,
-    S_THETA,
-    S_THETA_DOT,
-    S_PE,
-    S_AE,
-    S_AD,
-    S_DPERP,
-    S_SPEED,
-    S_OMEGA,
-    S_TDE,
-    S_IPE,
-    S_IAE,
-    S_IDP,
-    S_IDP2,
-    S_MAXDP,
-    S_IDP2_W,
-    S_MAXDP_W,
-    S_DUR_W,
-    S_IDP2_A,
-    S_MAXDP_A,
-    S_DUR_A,
-    S_PHASE,
-    S_IFRC,
-    S_ITRQ,
-    S_THD_MIN,
-    S_THD_MAX,
-    S_THD_MIN_D,
-    S_MAXPE,
-    S_MAXPE_E,
-    S_IPE_E,
-    S_CONV_TH,
-    S_CONV_T,
-    S_PLEN,
-    S_ROT,
-    S_ITDE2,
-    S_QE0,
-    S_THETA_START,
-    S_T_DONE,
-) = range(len(_S))
+    "ipe_d",
+    "steps",
+    "clipped",
+    "theta_star",
+    "vd_given",
+    "done",
+    "conv",
+) + tuple(f"{e}_{k}" for e in ("ce", "aa", "co", "lag") for k in ("now", "int", "int2", "max", "intd"))
 C = {k: i for i, k in enumerate(_S)}
 NS = len(_S)
+S_T, S_THETA, S_THETA_DOT, S_PE, S_AE, S_AD, S_DPERP, S_SPEED, S_OMEGA, S_TDE = range(10)
+S_IPE, S_IAE, S_IDP, S_IDP2, S_MAXDP = C["ipe"], C["iae"], C["idp"], C["idp2"], C["maxdp"]
+S_IDP2_W, S_MAXDP_W, S_DUR_W, S_IDP2_A, S_MAXDP_A, S_DUR_A = (
+    C[k] for k in ("idp2_w", "maxdp_w", "dur_w", "idp2_a", "maxdp_a", "dur_a")
+)
+S_PHASE, S_IFRC, S_ITRQ, S_THD_MIN, S_THD_MAX, S_THD_MIN_D = (
+    C[k] for k in ("phase", "ifrc", "itrq", "thd_min", "thd_max", "thd_min_d")
+)
+S_MAXPE, S_MAXPE_E, S_IPE_E, S_CONV_TH, S_CONV_T = (C[k] for k in ("maxpe", "maxpe_e", "ipe_e", "conv_th", "conv_t"))
+S_PLEN, S_ROT, S_ITDE2, S_QE0, S_THETA_START, S_T_DONE = (C[k] for k in ("plen", "rot", "itde2", "qe0", "theta_start", "t_done"))
+S_IPE_D, S_STEPS, S_CLIPPED, S_THETA_STAR = C["ipe_d"], C["steps"], C["clipped"], C["theta_star"]
+#: θ_vd of a profile evaluated in Python (set before each update), and the per-period flags "done" / "converged"
+S_VD_GIVEN, S_DONE, S_CONV = C["vd_given"], C["done"], C["conv"]
+S_CE, S_AA, S_CO, S_LAG = C["ce_now"], C["aa_now"], C["co_now"], C["lag_now"]
+assert [S_CE, S_AA, S_CO, S_LAG] == [C["ce_now"] + k * E_STATS for k in range(4)] and S_CE + E_INTD == C["ce_intd"]
 #: ``S_PHASE``: 0 before the disturbance window first opens, 1 while it is open, 2 after it first closed
 PHASE_BEFORE, PHASE_WINDOW, PHASE_AFTER = 0.0, 1.0, 2.0
 # θ_vd source: 0..1 = the law row of a built-in profile (mode 0 θ, 1 δ), -1 = given array, -2 = none
 VD_GIVEN, VD_NONE = -1, -2
+
+#: the accumulator's configuration record (:func:`acc_config`)
+ACC_CONFIG = np.dtype(
+    [
+        ("dt", "f8"),
+        ("ulo", "f8", (NU,)),
+        ("uhi", "f8", (NU,)),
+        ("law", "f8", (6,)),
+        ("mode", "i8"),
+        ("early_time", "f8"),
+        ("thr", "f8"),
+        ("theta_goal", "f8"),
+        ("theta0", "f8"),
+        ("h", "f8"),
+        ("thetaf", "f8"),
+        ("closed", "b1"),
+        ("length", "f8"),
+        ("window", "f8"),
+        ("local", "f8"),
+        ("check_every", "i8"),
+        ("success", "b1"),
+        ("success_tol", "f8", (3,)),
+    ]
+)
+
+
+def acc_config(**values) -> np.ndarray:
+    """A one-element record of :data:`ACC_CONFIG`; every field must be given."""
+    missing = sorted(set(ACC_CONFIG.names) - set(values))
+    unknown = sorted(set(values) - set(ACC_CONFIG.names))
+    if missing or unknown:
+        raise ValueError(f"acc_config: missing fields {missing}, unknown fields {unknown}")
+    cfg = np.zeros(1, dtype=ACC_CONFIG)
+    for k, v in values.items():
+        cfg[0][k] = v
+    return cfg
 
 
 @nb.njit(inline="always")
@@ -180,7 +159,7 @@ def _vd(law, mode, vd_given, th, dp):
 
 
 @nb.njit(inline="always")
-def _set_now(s, x, a, qe0, law, mode, vd_given):
+def _set_now(s, x, a, obs, c, data, full):
     s[S_THETA] = x[THETA]
     s[S_THETA_DOT] = x[THETA_DOT]
     s[S_PE] = a[A_PE]
@@ -189,19 +168,46 @@ def _set_now(s, x, a, qe0, law, mode, vd_given):
     s[S_DPERP] = a[A_DPERP]
     s[S_SPEED] = math.sqrt(x[X_V] ** 2 + x[X_V + 1] ** 2 + x[X_V + 2] ** 2)
     s[S_OMEGA] = math.sqrt(x[X_W] ** 2 + x[X_W + 1] ** 2 + x[X_W + 2] ** 2)
-    s[S_TDE] = 0.0 if mode == VD_NONE else x[THETA_DOT] - _vd(law, mode, vd_given, x[THETA], a[A_DPERP])
-    s[S_QE0] = qe0
+    s[S_TDE] = 0.0 if c.mode == VD_NONE else x[THETA_DOT] - _vd(c.law, c.mode, s[S_VD_GIVEN], x[THETA], a[A_DPERP])
+    s[S_QE0] = obs[OBS_QE]
+    p = (x[X_P], x[X_P + 1], x[X_P + 2])
+    th = min(max(x[THETA], c.theta0), c.thetaf)
+    # p_d(θ): the position channels of the table (cubic Hermite), as the kernel evaluates them
+    m = data.shape[0]
+    u = min(max((th - c.theta0) / c.h, 0.0), m - 1.0)
+    i = min(int(u), m - 2)
+    t = u - i
+    t2 = t * t
+    t3 = t2 * t
+    h00, h10, h01, h11 = 2.0 * t3 - 3.0 * t2 + 1.0, (t3 - 2.0 * t2 + t) * c.h, -2.0 * t3 + 3.0 * t2, (t3 - t2) * c.h
+    e2 = 0.0
+    for k in range(3):
+        ch = P + k
+        pd = h00 * data[i, ch] + h10 * data[i, NCH + ch] + h01 * data[i + 1, ch] + h11 * data[i + 1, NCH + ch]
+        e2 += (p[k] - pd) ** 2
+    s[S_CE + E_NOW] = math.sqrt(e2)
+    s[S_AA + E_NOW] = a[A_AE]
+    ts, d, lag = contour_lag(
+        data, c.theta0, c.h, c.thetaf, c.closed, c.length, p, x[THETA], s[S_THETA_STAR], c.window, c.local, full
+    )
+    s[S_THETA_STAR] = ts
+    s[S_CO + E_NOW] = d
+    s[S_LAG + E_NOW] = abs(lag)
 
 
 @nb.njit(**NJIT)
-def acc_begin(S, t, X, AUX, QE0, law, mode, vd_given, thr):
-    """Initial values (at reset) of every row."""
+def acc_begin(S, t, X, AUX, OBS, data, cfg):
+    """Initial values (at reset) of every row (``S[:, S_VD_GIVEN]`` set by the caller)."""
+    c = cfg[0]
     for i in range(S.shape[0]):
         s = S[i]
+        vd = s[S_VD_GIVEN]
         for k in range(s.shape[0]):
             s[k] = 0.0
+        s[S_VD_GIVEN] = vd
         s[S_T] = t[i]
-        _set_now(s, X[i], AUX[i], QE0[i], law, mode, vd_given[i])
+        s[S_THETA_STAR] = np.nan
+        _set_now(s, X[i], AUX[i], OBS[i], c, data, True)
         s[S_THETA_START] = s[S_THETA]
         s[S_MAXDP] = s[S_DPERP]
         s[S_MAXDP_W] = -np.inf
@@ -211,18 +217,34 @@ def acc_begin(S, t, X, AUX, QE0, law, mode, vd_given, thr):
         s[S_THD_MIN_D] = np.inf
         s[S_MAXPE] = s[S_PE]
         s[S_MAXPE_E] = s[S_PE]
-        on = s[S_PE] < thr and s[S_AE] < thr
+        for e in (S_CE, S_AA, S_CO, S_LAG):
+            s[e + E_MAX] = s[e + E_NOW]
+        on = s[S_PE] < c.thr and s[S_AE] < c.thr
         s[S_CONV_TH] = s[S_THETA] if on else np.nan
         s[S_CONV_T] = s[S_T] if on else np.nan
         s[S_T_DONE] = np.nan
 
 
 @nb.njit(**NJIT)
-def acc_update(S, dt, X, AUX, QE0, U, ulo, uhi, pulses, law, mode, vd_given, early_time, thr, theta_goal):
-    """One control period of length ``dt`` ended for every row (see the module docstring)."""
+def acc_update(S, X, AUX, OBS, U, pulses, data, cfg, active, term, trunc):
+    """One control period ended for the ``active`` rows (module docstring); returns how many rows are done.
+
+    Slot ``S_DONE`` is set to 1 for the active rows that terminated, were
+    truncated or (with the success criterion on) converged, ``S_CONV`` for the
+    converged ones (0 otherwise); ``S_VD_GIVEN`` is read as θ_vd when the
+    profile is evaluated in Python.
+    """
+    c = cfg[0]
+    dt = c.dt
     h = 0.5 * dt
+    thr = c.thr
+    n_done = 0
     for i in range(S.shape[0]):
         s = S[i]
+        s[S_DONE] = 0.0
+        s[S_CONV] = 0.0
+        if not active[i]:
+            continue
         # window at the start of the period, from the stored (pre-period) θ and t: the kernel's rule
         win = False
         for k in range(pulses.shape[1]):
@@ -232,14 +254,18 @@ def acc_update(S, dt, X, AUX, QE0, U, ulo, uhi, pulses, law, mode, vd_given, ear
         fn = 0.0
         tn = 0.0
         for k in range(3):
-            f = min(max(U[i, U_F + k], ulo[U_F + k]), uhi[U_F + k])
-            tq = min(max(U[i, U_TAU + k], ulo[U_TAU + k]), uhi[U_TAU + k])
+            f = min(max(U[i, U_F + k], c.ulo[U_F + k]), c.uhi[U_F + k])
+            tq = min(max(U[i, U_TAU + k], c.ulo[U_TAU + k]), c.uhi[U_TAU + k])
             fn += f * f
             tn += tq * tq
         s[S_IFRC] += dt * math.sqrt(fn)
         s[S_ITRQ] += dt * math.sqrt(tn)
+        s[S_STEPS] += 1.0
+        s[S_CLIPPED] += AUX[i, A_CLIP]
         pe0, ad0, d0, sp0, om0, tde0 = s[S_PE], s[S_AD], s[S_DPERP], s[S_SPEED], s[S_OMEGA], s[S_TDE]
-        _set_now(s, X[i], AUX[i], QE0[i], law, mode, vd_given[i])
+        e0 = (s[S_CE], s[S_AA], s[S_CO], s[S_LAG])
+        full = c.check_every <= 1 or int(s[S_STEPS]) % c.check_every == 0
+        _set_now(s, X[i], AUX[i], OBS[i], c, data, full)
         s[S_T] += dt
         d = s[S_DPERP]
         seg_d2 = h * (d0 * d0 + d * d)
@@ -259,16 +285,27 @@ def acc_update(S, dt, X, AUX, QE0, U, ulo, uhi, pulses, law, mode, vd_given, ear
             s[S_IDP2_A] += seg_d2
             s[S_MAXDP_A] = max(s[S_MAXDP_A], seg_max)
             s[S_DUR_A] += dt
+        disturbed = s[S_PHASE] != PHASE_BEFORE
+        if disturbed:
+            s[S_IPE_D] += h * (pe0 + s[S_PE])
+        for k in range(4):
+            b = S_CE + k * E_STATS
+            e = s[b + E_NOW]
+            s[b + E_INT] += h * (e0[k] + e)
+            s[b + E_INT2] += h * (e0[k] * e0[k] + e * e)
+            s[b + E_MAX] = max(s[b + E_MAX], e)
+            if disturbed:
+                s[b + E_INTD] += h * (e0[k] + e)
         s[S_PLEN] += h * (sp0 + s[S_SPEED])
         s[S_ROT] += h * (om0 + s[S_OMEGA])
         s[S_ITDE2] += h * (tde0 * tde0 + s[S_TDE] * s[S_TDE])
-        if s[S_T] <= early_time + 1e-12:
+        if s[S_T] <= c.early_time + 1e-12:
             s[S_IPE_E] += h * (pe0 + s[S_PE])
             s[S_MAXPE_E] = max(s[S_MAXPE_E], s[S_PE])
         s[S_MAXPE] = max(s[S_MAXPE], s[S_PE])
         s[S_THD_MIN] = min(s[S_THD_MIN], s[S_THETA_DOT])
         s[S_THD_MAX] = max(s[S_THD_MAX], s[S_THETA_DOT])
-        if s[S_PHASE] != PHASE_BEFORE:
+        if disturbed:
             s[S_THD_MIN_D] = min(s[S_THD_MIN_D], s[S_THETA_DOT])
         if s[S_PE] < thr and s[S_AE] < thr:
             if math.isnan(s[S_CONV_TH]):
@@ -277,5 +314,21 @@ def acc_update(S, dt, X, AUX, QE0, U, ulo, uhi, pulses, law, mode, vd_given, ear
         else:
             s[S_CONV_TH] = np.nan
             s[S_CONV_T] = np.nan
-        if math.isnan(s[S_T_DONE]) and s[S_THETA] >= theta_goal:
+        if math.isnan(s[S_T_DONE]) and s[S_THETA] >= c.theta_goal:
             s[S_T_DONE] = s[S_T]
+        # --- done this period: terminated, truncated, or converged (success criterion)
+        cv = False
+        if c.success and not term[i]:
+            tol = c.success_tol
+            we = 0.0
+            for k in range(8):
+                we += OBS[i, OBS_WE + k] ** 2
+            cv = s[S_PE] < tol[0] and s[S_AE] < tol[1] and math.sqrt(we) < tol[0]
+            if c.mode != VD_NONE:
+                cv = cv and abs(s[S_TDE]) < tol[2]
+        if cv:
+            s[S_CONV] = 1.0
+        if term[i] or trunc[i] or cv:
+            s[S_DONE] = 1.0
+            n_done += 1
+    return n_done

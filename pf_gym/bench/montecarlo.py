@@ -26,9 +26,14 @@ def montecarlo_scenario(
     radius: float = 3.0,
     dt: float = 1e-3,
     max_time: float = 120.0,
+    params: dict | None = None,
 ):
-    """The scenario of ``starts`` random starts (one variant, ``starts`` seeds from ``seed``)."""
-    params = {"profile": profile} if controller in ("pose-following", "decoupled-pd") else {}
+    """The scenario of ``starts`` random starts (one variant, ``starts`` seeds from ``seed``).
+
+    ``profile`` is passed to the built-ins that take one; ``params`` are further
+    controller keywords (any spec of :mod:`pf_gym.bench.controllers`).
+    """
+    params = {**({"profile": profile} if controller in ("pose-following", "decoupled-pd") else {}), **(params or {})}
     data = {
         "name": "montecarlo",
         "kind": "generic",

@@ -33,6 +33,19 @@ COLUMNS = {
         ("score", "score", "{:.2f}"),
     ),
 }
+#: frame-invariant comparison columns (pf-gym bench ranks on these; pf_gym.bench.metric_info)
+COLUMNS["compare"] = (
+    ("int_cartesian_error", "∫‖p−p_d‖dt", "{:.3f}"),
+    ("int_attitude_angle", "∫∠(q,q_d)dt", "{:.3f}"),
+    ("max_contour_error", "max contour", "{:.3f}"),
+    ("rms_lag_error", "rms lag", "{:.3f}"),
+    ("int_transverse_distance", "∫d⊥dt", "{:.3f}"),
+    ("completion_time", "t_done [s]", "{:.2f}"),
+    ("int_force", "∫‖f‖dt", "{:.2f}"),
+    ("int_torque", "∫‖τ‖dt", "{:.3f}"),
+    ("clip_fraction", "clipped", "{:.3f}"),
+    ("score", "score", "{:.2f}"),
+)
 COLUMNS["generic"] = (
     ("int_position_error", "∫‖p_e‖dt", "{:.3f}"),
     ("int_attitude_error", "∫d_att dt", "{:.3f}"),
@@ -105,6 +118,13 @@ def metrics_markdown(result, title: str | None = None) -> str:
         "Values: one episode, or mean ± half-width of the 95 % confidence interval (Student t) over episodes.",
         "",
         metrics_table(result.rows, sc.kind, labels),
+        "",
+        "## Frame-invariant metrics",
+        "",
+        "The paper's ∫‖p_e‖dt above uses the translation of q̂_e, which depends on where the world origin is; "
+        "these do not (pf_gym.bench.metric_info).",
+        "",
+        metrics_table(result.rows, "compare", labels),
         "",
         "## Episodes",
         "",

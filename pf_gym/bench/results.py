@@ -1,67 +1,70 @@
-"""Saving a run: results.csv / results.json / metrics.md / claims / trajectories / figures, and re-running a row.
+"""Saving a run: results.csv / results.json / metrics.md / claims / trajectories / figures.
 
-``results.json`` holds everything needed to re-run any row: the scenario as
-resolved (every env keyword with its value, every controller keyword), the
-seeds, the pf_gym version and git commit. :func:`rerun` runs one row again
-from it.
+``results.json`` holds everything needed to re-run any row and to check that
+it was re-run faithfully (:mod:`pf_gym.bench.rerun`): the scenario as plain
+data (:func:`pf_gym.bench.record.scenario_record`), per variant the env with
+every keyword resolved and the controller's provenance (exact spec, resolved
+parameters, the sha256 of its file or module and the package version), the
+seeds, the pf_gym version and git commit, and ``"metrics"``: unit, frame
+invariance and meaning of every numeric column of the rows
+(:mod:`pf_gym.bench.metric_info`). Writing never fails on a user's object:
+what cannot be re-created is recorded by description and marked not
+re-runnable, and every file is written.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import inspect
-import json
+import warnings
 from pathlib import Path
 
-import baselines
 from pf_gym.bench import io
+from pf_gym.bench import record as R
 from pf_gym.bench.claims import claims_markdown
+from pf_gym.bench.metric_info import metrics_list
 from pf_gym.bench.report import metrics_markdown
 from pf_gym.envs.config import TaskConfig
 from pf_gym.stats import aggregate
 
 
 def resolved_env(scenario, variant) -> dict:
-    """Every ``PoseFollowing-v0`` keyword of a variant with its value (defaults filled in)."""
+    """Every ``PoseFollowing-v0`` keyword of a variant with its value (defaults filled in), as JSON data."""
     kw = scenario.env_kwargs(variant)
-    cfg = TaskConfig(**{**kw, "reference": kw.get("reference", "spatial")})
+    raw = R.env_record(kw)
+    try:
+        from pf_gym.bench.scenarios import cached_reference
+
+        cfg = TaskConfig(**{**kw, "reference": cached_reference(kw.get("reference", "spatial"))})
+    except (TypeError, ValueError):
+        return raw
     out = {}
     for f in dataclasses.fields(TaskConfig):
         if not f.init:
             continue
-        v = getattr(cfg, f.name)
-        if f.name == "reference":
-            v = kw.get("reference", "spatial")
-        elif f.name == "disturbances":
-            v = [{"type": next(k for k, c in _specs().items() if isinstance(d, c)), **dataclasses.asdict(d)} for d in v]
+        if f.name in ("reference", "disturbances"):
+            out[f.name] = raw.get(f.name, "spatial" if f.name == "reference" else [])
         elif f.name == "inertia":
-            v = cfg.inertia.tolist()
-        out[f.name] = v
+            out[f.name] = cfg.inertia.tolist()
+        else:
+            out[f.name] = R.plain(getattr(cfg, f.name))
     return out
 
 
-def _specs():
-    from pf_gym.model.disturbances import SPECS
-
-    return SPECS
-
-
 def resolved_controller(variant) -> dict:
-    """The controller keywords of a baseline variant with their defaults filled in."""
-    from pf_gym.bench.controllers import parse_spec
+    """The provenance of a variant's controller (:func:`pf_gym.bench.controllers.describe`)."""
+    from pf_gym.bench.controllers import describe
 
-    kind, name = parse_spec(variant.controller)
-    if kind != "baseline":
-        return {"spec": variant.controller}
-    sig = inspect.signature(baselines.REGISTRY[name].__init__)
-    params = {
-        k: p.default for k, p in sig.parameters.items() if k not in ("self", "env") and p.default is not inspect.Parameter.empty
-    }
-    params.update(variant.params)
-    return {
-        "spec": variant.controller,
-        "params": {k: (v if isinstance(v, (int, float, str, bool, type(None), list)) else repr(v)) for k, v in params.items()},
-    }
+    return describe(variant.controller, variant.params)
+
+
+def error_summary(rows: list) -> list[dict]:
+    """The episodes that raised, grouped: ``[{"variant", "failure", "episodes": [index, ...]}]``."""
+    groups: dict = {}
+    for r in rows:
+        if r.get("status") == "error":
+            key = (r.get("variant"), (r.get("failure") or "").splitlines()[0] if r.get("failure") else "")
+            groups.setdefault(key, []).append(r.get("index"))
+    return [{"variant": v, "failure": f, "episodes": idx} for (v, f), idx in groups.items()]
 
 
 def save_run(result, out_dir, *, claims=None, figures: bool = True, argv=None, extra: dict | None = None) -> dict:
@@ -72,11 +75,21 @@ def save_run(result, out_dir, *, claims=None, figures: bool = True, argv=None, e
     paths = {}
     rows = result.rows
     paths["results.csv"] = io.write_csv(out / "results.csv", rows)
+    provenance = dict(getattr(result, "controllers", {}) or {})
+    resolved = {}
+    for v in sc.variants:
+        ctrl = provenance.get(v.name)
+        if ctrl is None:
+            try:
+                ctrl = resolved_controller(v)
+            except ValueError as e:
+                ctrl = {"spec": R.plain(v.controller), "rerunnable": False, "reason": str(e)}
+        resolved[v.name] = {"env": resolved_env(sc, v), "controller": ctrl}
     doc = {
         "provenance": io.provenance(argv),
-        "scenario": sc.to_dict(),
+        "scenario": R.scenario_record(sc),
         "source": sc.source,
-        "resolved": {v.name: {"env": resolved_env(sc, v), "controller": resolved_controller(v)} for v in sc.variants},
+        "resolved": resolved,
         "seeds": sc.run.seed_list,
         "run": {
             "wall_time_s": result.wall_time,
@@ -85,11 +98,15 @@ def save_run(result, out_dir, *, claims=None, figures: bool = True, argv=None, e
             "interrupted": result.interrupted,
             "episodes": len(rows),
             "failed": sum(bool(r.get("failed")) for r in rows),
+            "errors": sum(r.get("status") == "error" for r in rows),
         },
+        "not_rerunnable": R.not_rerunnable({"scenario": R.scenario_record(sc), "resolved": resolved}),
+        "errors": error_summary(rows),
+        "metrics": metrics_list(rows),
         "aggregate": aggregate(rows),
         "rows": rows,
-        "rerun": "pf_gym.bench.results.rerun('results.json', index) runs row `index` again "
-        "(or: env = gym.make('pf_gym/PoseFollowing-v0', **resolved[variant]['env']); env.reset(seed=row['seed'], options=start options)",
+        "rerun": "pf-gym rerun results.json [--index K] re-runs the episodes and compares every number; "
+        "or: env = gym.make('pf_gym/PoseFollowing-v0', **resolved[variant]['env']); env.reset(seed=row['seed'], options=start options)",
     }
     if claims is not None:
         doc["claims"] = claims
@@ -105,30 +122,16 @@ def save_run(result, out_dir, *, claims=None, figures: bool = True, argv=None, e
     if figures and result.trajectories:
         from pf_gym.bench.figures import make_figures
 
-        for p in make_figures(result, out):
-            paths[f"figures/{p.name}"] = p
+        try:
+            for p in make_figures(result, out):
+                paths[f"figures/{p.name}"] = p
+        except Exception as e:  # a figure must not cost the results (e.g. a user's reference the figures cannot draw)
+            warnings.warn(f"figures not written: {type(e).__name__}: {e}", stacklevel=2)
     return paths
 
 
 def rerun(results_json, index: int, record_every: int | None = None) -> dict:
-    """Run row ``index`` of a saved ``results.json`` again; returns its new result dict."""
-    from pf_gym.bench.controllers import resolve
-    from pf_gym.bench.episodes import run_batch
-    from pf_gym.bench.scenarios import from_dict
+    """Run row ``index`` of a saved ``results.json`` again; returns its new result dict (:func:`pf_gym.bench.rerun.rerun_row`)."""
+    from pf_gym.bench.rerun import rerun_row
 
-    doc = json.loads(Path(results_json).read_text(encoding="utf-8")) if not isinstance(results_json, dict) else results_json
-    row = next(r for r in doc["rows"] if r["index"] == index)
-    sc = from_dict(doc["scenario"], doc.get("source", "results.json"), deep=False)
-    v = sc.variant(row["variant"])
-    env = sc.make_env(v)
-    ctrl = resolve(v.controller, env, **v.params)
-    opts = sc.start(row["start"]).options(env.config.reference)
-    return run_batch(
-        env,
-        ctrl,
-        [opts],
-        [row["seed"]],
-        record_every=sc.run.record_every if record_every is None else record_every,
-        early_time=sc.run.early_time,
-        convergence_threshold=sc.run.convergence_threshold,
-    )[0]
+    return rerun_row(results_json, index, record_every=record_every)

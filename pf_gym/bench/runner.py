@@ -20,6 +20,7 @@ import time
 from dataclasses import dataclass, field
 
 from pf_gym._validate import integer
+from pf_gym.bench import controllers as CT
 from pf_gym.bench.episodes import Interrupted, error_rows, format_exception, run_batch
 from pf_gym.bench.scenarios import Scenario, from_dict
 
@@ -37,6 +38,12 @@ class RunResult:
     wall_time: float = 0.0
     workers: int = 1
     backend: str = "process"
+    #: per variant, the provenance of its controller (:func:`pf_gym.bench.controllers.describe`)
+    controllers: dict = field(default_factory=dict)
+
+    def errors(self) -> list:
+        """The rows of episodes that raised (status ``"error"``): a controller, a start or a disturbance failed."""
+        return [r for r in self.rows if r.get("status") == "error"]
 
     def by_variant(self) -> dict:
         out: dict = {}
@@ -86,11 +93,10 @@ def run_task(scenario, task: dict, *, controller=None, success=None, report=None
     try:
         v = sc.variant(task["variant"])
         env = sc.make_env(v)
-        from pf_gym.bench.controllers import resolve
-
-        ctrl = resolve(
-            controller if controller is not None else v.controller, env, **({} if controller is not None else v.params)
-        )
+        spec = controller if controller is not None else v.controller
+        params = {} if CT.is_object(spec) else dict(v.params)
+        ctrl = CT.resolve(spec, env, **params)
+        factory = None if CT.is_object(spec) else (lambda: CT.resolve(spec, env, **params))
         ref = env.config.reference
         options = [sc.start(s).options(ref) for _, s, _ in eps]
         res = run_batch(
@@ -103,6 +109,7 @@ def run_task(scenario, task: dict, *, controller=None, success=None, report=None
             convergence_threshold=sc.run.convergence_threshold,
             success=success,
             report=report,
+            factory=factory,
         )
     except Interrupted as e:
         raise Interrupted(_label(sc, task, e.results)) from None
@@ -157,27 +164,42 @@ def run_scenario(
 ) -> RunResult:
     """Run every episode of ``scenario`` (see the module docstring).
 
-    ``controllers`` maps variant names to controller objects (user policies) --
-    those run in this process. ``success`` is passed to :func:`run_batch`. On
-    Ctrl-C the finished episodes are returned with ``interrupted=True``.
+    ``controllers`` maps variant names to controllers given from Python -- a
+    controller object (used as it is), or a class or factory (called with the
+    variant's params); those variants run in this process, and results.json
+    records them (an object as not re-runnable). Every controller is checked
+    (:func:`pf_gym.bench.controllers.check`) before any episode runs.
+    ``success`` is passed to :func:`run_batch`. On Ctrl-C the finished
+    episodes are returned with ``interrupted=True``.
     """
     from tqdm.auto import tqdm
 
     integer(workers, "workers", lo=1)
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
-    controllers = dict(controllers or {})
+    controllers = {**{v.name: v.controller for v in scenario.variants if not CT.is_spec(v.controller)}, **dict(controllers or {})}
+    provenance = {}
+    for v in scenario.variants:
+        if v.name in controllers:
+            c = controllers[v.name]
+            params = {} if CT.is_object(c) else dict(v.params)
+            provenance[v.name] = CT.check(c, scenario.make_env(v), params)
+        else:
+            provenance[v.name] = CT.describe(v.controller, v.params)
     for name in controllers:
         scenario.variant(name)
     t0 = time.perf_counter()
     parallel = backend == "ray" or workers > 1
     tasks = plan(scenario, workers if parallel else 1)
+    plain = [v for v in scenario.variants if v.name not in controllers]
+    sd = scenario.replace(variants=plain).to_dict() if plain and len(plain) < len(scenario.variants) else scenario.to_dict()
+    if parallel and not _picklable(sd):
+        parallel = False  # the scenario holds Python objects that cannot be sent to other processes
     local = [t for t in tasks if t["variant"] in controllers or not parallel]
     remote = [t for t in tasks if t not in local]
     total = sum(t["sim_seconds"] for t in tasks)
     results: dict = {}
     interrupted = False
-    sd = scenario.to_dict()
     tqdm.monitor_interval = 0  # no monitor thread (it would be forked into the workers)
     bar = tqdm(
         total=total,
@@ -205,8 +227,25 @@ def run_scenario(
     rows = [results[i] for i in sorted(results)]
     trajs = {r["index"]: r.pop("trajectory", None) for r in rows}
     return RunResult(
-        scenario, rows, {k: v for k, v in trajs.items() if v is not None}, interrupted, time.perf_counter() - t0, workers, backend
+        scenario,
+        rows,
+        {k: v for k, v in trajs.items() if v is not None},
+        interrupted,
+        time.perf_counter() - t0,
+        workers,
+        backend,
+        provenance,
     )
+
+
+def _picklable(obj) -> bool:
+    import pickle
+
+    try:
+        pickle.dumps(obj)
+    except Exception:
+        return False
+    return True
 
 
 def _run_pool(sd, tasks, success, workers, bar, results) -> None:

@@ -16,7 +16,10 @@ naming the file, the section and the key)::
     description = "..."
 
     [env]                        # PoseFollowing-v0 keywords (reference, dt, substeps, max_time, ...)
+    [env.reference]              # or reference = "sine": a table (pf_gym.bench.reftables: waypoints,
+                                 # helix, line, sine, spatial, python)
     [[env.disturbances]]         # pf_gym.model.disturbances specs, as tables with a "type" key
+                                 # (type = "python", spec = "module:attr": a user-defined disturbance)
 
     [run]
     seeds = 1                    # episodes per (variant, start): seeds seed, seed+1, ...
@@ -38,8 +41,9 @@ naming the file, the section and the key)::
     [[variants]]
     name = "..."                 # unique
     label = "..."                # for figures and tables (default: name)
-    controller = "pose-following"   # spec for pf_gym.bench.controllers.resolve
-    params = {profile = "fast"}  # controller keywords
+    controller = "pose-following"   # a spec (pf_gym.bench.controllers): built-in name, "package.module:attr",
+                                    # "path/to/file.py:attr", an entry-point name, "sb3:PATH", "learned-theta[:PATH]"
+    params = {profile = "fast"}  # controller keywords: factory(env, **params)
     env = {timing_law = 14.445}  # overrides of [env] for this variant
     starts = ["a", "b"]          # restrict to these starts (default: all)
 
@@ -48,7 +52,6 @@ naming the file, the section and the key)::
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import os
 from dataclasses import dataclass, field
@@ -56,10 +59,9 @@ from importlib import resources
 from pathlib import Path
 
 from pf_gym._validate import integer, positive_number
-from pf_gym.bench import controllers, tables
+from pf_gym.bench import controllers, reftables, tables
 from pf_gym.bench.starts import START_KEYS, Start, check_start, qe_scalar  # noqa: F401 - re-exported
 from pf_gym.envs.config import TaskConfig
-from pf_gym.model.references import make_reference
 
 try:  # Python >= 3.11
     import tomllib
@@ -111,10 +113,10 @@ class RunSettings:
 
 @dataclass(frozen=True)
 class Variant:
-    """One named controller variant: controller spec + params + env overrides."""
+    """One named controller variant: controller spec (or, from Python, a controller object, class or factory) + params + env overrides."""
 
     name: str
-    controller: str
+    controller: object
     params: dict = field(default_factory=dict)
     env: dict = field(default_factory=dict)
     label: str = ""
@@ -125,16 +127,10 @@ class Variant:
         return self.label or self.name
 
 
-_REF_CACHE: dict = {}
-
-
-def cached_reference(name):
-    """Built-in references are built once per process (their tables are cached on them)."""
-    if not isinstance(name, str):
-        return name
-    if name not in _REF_CACHE:
-        _REF_CACHE[name] = make_reference(name)
-    return _REF_CACHE[name]
+def cached_reference(value):
+    """The reference of a name, an ``[env.reference]`` table or a reference object, built once per process
+    (:func:`pf_gym.bench.reftables.build`; their tables are cached on them)."""
+    return reftables.build(value)
 
 
 @dataclass
@@ -166,8 +162,8 @@ class Scenario:
 
     def env_kwargs(self, variant: Variant) -> dict:
         """Keywords of the variant's env: ``[env]`` updated by the variant's ``env`` table."""
-        kw = copy.deepcopy(self.env)
-        kw.update(copy.deepcopy(variant.env))
+        kw = tables.plain_copy(self.env)
+        kw.update(tables.plain_copy(variant.env))
         return kw
 
     def make_env(self, variant: Variant):
@@ -204,7 +200,7 @@ class Scenario:
         if max_time is not None:
             d["env"]["max_time"] = max_time
         if variants is not None:
-            d["variants"] = [v if isinstance(v, dict) else _variant_dict(v) for v in variants]
+            d["variants"] = [v if isinstance(v, dict) else variant_dict(v) for v in variants]
         return from_dict(d, self.source)
 
     def to_dict(self) -> dict:
@@ -213,16 +209,17 @@ class Scenario:
             "name": self.name,
             "kind": self.kind,
             "description": self.description,
-            "env": copy.deepcopy(self.env),
+            "env": tables.plain_copy(self.env),
             "run": dataclasses.asdict(self.run),
-            "starts": [{"name": s.name, **copy.deepcopy(s.spec)} for s in self.starts],
-            "variants": [_variant_dict(v) for v in self.variants],
-            "claims": copy.deepcopy(self.claims),
+            "starts": [{"name": s.name, **tables.plain_copy(s.spec)} for s in self.starts],
+            "variants": [variant_dict(v) for v in self.variants],
+            "claims": tables.plain_copy(self.claims),
         }
 
 
-def _variant_dict(v: Variant) -> dict:
-    d = {"name": v.name, "controller": v.controller, "params": copy.deepcopy(v.params), "env": copy.deepcopy(v.env)}
+def variant_dict(v: Variant) -> dict:
+    """A variant as plain data (a table of ``[[variants]]``)."""
+    d = {"name": v.name, "controller": v.controller, "params": tables.plain_copy(v.params), "env": tables.plain_copy(v.env)}
     if v.label:
         d["label"] = v.label
     if v.starts is not None:
@@ -234,7 +231,17 @@ def _variant_dict(v: Variant) -> dict:
 def _check_env(env: dict, where: str) -> dict:
     env = dict(tables.table(env, where))
     tables.unknown(env, ENV_KEYS, where)
+    if "reference" in env:
+        _check_reference(env["reference"], f"{where} reference")
     return env
+
+
+def _check_reference(value, where: str) -> None:
+    """A reference name, table or object; tables are built here (once per process), so that a bad key fails on load."""
+    if not isinstance(value, (str, dict)) and not hasattr(value, "table"):
+        raise ValueError(f"{where} must be a reference name, an [env.reference] table or a Reference, got {value!r}")
+    if isinstance(value, dict):
+        reftables.build(value, where)
 
 
 def _validate_env(kw: dict, where: str) -> TaskConfig:
@@ -252,7 +259,7 @@ def from_dict(data: dict, source: str = "<dict>", deep: bool = True) -> Scenario
     ``deep`` also builds every variant's env config, resolves every start and
     constructs the baseline controllers, so that a bad value fails here.
     """
-    data = copy.deepcopy(tables.table(data, source))
+    data = tables.plain_copy(tables.table(data, source))
     tables.unknown(data, TOP_KEYS, source)
     name = tables.name(data.get("name"), f"{source}: name")
     kind = data.get("kind", "generic")
@@ -285,7 +292,7 @@ def from_dict(data: dict, source: str = "<dict>", deep: bool = True) -> Scenario
         vname = tables.name(v.get("name"), f"{where} name")
         spec = v.get("controller")
         try:
-            controllers.parse_spec(spec)
+            controllers.check_controller(spec)
         except ValueError as e:
             raise ValueError(f"{where} controller: {e}") from None
         params = dict(tables.table(v.get("params", {}), f"{where} params"))
@@ -312,7 +319,7 @@ def from_dict(data: dict, source: str = "<dict>", deep: bool = True) -> Scenario
 
 
 def _deep_validate(sc: Scenario) -> None:
-    """Build every variant's env config, resolve every start and construct the baseline controllers."""
+    """Build every variant's env config, resolve every start and check every controller (load it, construct it once)."""
     resolved = {}
     for i, v in enumerate(sc.variants):
         where = f"{sc.source} variants[{i}] ({v.name!r})"
@@ -324,15 +331,13 @@ def _deep_validate(sc: Scenario) -> None:
                     resolved[(id(ref), s.name)] = s.options(ref)
                 except ValueError as e:
                     raise ValueError(f"{sc.source} start {s.name!r}: {e}") from None
-        kind, _ = controllers.parse_spec(v.controller)
-        if kind == "baseline":
-            env = sc.make_env(v)
-            try:
-                controllers.resolve(v.controller, env, **v.params)
-            except (TypeError, ValueError) as e:
-                raise ValueError(f"{where} params: {e}") from None
-        elif v.params:
-            raise ValueError(f"{where} params: controller {v.controller!r} takes no params, got {sorted(v.params)}")
+        params = {} if controllers.is_object(v.controller) else v.params
+        if controllers.is_object(v.controller) and v.params:
+            raise ValueError(f"{where} params: a controller object takes no params, got {sorted(v.params)}")
+        try:
+            controllers.check(v.controller, sc.make_env(v), params)
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"{where} controller: {e}") from None
 
 
 # --------------------------------------------------------------------------- loading

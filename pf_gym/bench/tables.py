@@ -34,3 +34,18 @@ def unique(names, where: str) -> None:
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
         raise ValueError(f"{where} must be unique; repeated: {dup}")
+
+
+def plain_copy(x):
+    """A copy of plain data (dicts, lists, tuples copied; numbers, strings and any other object shared, not copied).
+
+    Scenario data from Python may hold objects -- a reference, a disturbance
+    callable, a controller -- that must keep their identity (and their caches).
+    """
+    if isinstance(x, dict):
+        return {k: plain_copy(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [plain_copy(v) for v in x]
+    if isinstance(x, tuple):
+        return tuple(plain_copy(v) for v in x)
+    return x

@@ -78,6 +78,11 @@ class Batch:
         self.any_wrench_noise = False
         self.any_obs_noise = False
         self._bodies = None
+        #: user-defined disturbances (Python callables), evaluated by :meth:`add_user_wrench`
+        self.user_disturbances = tuple(s for s in cfg.disturbances if isinstance(s, dist.CallableDisturbance))
+        #: with ``strict_disturbances`` off, ``{row: message}`` of the rows whose user disturbance failed last period
+        self.strict_disturbances = True
+        self.disturbance_errors: dict = {}
 
     # -- the kernel's view of the arrays ----------------------------------------------------------
     @property
@@ -151,7 +156,35 @@ class Batch:
         """
         if self.any_wrench_noise or self.any_obs_noise:
             self.draw_noise(noise_rngs)
+        if self.user_disturbances:
+            self.add_user_wrench(noise_rngs)
         self.advance(actions)
+
+    def add_user_wrench(self, rngs=None) -> None:
+        """Add this period's wrench of the user-defined disturbances to ``noise`` (one Python call per body and callable).
+
+        The kernel adds ``noise`` ``[f_world, τ_body]`` to the action, so the
+        wrench is held over the period like the Gaussian wrench noise. A callable
+        that raises or returns a bad wrench is a ``ValueError`` (nothing is
+        stepped) -- or, with ``strict_disturbances`` off, its row gets no
+        disturbance this period and is listed in ``disturbance_errors``.
+        """
+        rngs = self.rngs if rngs is None else rngs
+        if not self.any_wrench_noise:
+            self.noise[:] = 0.0
+        errors = {}
+        for i in range(self.n):
+            try:
+                for d in self.user_disturbances:
+                    f, tau = d.wrench(self.t[i], self.x[i], rngs[i])
+                    self.noise[i, :3] += f
+                    self.noise[i, 3:] += tau
+            except Exception as e:
+                if self.strict_disturbances:
+                    raise ValueError(f"user disturbance failed for body {i}: {type(e).__name__}: {e}") from e
+                errors[i] = f"user disturbance: {type(e).__name__}: {e}"
+                self.noise[i] = 0.0
+        self.disturbance_errors = errors
 
     def advance(self, actions) -> None:
         """:meth:`step` without the noise draws (the noise arrays as they are): the compiled step and the flags."""

@@ -13,6 +13,10 @@ a ``ValueError`` naming it. Every random draw uses the env's ``np_random``.
 ``observation_noise`` :class:`ObservationNoise` -- Gaussian noise on the observed state
 ``mass_randomization`` :class:`MassRandomization` -- per-reset scaling of m and J
 ``random_pulse``     :class:`RandomPulse` -- a pulse with random window, direction, size per reset
+``python``           ``spec = "module:attr"`` or ``"file.py:attr"``: a spec object of the types
+                     above, or a callable ``(t, state, theta, rng) -> (force_world, torque_body)``
+                     (:class:`~pf_gym.model.user_disturbance.CallableDisturbance`, evaluated
+                     in Python every period; a callable may also be passed directly)
 ===================  ===============================================================
 
 Frames: ``"world"``; ``"body"`` (rotated by the body attitude ``q``);
@@ -28,7 +32,9 @@ from typing import Any, Sequence
 import numba as nb
 import numpy as np
 
+from pf_gym import _plugins
 from pf_gym._validate import float_array, vector
+from pf_gym.model.user_disturbance import CallableDisturbance
 
 FRAMES = {"world": 0, "body": 1, "path": 2}
 WINDOWS = {"always": 0, "theta": 1, "time": 2}
@@ -259,6 +265,7 @@ SPECS = {
     "observation_noise": ObservationNoise,
     "mass_randomization": MassRandomization,
     "random_pulse": RandomPulse,
+    "python": CallableDisturbance,
 }
 
 
@@ -266,12 +273,16 @@ def parse(spec) -> Any:
     """A spec object from a dataclass instance or a dict with a ``"type"`` key."""
     if dataclasses.is_dataclass(spec) and type(spec) in SPECS.values():
         return spec
+    if callable(spec) and not isinstance(spec, type):
+        return CallableDisturbance(fn=spec)
     if not isinstance(spec, dict):
         raise ValueError(f"a disturbance must be a spec object or a dict with a 'type' key, got {spec!r}")
     spec = dict(spec)
     kind = spec.pop("type", None)
     if kind not in SPECS:
         raise ValueError(f"unknown disturbance type {kind!r}; expected one of {sorted(SPECS)}")
+    if kind == "python":
+        return _python(spec)
     cls = SPECS[kind]
     names = {f.name for f in dataclasses.fields(cls)}
     unknown = sorted(set(spec) - names)
@@ -280,11 +291,24 @@ def parse(spec) -> Any:
     return cls(**spec)
 
 
+def _python(spec: dict):
+    """``{"spec": "module:attr"}``: the spec object (or dict) it names, or a :class:`CallableDisturbance`."""
+    unknown = sorted(set(spec) - {"spec"})
+    if unknown or not isinstance(spec.get("spec"), str):
+        raise ValueError(f"disturbance type 'python' takes spec = 'module:attr' or 'path/to/file.py:attr' only, got {spec!r}")
+    obj, _ = _plugins.load(spec["spec"])
+    if isinstance(obj, dict) or (dataclasses.is_dataclass(obj) and type(obj) in SPECS.values()):
+        return parse(obj)
+    if callable(obj) and not isinstance(obj, type):
+        return CallableDisturbance(fn=obj, spec=spec["spec"])
+    raise ValueError(f"disturbance {spec['spec']!r}: {obj!r} is neither a disturbance spec nor a callable (t, state, theta, rng)")
+
+
 def parse_all(specs) -> tuple:
     """A tuple of spec objects from ``None``, one spec or an iterable of specs (see :func:`parse`)."""
     if specs is None:
         return ()
-    if isinstance(specs, dict) or dataclasses.is_dataclass(specs):
+    if isinstance(specs, dict) or dataclasses.is_dataclass(specs) or (callable(specs) and not hasattr(specs, "__iter__")):
         specs = [specs]
     if isinstance(specs, (str, bytes)) or not hasattr(specs, "__iter__"):
         raise ValueError(f"disturbances must be a list of specs (objects or dicts with a 'type' key), got {specs!r}")
