@@ -273,7 +273,9 @@ def test_every_numeric_column_of_a_run_is_catalogued():
     rows = run_scenario(sc, progress=False).rows
     listed = metrics_list(rows)
     names = [m["name"] for m in listed]
-    assert set(METRICS) <= set(names) and "score" in names
+    numeric = {k for r in rows for k, v in r.items() if isinstance(v, (int, float))}
+    assert set(names) == numeric and "score" in names and "int_lag_error" in names
+    assert set(METRICS) <= set(INFO)  # the columns a longer run fills in are catalogued too
     for m in listed:
         assert set(m) == {"name", "unit", "invariant", "description"}
         assert m["name"] in INFO, m["name"]

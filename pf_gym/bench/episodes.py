@@ -177,7 +177,9 @@ def run_batch(
         idx = np.flatnonzero(active).tolist()
 
     def finish_errors(errors):
-        rows = np.array(sorted(errors))
+        if not errors:
+            return
+        rows = np.array(sorted(errors), dtype=np.int64)
         finish(rows, ["error"] * rows.size, [errors[int(r)] for r in rows])
 
     try:

@@ -97,13 +97,24 @@ def controller_record(controller):
     return path
 
 
-def scenario_record(sc) -> dict:
-    """``sc.to_dict()`` as JSON data (module docstring)."""
+def scenario_record(sc, controllers: dict | None = None) -> dict:
+    """``sc.to_dict()`` as JSON data (module docstring).
+
+    ``controllers`` maps variant names to the provenance of the controller
+    that actually ran (:func:`pf_gym.bench.controllers.describe`), when it was
+    given from Python in place of the variant's own: its spec is recorded, or
+    ``None`` for an object -- never the variant's placeholder.
+    """
     d = sc.to_dict()
     d["env"] = env_record(d["env"])
     for v in d["variants"]:
         c = v["controller"]
-        v["controller"] = controller_record(c)
+        prov = (controllers or {}).get(v["name"])
+        if prov is not None and prov.get("spec") != c:
+            c = prov.get("object") or prov.get("spec")
+            v["controller"] = prov.get("spec")
+        else:
+            v["controller"] = controller_record(c)
         if v["controller"] is None:
             v["controller_object"] = plain(c)
         v["env"] = env_record(v["env"])
@@ -140,4 +151,16 @@ def changed_sources(record, where: str = "") -> list[str]:
     elif isinstance(record, list):
         for i, v in enumerate(record):
             out += changed_sources(v, f"{where}[{i}]")
+    return out
+
+
+def strip_sources(env: dict) -> dict:
+    """An env record without the ``source`` provenance of its python reference and disturbances (what from_dict takes)."""
+    out = dict(env)
+    if isinstance(out.get("reference"), dict):
+        out["reference"] = {k: v for k, v in out["reference"].items() if k != "source"}
+    if isinstance(out.get("disturbances"), list):
+        out["disturbances"] = [
+            {k: v for k, v in d.items() if k != "source"} if isinstance(d, dict) else d for d in out["disturbances"]
+        ]
     return out

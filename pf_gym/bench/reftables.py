@@ -130,7 +130,8 @@ def build(value, where: str = "[env.reference]") -> Reference:
         raise ValueError(f"{where} type must be one of {list(TYPES)}, got {kind!r}")
     key = json.dumps(d, sort_keys=True, default=repr)
     if kind == "python":
-        key += _plugins.sha256_of(_source_path(d.get("spec"))) or ""
+        path = _source_path(d.get("spec"))
+        key += (_plugins.sha256_of(path) or "") if path else ""
     if key not in _CACHE:
         if kind == "waypoints":
             _CACHE[key] = _waypoints(d, where)

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from pf_gym.bench import io
-from pf_gym.bench.record import changed_sources, not_rerunnable
+from pf_gym.bench.record import changed_sources, not_rerunnable, strip_sources
 
 SKIP = ("traceback", "index")
 
@@ -109,6 +109,9 @@ def scenario_of(doc: dict, *, record_every: int | None = 0):
     if not keep:
         return None, skipped, changed
     rec["variants"] = keep
+    rec["env"] = strip_sources(rec.get("env", {}))
+    for v in keep:
+        v["env"] = strip_sources(v.get("env", {}))
     if record_every is not None:
         rec.setdefault("run", {})["record_every"] = record_every
     return from_dict(rec, doc.get("source", "results.json")), skipped, changed
@@ -128,7 +131,7 @@ def compare(recorded: dict, now: dict) -> list[tuple]:
 
 
 def rerun_row(results_json, index: int, record_every: int | None = None) -> dict:
-    """Run row ``index`` of a saved ``results.json`` again; returns its new result dict.
+    """Run row ``index`` of a saved ``results.json`` again; returns its new row (labels and result).
 
     ``ValueError`` if there is no such row or its variant cannot be re-run.
     """
@@ -146,17 +149,21 @@ def rerun_row(results_json, index: int, record_every: int | None = None) -> dict
     env = sc.make_env(v)
     ctrl = CT.resolve(v.controller, env, **v.params)
     opts = sc.start(row["start"]).options(env.config.reference)
-    return run_batch(
-        env,
-        ctrl,
-        [opts],
-        [row["seed"]],
-        record_every=sc.run.record_every,
-        early_time=sc.run.early_time,
-        convergence_threshold=sc.run.convergence_threshold,
-        success=_success(doc),
-        factory=lambda: CT.resolve(v.controller, env, **v.params),
-    )[0]
+    labels = {"index": index, "scenario": sc.name, "variant": v.name, "start": row["start"], "seed": row["seed"]}
+    return (
+        labels
+        | run_batch(
+            env,
+            ctrl,
+            [opts],
+            [row["seed"]],
+            record_every=sc.run.record_every,
+            early_time=sc.run.early_time,
+            convergence_threshold=sc.run.convergence_threshold,
+            success=_success(doc),
+            factory=lambda: CT.resolve(v.controller, env, **v.params),
+        )[0]
+    )
 
 
 def rerun_run(results_json, index: int | None = None, *, workers: int | None = None, progress: bool = False) -> RerunReport:

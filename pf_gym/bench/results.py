@@ -87,7 +87,7 @@ def save_run(result, out_dir, *, claims=None, figures: bool = True, argv=None, e
         resolved[v.name] = {"env": resolved_env(sc, v), "controller": ctrl}
     doc = {
         "provenance": io.provenance(argv),
-        "scenario": R.scenario_record(sc),
+        "scenario": R.scenario_record(sc, provenance),
         "source": sc.source,
         "resolved": resolved,
         "seeds": sc.run.seed_list,
@@ -100,7 +100,7 @@ def save_run(result, out_dir, *, claims=None, figures: bool = True, argv=None, e
             "failed": sum(bool(r.get("failed")) for r in rows),
             "errors": sum(r.get("status") == "error" for r in rows),
         },
-        "not_rerunnable": R.not_rerunnable({"scenario": R.scenario_record(sc), "resolved": resolved}),
+        "not_rerunnable": R.not_rerunnable({"scenario": R.scenario_record(sc, provenance), "resolved": resolved}),
         "errors": error_summary(rows),
         "metrics": metrics_list(rows),
         "aggregate": aggregate(rows),

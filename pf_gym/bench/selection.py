@@ -81,11 +81,10 @@ def select_variants(sc, controllers: str | None, params: dict) -> list:
         try:
             CT.parse_spec(spec)
         except ValueError as err:
+            if sep or not str(err).startswith("unknown controller"):
+                raise ValueError(f"--controllers: {err}") from None
             raise ValueError(
-                f"--controllers: {err}"
-                if sep or ":" in spec
-                else f"--controllers: unknown controller {spec!r}; valid: the "
-                f"scenario's variants {sorted(known)} or the specs {CT.valid_specs()}"
+                f"--controllers: unknown controller {spec!r}; valid: the scenario's variants {sorted(known)} or the specs {CT.valid_specs()}"
             ) from None
         variants.append({"name": name, "controller": spec})
     names = [v["name"] for v in variants]
