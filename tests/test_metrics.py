@@ -64,10 +64,9 @@ def test_metrics_on_a_synthetic_trajectory_match_closed_forms():
         return x, aux, obs
 
     acc.begin(np.zeros(1), *state(0))
-    on = np.ones(1, dtype=bool)
     off = np.zeros(1, dtype=bool)
     for k in range(1, steps + 1):
-        acc.update(*state(k), u, on, off, off)
+        acc.update(*state(k), u, off)
     m = acc.result(0)
     rel = dict(rel=2e-3)
     e = math.exp
@@ -113,8 +112,8 @@ def test_disturbed_integrals_are_null_without_a_window():
     x[0, THETA] = 0.5
     aux, obs = np.zeros((1, K.NAUX)), np.zeros((1, K.OBS_DIM))
     acc.begin(np.zeros(1), x, aux, obs)
-    on, off = np.ones(1, dtype=bool), np.zeros(1, dtype=bool)
-    acc.update(x, aux, obs, np.zeros((1, 7)), on, off, off)
+    off = np.zeros(1, dtype=bool)
+    acc.update(x, aux, obs, np.zeros((1, 7)), off)
     m = acc.result(0)
     assert m["int_position_error_disturbed"] is None
     assert all(m[f"int_{e}_disturbed"] is None for e in ("cartesian_error", "attitude_angle", "contour_error", "lag_error"))
@@ -124,12 +123,12 @@ def test_convergence_point_is_the_last_entry_into_the_ball():
     acc = _line_acc(dt=1.0, convergence_threshold=0.1)
     x, aux, obs = np.zeros((1, NX)), np.zeros((1, K.NAUX)), np.zeros((1, K.OBS_DIM))
     acc.begin(np.zeros(1), x, aux, obs)  # starts inside
-    on, off = np.ones(1, dtype=bool), np.zeros(1, dtype=bool)
+    off = np.zeros(1, dtype=bool)
     errors = [0.05, 0.5, 0.5, 0.05, 0.2, 0.01, 0.01]  # leaves, re-enters, leaves, enters for good at step 6
     for k, err in enumerate(errors, 1):
         x[0, 13] = 0.1 * k
         aux[0, K.A_PE] = err
-        acc.update(x, aux, obs, np.zeros((1, 7)), on, off, off)
+        acc.update(x, aux, obs, np.zeros((1, 7)), off)
     assert acc.result(0)["theta_converged"] == pytest.approx(0.6)
     assert acc.result(0)["time_converged"] == pytest.approx(6.0)
 

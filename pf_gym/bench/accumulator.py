@@ -15,6 +15,7 @@ from pf_gym.bench.metrics import (
     E_NOW,
     ERRORS,
     NS,
+    S_ACTIVE,
     S_CONV,
     S_DONE,
     S_VD_GIVEN,
@@ -150,15 +151,20 @@ class Accumulator:
         self._vd(x, aux)
         acc_begin(self.S, np.asarray(t, dtype=float), x, aux, obs, self.data, self.cfg)
 
-    def update(self, x, aux, obs, u, active, terminated, truncated) -> int:
-        """A control period ended: post-period ``x``, ``aux``, ``obs``; ``u`` (n, 7) the action held.
+    def update(self, x, aux, obs, u, truncated) -> int:
+        """A control period ended: post-period ``x``, ``aux``, ``obs``; ``u`` (n, 7) the action held; ``truncated`` the batch's flags.
 
-        Only the ``active`` rows are updated. Returns how many of them are done
-        (terminated, truncated or converged): :attr:`done` marks them and
-        :attr:`conv` the converged ones.
+        Only the rows still running are updated (:meth:`stop` ends a row).
+        Returns how many of them are done (terminated, truncated or converged):
+        :attr:`done` marks them and :attr:`conv` the converged ones.
         """
-        self._vd(x, aux)
-        return acc_update(self.S, x, aux, obs, u, self.pulses, self.data, self.cfg, active, terminated, truncated)
+        if self.mode == VD_GIVEN:
+            self._vd(x, aux)
+        return acc_update(self.S, x, aux, obs, u, self.pulses, self.data, self.cfg, truncated)
+
+    def stop(self, rows) -> None:
+        """The episodes of ``rows`` ended: they are no longer updated (their metrics stay those of their last period)."""
+        self.S[rows, S_ACTIVE] = 0.0
 
     @property
     def done(self) -> np.ndarray:

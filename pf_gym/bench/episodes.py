@@ -25,25 +25,14 @@ from gymnasium.utils import seeding
 
 from pf_gym.bench.accumulator import Accumulator
 from pf_gym.bench.controllers import profile_of
+from pf_gym.bench.metrics import S_DONE, S_TDE
 from pf_gym.bench.predictor import Predictor, non_finite_rows
+from pf_gym.bench.recorder import ALL, DONE, RUNNING, TRAJ_COLUMNS, TRAJ_WIDTH, Recorder, trajectory_dict  # noqa: F401 - re-exported
 from pf_gym.envs import kernel as K
 from pf_gym.envs.simulator import Batch
-from pf_gym.model.dynamics import NU, NX, THETA, THETA_DOT
+from pf_gym.model.dynamics import NU, THETA
 from pf_gym.model.score import episode_score
 
-#: trajectory columns (name, width); the action and disturbance are those applied over the period ending at ``t``
-TRAJ_COLUMNS = (
-    ("t", 1),
-    ("state", NX),
-    ("action", NU),
-    ("qe", 8),
-    ("position_error", 1),
-    ("attitude_error", 1),
-    ("transverse_distance", 1),
-    ("disturbance", 6),
-    ("theta_vd", 1),
-)
-TRAJ_WIDTH = sum(w for _, w in TRAJ_COLUMNS)
 STATUSES = ("completed", "converged", "timeout", "diverged", "error", "interrupted")
 FAILED = ("timeout", "diverged", "error", "interrupted")
 
@@ -135,19 +124,19 @@ def run_batch(
         }
         for i in range(n)
     ]
-    rec_ids, rec_rows = [], []
+    rec = Recorder(n) if record_every else None
     u_applied = np.zeros((n, NU))
+    has_tde = acc.theta_dot_error() is not None
 
-    def record(rows):
-        if record_every and rows.size:
-            rec_ids.append(ids[rows])
-            rec_rows.append(_record_rows(b, np.clip(u_applied[rows], ulo, uhi), acc.theta_dot_error(), rows))
+    def record(which):
+        if record_every:
+            rec.record(which, ids, active, acc.S[:, S_DONE], b, u_applied, ulo, uhi, acc.S[:, S_TDE] if has_tde else None)
 
     active = np.ones(n, dtype=bool)
     idx = list(range(n))  # the active rows, in order
     bad = np.zeros(n, dtype=bool)
     n_active = n
-    record(np.arange(n))
+    record(ALL)
     step = 0
 
     def finish(rows, status, failures):
@@ -172,6 +161,7 @@ def run_batch(
             if report is not None:
                 report(max(0.0, max_time - m["duration"]))
         active[rows] = False
+        acc.stop(rows)
         pred.out[rows] = 0.0
         n_active = int(active.sum())
         idx = np.flatnonzero(active).tolist()
@@ -210,12 +200,12 @@ def run_batch(
                 if not n_active:
                     break
             step += 1
-            n_done = acc.update(b.x, b.aux, b.obs, acts, active, b.terminated, b.truncated)
+            n_done = acc.update(b.x, b.aux, b.obs, acts, b.truncated)
             if record_every and step % record_every == 0:
-                record(np.flatnonzero(active & ~acc.done))
+                record(RUNNING)
             if n_done:
                 rows = np.flatnonzero(acc.done)
-                record(rows)
+                record(DONE)
                 fail = b.aux[:, K.A_FAIL].astype(int)
                 term, conv = b.terminated, acc.conv
                 st, why = [], []
@@ -244,15 +234,15 @@ def run_batch(
     except KeyboardInterrupt:
         rows = np.flatnonzero(active)
         finish(rows, ["interrupted"] * rows.size, ["interrupted by the user"] * rows.size)
-        _attach(out, rec_ids, rec_rows, n, record_every)
+        _attach(out, rec, record_every)
         raise Interrupted(out) from None
-    _attach(out, rec_ids, rec_rows, n, record_every)
+    _attach(out, rec, record_every)
     return out
 
 
-def _attach(out, rec_ids, rec_rows, n, record_every):
-    trajs = _split_records(rec_ids, rec_rows, n) if record_every else [None] * n
-    for i in range(n):
+def _attach(out, rec, record_every):
+    trajs = rec.trajectories() if record_every else [None] * len(out)
+    for i in range(len(out)):
         if out[i] is not None:
             out[i]["trajectory"] = trajs[i]
 
@@ -274,56 +264,6 @@ def _reset(b: Batch, rngs, options, seeds) -> dict:
             bad[i] = f"invalid start: {e}"
             b.reset_rows([i], [seeding.np_random(0)[0]], [{}])  # a valid placeholder, never stepped
     return bad
-
-
-def _record_rows(b: Batch, u_clipped, tde, rows) -> np.ndarray:
-    """Trajectory rows (layout :data:`TRAJ_COLUMNS`) of bodies ``rows``; ``u_clipped`` is their applied action."""
-    aux = b.aux[rows]
-    vd = np.full(rows.size, np.nan) if tde is None else b.x[rows, THETA_DOT] - tde[rows]
-    return np.concatenate(
-        [
-            b.t[rows, None],
-            b.x[rows],
-            u_clipped,
-            b.obs[rows, K.OBS_QE_SLICE],
-            aux[:, K.A_PE, None],
-            aux[:, K.A_AE, None],
-            aux[:, K.A_DPERP, None],
-            aux[:, K.AUX_DIST],
-            vd[:, None],
-        ],
-        axis=1,
-    )
-
-
-def _split_records(rec_ids, rec_rows, n) -> list:
-    if not rec_rows:
-        return [None] * n
-    idc = np.concatenate(rec_ids)
-    data = np.concatenate(rec_rows)
-    order = np.argsort(idc, kind="stable")
-    idc, data = idc[order], data[order]
-    bounds = np.searchsorted(idc, np.arange(n + 1))
-    out = []
-    for i in range(n):
-        block = data[bounds[i] : bounds[i + 1]]
-        # a row recorded twice at its last step (periodic + final) appears twice: drop exact repeats in t
-        if block.shape[0] > 1:
-            keep = np.concatenate([[True], np.diff(block[:, 0]) > 0])
-            block = block[keep]
-        out.append(trajectory_dict(block))
-    return out
-
-
-def trajectory_dict(block: np.ndarray) -> dict:
-    """Named columns of a recorded block (see :data:`TRAJ_COLUMNS`); adds ``theta`` and ``theta_dot``."""
-    d, c = {}, 0
-    for name, w in TRAJ_COLUMNS:
-        d[name] = block[:, c] if w == 1 else block[:, c : c + w]
-        c += w
-    d["theta"] = d["state"][:, THETA]
-    d["theta_dot"] = d["state"][:, THETA_DOT]
-    return d
 
 
 def error_rows(n: int, message: str, tb: str = "") -> list[dict]:

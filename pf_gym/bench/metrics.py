@@ -34,7 +34,7 @@ import numpy as np
 from baselines.profiles import vd_of_row
 from pf_gym.algebra.compiled import NJIT
 from pf_gym.bench.contour import contour_lag
-from pf_gym.envs.kernel import A_AD, A_AE, A_CLIP, A_DPERP, A_PE, OBS_QE, OBS_WE
+from pf_gym.envs.kernel import A_AD, A_AE, A_CLIP, A_DPERP, A_PE, A_TERM, OBS_QE, OBS_WE
 from pf_gym.model.disturbances import PULSE_KIND, WINDOW_ALWAYS, pulse_on
 from pf_gym.model.dynamics import NU, THETA, THETA_DOT, U_F, U_TAU, X_P, X_V, X_W
 from pf_gym.model.references.table import NCH, P
@@ -91,6 +91,7 @@ _S = (
     "vd_given",
     "done",
     "conv",
+    "active",
 ) + tuple(f"{e}_{k}" for e in ("ce", "aa", "co", "lag") for k in ("now", "int", "int2", "max", "intd"))
 C = {k: i for i, k in enumerate(_S)}
 NS = len(_S)
@@ -107,6 +108,8 @@ S_PLEN, S_ROT, S_ITDE2, S_QE0, S_THETA_START, S_T_DONE = (C[k] for k in ("plen",
 S_IPE_D, S_STEPS, S_CLIPPED, S_THETA_STAR = C["ipe_d"], C["steps"], C["clipped"], C["theta_star"]
 #: θ_vd of a profile evaluated in Python (set before each update), and the per-period flags "done" / "converged"
 S_VD_GIVEN, S_DONE, S_CONV = C["vd_given"], C["done"], C["conv"]
+#: 1 while the episode runs (the harness clears it when the episode ends; finished rows are not updated)
+S_ACTIVE = C["active"]
 S_CE, S_AA, S_CO, S_LAG = C["ce_now"], C["aa_now"], C["co_now"], C["lag_now"]
 assert [S_CE, S_AA, S_CO, S_LAG] == [C["ce_now"] + k * E_STATS for k in range(4)] and S_CE + E_INTD == C["ce_intd"]
 #: ``S_PHASE``: 0 before the disturbance window first opens, 1 while it is open, 2 after it first closed
@@ -205,6 +208,7 @@ def acc_begin(S, t, X, AUX, OBS, data, cfg):
         for k in range(s.shape[0]):
             s[k] = 0.0
         s[S_VD_GIVEN] = vd
+        s[S_ACTIVE] = 1.0
         s[S_T] = t[i]
         s[S_THETA_STAR] = np.nan
         _set_now(s, X[i], AUX[i], OBS[i], c, data, True)
@@ -226,11 +230,12 @@ def acc_begin(S, t, X, AUX, OBS, data, cfg):
 
 
 @nb.njit(**NJIT)
-def acc_update(S, X, AUX, OBS, U, pulses, data, cfg, active, term, trunc):
-    """One control period ended for the ``active`` rows (module docstring); returns how many rows are done.
+def acc_update(S, X, AUX, OBS, U, pulses, data, cfg, trunc):
+    """One control period ended for the active rows (slot ``S_ACTIVE``; module docstring); returns how many are done.
 
-    Slot ``S_DONE`` is set to 1 for the active rows that terminated, were
-    truncated or (with the success criterion on) converged, ``S_CONV`` for the
+    Slot ``S_DONE`` is set to 1 for the active rows that terminated (the
+    kernel's ``A_TERM``), were truncated (``trunc``, the batch's flags) or (with
+    the success criterion on) converged, ``S_CONV`` for the
     converged ones (0 otherwise); ``S_VD_GIVEN`` is read as θ_vd when the
     profile is evaluated in Python.
     """
@@ -243,7 +248,7 @@ def acc_update(S, X, AUX, OBS, U, pulses, data, cfg, active, term, trunc):
         s = S[i]
         s[S_DONE] = 0.0
         s[S_CONV] = 0.0
-        if not active[i]:
+        if s[S_ACTIVE] == 0.0:
             continue
         # window at the start of the period, from the stored (pre-period) θ and t: the kernel's rule
         win = False
@@ -318,7 +323,8 @@ def acc_update(S, X, AUX, OBS, U, pulses, data, cfg, active, term, trunc):
             s[S_T_DONE] = s[S_T]
         # --- done this period: terminated, truncated, or converged (success criterion)
         cv = False
-        if c.success and not term[i]:
+        term = AUX[i, A_TERM] != 0.0
+        if c.success and not term:
             tol = c.success_tol
             we = 0.0
             for k in range(8):
@@ -328,7 +334,7 @@ def acc_update(S, X, AUX, OBS, U, pulses, data, cfg, active, term, trunc):
                 cv = cv and abs(s[S_TDE]) < tol[2]
         if cv:
             s[S_CONV] = 1.0
-        if term[i] or trunc[i] or cv:
+        if term or trunc[i] or cv:
             s[S_DONE] = 1.0
             n_done += 1
     return n_done

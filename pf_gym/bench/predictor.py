@@ -79,9 +79,11 @@ class Predictor:
 
     def __call__(self, obs, active, idx):
         """Actions for the rows ``idx`` (list of ints; ``active`` the same as a mask) and ``{row: message}`` of failed rows."""
-        m = obs.shape[0]
         start = self.first
         self.first = False
+        if self.rows is not None:  # one instance per episode, made: the per-observation path
+            return self._one_by_one(obs, idx, start, self.rows)
+        m = obs.shape[0]
         if self.batched is not False:
             try:
                 a, st = self.c.predict(
@@ -105,7 +107,7 @@ class Predictor:
                 self.rows = self._instances(m)
             except Exception as e:
                 msg = f"cannot give each episode its own instance of this per-observation controller ({_message(e)}); pass its class or factory, or accept a batch in predict"
-                return self.out[:m], {i: msg for i in idx}
+                return self.out, {i: msg for i in idx}
         return self._one_by_one(obs, idx, start, self.rows)
 
     def _episode_start(self, m):
@@ -127,7 +129,7 @@ class Predictor:
         return rows
 
     def _one_by_one(self, obs, idx, start, ctrls):
-        out = self.out[: obs.shape[0]]
+        out = self.out  # as many rows as the batch (compacted with it)
         obs = obs.copy()
         es = ES_TRUE if start else ES_FALSE
         states = self.states

@@ -11,6 +11,10 @@ counts them):
   at each ``N`` of ``--sizes``, with a zero action and in closed loop with the
   batched ``pose-following`` controller (one ``predict`` on ``(N, 31)`` per step);
 * with ``--threads T``, the vector env stepped by ``T`` threads as well;
+* the harness around a controller (:mod:`pf_gym.bench.speed_harness`): its
+  overhead per body-step for a pure-Python per-observation controller beyond
+  the controller's own ``predict`` (target ≤ 5 µs), the batched built-in in the
+  harness, and the extra cost of a Python disturbance callable;
 
 and each rate divided by Pendulum-v1's, with the targets of the issue. Every
 row is the best of ``--repeats`` timed blocks (other processes on the machine
@@ -228,7 +232,7 @@ def _controller(env, args: Args):
 
 
 def run(args: Args, out=sys.stdout) -> tuple[dict, list[Row]]:
-    """Time every row; print each as it completes. Returns ``(machine(), rows)``."""
+    """Time every row; print each as it completes. Returns ``(machine(), rows)`` (the harness rows in ``machine()["harness"]``)."""
     import gymnasium as gym
 
     import pf_gym  # noqa: F401  (registers the env ids)
@@ -287,6 +291,11 @@ def run(args: Args, out=sys.stdout) -> tuple[dict, list[Row]]:
         emit(Row("vector, zero action", n, bench_vector(venv, args=args), threads=threads, reset_ms=reset_ms))
         emit(Row("vector + pose-following", n, bench_vector(venv, _controller(venv, args), args=args), threads=threads))
         venv.close()
+    from pf_gym.bench.speed_harness import harness_rows, print_rows
+
+    harness = harness_rows(repeats=args.repeats, seconds=2.0 if args.quick else 4.0, profile=args.profile)
+    print_rows(harness, out)
+    info["harness"] = [asdict(r) for r in harness]
     return info, rows
 
 
@@ -294,7 +303,7 @@ def main(argv=None) -> int:
     """Entry point of ``experiments/bench_speed.py`` and ``pf-gym speed``."""
     args = parse_args(argv)
     info, rows = run(args)
-    missed = [r for r in rows if r.ok is False]
+    missed = [r for r in rows if r.ok is False] + [Row(h["case"], h["n"], 0.0) for h in info["harness"] if h["ok"] is False]
     if args.json:
         with open(args.json, "w") as f:
             json.dump({"machine": info, "args": asdict(args), "rows": [asdict(r) for r in rows]}, f, indent=2)

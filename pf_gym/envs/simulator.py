@@ -175,10 +175,11 @@ class Batch:
         errors = {}
         for i in range(self.n):
             try:
+                w = self.noise[i]
                 for d in self.user_disturbances:
                     f, tau = d.wrench(self.t[i], self.x[i], rngs[i])
-                    self.noise[i, :3] += f
-                    self.noise[i, 3:] += tau
+                    w[:3] += f
+                    w[3:] += tau
             except Exception as e:
                 if self.strict_disturbances:
                     raise ValueError(f"user disturbance failed for body {i}: {type(e).__name__}: {e}") from e

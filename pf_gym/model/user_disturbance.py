@@ -20,6 +20,7 @@ it. Give it as ``{"type": "python", "spec": "module:attr"}`` (or
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -54,7 +55,7 @@ class CallableDisturbance:
 
     def wrench(self, t: float, state: np.ndarray, rng) -> tuple[np.ndarray, np.ndarray]:
         """``(force_world, torque_body)`` of this period, validated (``ValueError`` naming the disturbance)."""
-        x = np.array(state, dtype=np.float64)
+        x = state.copy()  # the callable must not write into the simulator's state
         out = self.fn(float(t), x, float(x[THETA]), rng)
         try:
             f, tau = out
@@ -62,7 +63,7 @@ class CallableDisturbance:
             tau = np.asarray(tau, dtype=np.float64)
         except (TypeError, ValueError):
             raise ValueError(f"disturbance {self.name} returned {out!r}; expected (force_world, torque_body)") from None
-        if f.shape != (3,) or tau.shape != (3,) or not (np.isfinite(f).all() and np.isfinite(tau).all()):
+        if f.shape != (3,) or tau.shape != (3,) or not all(map(math.isfinite, f.tolist() + tau.tolist())):
             raise ValueError(
                 f"disturbance {self.name} returned force {f.tolist()} and torque {tau.tolist()}; expected 3 finite numbers each"
             )
