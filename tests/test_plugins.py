@@ -344,3 +344,48 @@ def test_a_non_finite_action_ends_its_episode_and_leaves_the_others_draws_unchan
     for i in (0, 2):
         alone = run_batch(env, inner, [opts[i]], [i], record_every=1)[0]
         np.testing.assert_array_equal(alone["trajectory"]["state"], res[i]["trajectory"]["state"])
+
+
+def test_plug_ins_run_in_worker_processes_and_montecarlo_like_in_process(files, tmp_path, capsys, monkeypatch):
+    ctrl, sc_path = files
+    monkeypatch.chdir(ctrl.parent)  # a relative file spec
+    from pf_gym.bench.scenarios import load_scenario
+
+    sc = load_scenario(str(sc_path))
+    sc = sc.replace(variants=[{"name": "pf", "controller": "pose-following"}, {"name": "mine", "controller": "my_ctrl.py:MyPD"}])
+    one, two = run_scenario(sc, progress=False), run_scenario(sc, workers=2, progress=False)
+    assert [r["int_lag_error"] for r in one.rows] == [r["int_lag_error"] for r in two.rows]
+    out = tmp_path / "mc"
+    argv = ["montecarlo", "--starts", "3", "--reference", "line", "--max-time", "2", "--controller", "my_ctrl.py:MyPD"]
+    rc, stdout, _ = run([*argv, "--param", "my_ctrl.py:MyPD.kp=5", "--out", out, "--quiet"], capsys)
+    assert rc == 0 and "Wilson interval" in stdout
+    doc = json.loads((out / "results.json").read_text())
+    assert doc["resolved"]["my_ctrl.py:MyPD"]["controller"]["params"]["kp"] == 5
+    rc, stdout, _ = run(["rerun", out, "--quiet"], capsys)
+    assert rc == 0 and stdout.startswith("match: 3 episodes")
+    rc, _, err = run([*argv, "--param", "my_ctrl.py:MyPD.fail_after=0.001", "--out", tmp_path / "mc2", "--quiet"], capsys)
+    assert rc == 1 and "episode(s) raised" in err and "my controller gave up" in err
+
+
+def test_the_readme_section_runs_as_written(tmp_path, capsys, monkeypatch):
+    """The commands of the README's "Compare your own controller", with a shorter horizon and another output folder."""
+    import re
+    import shlex
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    readme = (root / "README.md").read_text(encoding="utf-8")
+    section = readme[readme.index("## Compare your own controller") :]
+    block = re.search(r"```bash\n(.*?)\n```", section, flags=re.S).group(1)
+    commands = [shlex.split(line) for line in block.splitlines() if line.startswith("pf-gym ")]
+    assert [c[1] for c in commands] == ["bench", "rerun"]
+    monkeypatch.chdir(root)  # the example file is named relative to the checkout
+    for argv in commands:
+        argv = [a.replace("runs/compare", str(tmp_path / "compare")) for a in argv[1:]]
+        if argv[0] == "bench":
+            argv += ["--max-time", "1.0", "--quiet", "--no-figures"]
+        rc, stdout, err = run(argv, capsys)
+        assert rc == 0, err
+    assert stdout.startswith("match: 3 episodes")
+    doc = json.loads((tmp_path / "compare" / "results.json").read_text())
+    assert doc["resolved"]["stiff"]["controller"]["params"]["kp"] == 9

@@ -88,6 +88,15 @@ def check_controller(controller) -> None:
         raise ValueError(f"controller must be a spec string, an object with predict() or a class/factory, got {controller!r}")
 
 
+def absolute(spec: str) -> str:
+    """``spec`` with a relative file path made absolute (for other processes, whose directory may differ)."""
+    try:
+        kind, target, attr = _plugins.parse(spec)
+    except _plugins.PluginError:
+        return spec
+    return f"{os.path.abspath(target)}:{attr}" if kind == "file" else spec
+
+
 def _learned_path(kind, arg):
     if arg is None:
         return rl.shipped_model_path()

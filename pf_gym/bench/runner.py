@@ -191,8 +191,8 @@ def run_scenario(
     t0 = time.perf_counter()
     parallel = backend == "ray" or workers > 1
     tasks = plan(scenario, workers if parallel else 1)
-    plain = [v for v in scenario.variants if v.name not in controllers]
-    sd = scenario.replace(variants=plain).to_dict() if plain and len(plain) < len(scenario.variants) else scenario.to_dict()
+    sd = scenario.to_dict()  # what the other processes run: the variants named by specs, file specs made absolute
+    sd["variants"] = [{**d, "controller": CT.absolute(d["controller"])} for d in sd["variants"] if d["name"] not in controllers]
     if parallel and not _picklable(sd):
         parallel = False  # the scenario holds Python objects that cannot be sent to other processes
     local = [t for t in tasks if t["variant"] in controllers or not parallel]
