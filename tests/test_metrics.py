@@ -280,3 +280,36 @@ def test_every_numeric_column_of_a_run_is_catalogued():
         assert m["name"] in INFO, m["name"]
         assert isinstance(m["invariant"], bool) and m["description"]
     assert {"int_position_error", "max_position_error", "final_position_error"}.isdisjoint(INVARIANT)
+
+
+def test_a_body_far_behind_its_theta_gets_its_true_contour_and_lag():
+    """A controller that never moves the body but races θ along a line: the closest point stays at the start,
+    beyond the search window; contour = distance to the start, lag = arc length run by θ."""
+    ref = make_reference("line", start=(0.0, 0.0, 0.0), end=(4.0, 0.0, 0.0))
+    tab = ref.table()
+    p = np.array([0.0, 0.3, 0.0])
+    for theta in (0.05, 0.3, 0.9):
+        ts, d, lag = contour.contour_lag(
+            tab.data, tab.theta0, tab.h, tab.thetaf, False, tab.data[-1, S], p, theta, np.nan, contour.WINDOW, 1.0, True
+        )
+        assert ts == pytest.approx(0.0, abs=1e-12) and d == pytest.approx(0.3, rel=1e-12)
+        assert lag == pytest.approx(4.0 * theta, rel=1e-9)
+
+    # end to end: a controller that never pushes and races θ to the end of the line
+    class Racer:
+        batched = False
+
+        def __init__(self, env):
+            pass
+
+        def predict(self, observation, state=None, episode_start=None, deterministic=True):
+            return np.array([0.0, 0, 0, 0, 0, 0, 10.0]), state
+
+    sc = from_dict(
+        {"name": "race", "env": {"reference": "line", "dt": 1e-2}, "variants": [{"name": "racer", "controller": Racer}]}
+    )
+    (r,) = run_scenario(sc, progress=False).rows
+    assert r["status"] == "completed" and r["final_contour_error"] == 0.0
+    end = min(r["theta_end"], 1.0)  # θ past θf is clamped to the path's end
+    assert r["final_lag_error"] == pytest.approx(end, rel=1e-9) and r["final_cartesian_error"] == pytest.approx(end, rel=1e-9)
+    assert r["int_transverse_distance"] == 0.0  # what the score charges: nothing (see metric_info "score")

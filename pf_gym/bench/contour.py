@@ -9,7 +9,9 @@ For a body at ``p`` with pose parameter ``θ`` on the reference table's path
 ``e_l > 0`` when the body is behind the point its θ refers to. The window
 ``W`` (:data:`WINDOW` of the θ domain) keeps θ* on the stretch of path the
 body is following, so a path that comes back near itself (the spatial loop of
-study 2) does not make θ* jump to another pass. On a closed path the window
+study 2) does not make θ* jump to another pass; when the minimum lies on the
+window's edge the search continues beyond it (:func:`search_full`), so a body
+that falls far behind its own θ still gets its true distance and lag. On a closed path the window
 wraps around the seam and ``e_l`` is wrapped into ``[−L/2, L/2)`` (``L`` the
 length). Both errors are invariant under a rigid change of the world frame:
 distances and arc lengths are.
@@ -75,25 +77,58 @@ def _search(data, theta0, h, thetaf, p, a, b, n):
     return closest_point(data, theta0, h, thetaf, p, 0.5 * (a + b), 0.5 * (b - a), max(2, n))
 
 
-@nb.njit(**NJIT)
-def search_full(data, theta0, h, thetaf, closed, p, theta, window, n):
-    """``(θ*, e_c)`` on the window ``θ ± window`` (wrapping around the seam of a closed path)."""
-    th = min(max(theta, theta0), thetaf)
-    lo = th - window
-    hi = th + window
+@nb.njit(inline="always")
+def _search_span(data, theta0, h, thetaf, closed, p, lo, hi, n):
+    """Closest point on ``[lo, hi]`` with about ``n`` coarse samples: clipped to the domain, or wrapped on a closed path."""
     t, d = _search(data, theta0, h, thetaf, p, max(lo, theta0), min(hi, thetaf), n)
     if closed:
-        share = 0.5 / window
+        share = n / (hi - lo)
         if lo < theta0:
             a = max(theta0, thetaf - (theta0 - lo))
-            t2, d2 = _search(data, theta0, h, thetaf, p, a, thetaf, int(n * (thetaf - a) * share + 0.5))
+            t2, d2 = _search(data, theta0, h, thetaf, p, a, thetaf, int((thetaf - a) * share + 0.5))
             if d2 < d:
                 t, d = t2, d2
         if hi > thetaf:
             b = min(thetaf, theta0 + (hi - thetaf))
-            t2, d2 = _search(data, theta0, h, thetaf, p, theta0, b, int(n * (b - theta0) * share + 0.5))
+            t2, d2 = _search(data, theta0, h, thetaf, p, theta0, b, int((b - theta0) * share + 0.5))
             if d2 < d:
                 t, d = t2, d2
+    return t, d
+
+
+@nb.njit(inline="always")
+def _offset(t, th, closed, span):
+    off = t - th
+    if closed:
+        off -= span * math.floor(off / span + 0.5)
+    return off
+
+
+@nb.njit(**NJIT)
+def search_full(data, theta0, h, thetaf, closed, p, theta, window, n):
+    """``(θ*, e_c)``: the closest point on ``θ ± window`` (wrapping around the seam of a closed path).
+
+    When it lies on an edge of the window (not an end of an open path), the
+    distance still decreases beyond it: the search continues window by window
+    in that direction, so that a body far behind (or ahead of) its own θ gets
+    its true contour and lag errors, not the window's edge.
+    """
+    th = min(max(theta, theta0), thetaf)
+    span = thetaf - theta0
+    t, d = _search_span(data, theta0, h, thetaf, closed, p, th - window, th + window, n)
+    eps = 1e-9 * window
+    for _ in range(int(span / window) + 1):
+        off = _offset(t, th, closed, span)
+        if off <= -window + eps and (closed or t > theta0 + eps):
+            lo, hi = t - window, t
+        elif off >= window - eps and (closed or t < thetaf - eps):
+            lo, hi = t, t + window
+        else:
+            break
+        t2, d2 = _search_span(data, theta0, h, thetaf, closed, p, lo, hi, n)
+        if not d2 < d:
+            break
+        t, d = t2, d2
     return t, d
 
 
@@ -120,7 +155,12 @@ def contour_lag(data, theta0, h, thetaf, closed, length, p, theta, theta_prev, w
         eps = 1e-6 * local
         inside_a = t > a + eps or (a == theta0 and not closed)
         inside_b = t < b - eps or (b == thetaf and not closed)
-        ok = inside_a and inside_b and _in_window(t, th, window, closed, span)
+        # a tracked minimum outside the window is kept only if the last one was outside too (found beyond its edge)
+        ok = (
+            inside_a
+            and inside_b
+            and (_in_window(t, th, window, closed, span) or not _in_window(theta_prev, th, window, closed, span))
+        )
     if not ok:
         t, d = search_full(data, theta0, h, thetaf, closed, p, th, window, N_FULL)
     lag = arc_length(data, theta0, h, th) - arc_length(data, theta0, h, t)
