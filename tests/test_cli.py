@@ -20,11 +20,11 @@ def run(argv, capsys):
     return rc, out.out, out.err
 
 
-@pytest.mark.parametrize("cmd", [[], ["reproduce"], ["bench"], ["montecarlo"]])
+@pytest.mark.parametrize("cmd", [[], ["reproduce"], ["bench"], ["montecarlo"], ["rerun"]])
 def test_help_on_every_command(cmd, capsys):
     rc, out, _ = run(cmd + ["--help"], capsys)
     assert rc == 0 and "usage: pf-gym" in out
-    if cmd:
+    if cmd and cmd != ["rerun"]:
         assert "--out" in out and "--workers" in out and "--quiet" in out
 
 
@@ -43,6 +43,9 @@ def test_help_on_every_command(cmd, capsys):
         (["montecarlo", "--starts", "10", "--reference", "moebius"], "unknown reference name 'moebius'"),
         (["montecarlo", "--starts", "x"], "--starts must be a positive integer"),
         (["montecarlo", "--starts", "5", "--max-time", "-3"], "--max-time must be a positive"),
+        (["montecarlo", "--starts", "2", "--controller", "nope.py:X"], "'nope.py:X': no file 'nope.py'"),
+        (["montecarlo", "--starts", "2", "--param", "other.kp=3"], "--param: unknown variant(s) ['other']"),
+        (["rerun", "/nonexistent/results.json"], "cannot read '/nonexistent/results.json'"),
     ],
 )
 def test_bad_arguments_name_the_argument(argv, message, capsys):

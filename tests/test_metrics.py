@@ -248,11 +248,12 @@ def _waypoint_scenario(R=None, t=None):
     )
 
 
-def test_invariant_metrics_do_not_depend_on_the_world_frame_and_the_papers_metric_does():
+@pytest.mark.parametrize("phi", [0.7, 3.0])
+def test_invariant_metrics_do_not_depend_on_the_world_frame_and_the_papers_metric_does(phi):
     """The same waypoint problem translated by (10, −7, 3) m and rotated about its plane normal, driven by the
     decoupled PD (an invariant controller): every metric marked invariant agrees to 1e-9 relative."""
     base = run_scenario(_waypoint_scenario(), progress=False).rows
-    moved = run_scenario(_waypoint_scenario(_rz(0.7), np.array([10.0, -7.0, 3.0])), progress=False).rows
+    moved = run_scenario(_waypoint_scenario(_rz(phi), np.array([10.0, -7.0, 3.0])), progress=False).rows
     assert [r["status"] for r in base] == [r["status"] for r in moved]
     checked = 0
     for a, b in zip(base, moved):

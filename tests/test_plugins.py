@@ -389,3 +389,21 @@ def test_the_readme_section_runs_as_written(tmp_path, capsys, monkeypatch):
     assert stdout.startswith("match: 3 episodes")
     doc = json.loads((tmp_path / "compare" / "results.json").read_text())
     assert doc["resolved"]["stiff"]["controller"]["params"]["kp"] == 9
+
+
+def test_a_module_in_the_current_directory_is_found_as_with_python_dash_m(tmp_path, monkeypatch):
+    (tmp_path / "mypd_here.py").write_text(CONTROLLER)
+    (tmp_path / "needs_dep.py").write_text("import no_such_dependency_xyz\n")
+    monkeypatch.chdir(tmp_path)
+    env = PoseFollowingEnv(reference="line", max_time=0.1)
+    assert type(CT.resolve("mypd_here:MyPD", env, kp=2.0)).__name__ == "MyPD"
+    prov = CT.describe("mypd_here:MyPD")
+    assert (
+        prov["kind"] == "module"
+        and prov["source"]["file"] == str(tmp_path / "mypd_here.py")
+        and prov["source"]["version"] is None
+    )
+    with pytest.raises(
+        ValueError, match="importing 'needs_dep' failed: ModuleNotFoundError: No module named 'no_such_dependency_xyz'"
+    ):
+        CT.resolve("needs_dep:X", env)

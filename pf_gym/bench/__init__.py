@@ -1,14 +1,22 @@
 """Benchmark harness: scenarios, batched episodes, metrics, figures and the paper's claims.
 
 * :mod:`~pf_gym.bench.scenarios` -- TOML scenario files (``load_scenario``), validated on load;
-* :mod:`~pf_gym.bench.controllers` -- ``resolve(spec, env, **params)``: baselines, saved models, user objects;
-* :mod:`~pf_gym.bench.episodes` -- ``run_batch``: all seeds/starts of one controller as one compiled batch;
-* :mod:`~pf_gym.bench.metrics` -- per-episode metrics accumulated at the full control rate;
+  :mod:`~pf_gym.bench.reftables` their ``[env.reference]`` tables;
+* :mod:`~pf_gym.bench.controllers` -- controller specs (built-ins, ``module:attr``, ``file.py:attr``,
+  entry points, saved models): ``resolve``, ``check`` before any episode, ``describe`` (provenance), ``tunable_of``;
+  :mod:`~pf_gym.bench.selection` ``--controllers`` / ``--param``;
+* :mod:`~pf_gym.bench.episodes` -- ``run_batch``: all seeds/starts of one controller as one compiled batch
+  (:mod:`~pf_gym.bench.predictor`, :mod:`~pf_gym.bench.recorder`);
+* :mod:`~pf_gym.bench.metrics`, :mod:`~pf_gym.bench.accumulator` -- per-episode metrics at the full control rate
+  (:mod:`~pf_gym.bench.contour`: contour and lag errors); :mod:`~pf_gym.bench.metric_info` their units and
+  frame invariance;
 * :mod:`~pf_gym.bench.runner` -- ``run_scenario``: in-process, ``--workers K`` processes, or Ray;
 * :mod:`~pf_gym.stats`, :mod:`~pf_gym.bench.report` -- aggregation and the metrics table;
 * :mod:`~pf_gym.bench.claims`, :mod:`~pf_gym.bench.figures` -- the six claims, Fig. 1 / Fig. 2 analogs;
-* :mod:`~pf_gym.bench.results` -- the files of a run (``save_run``) and ``rerun`` of one row;
+* :mod:`~pf_gym.bench.results` -- the files of a run (``save_run``; :mod:`~pf_gym.bench.record` what
+  results.json records), :mod:`~pf_gym.bench.rerun` -- re-running it and comparing bit for bit;
 * :mod:`~pf_gym.bench.montecarlo` -- random starts with a Wilson interval;
+* :mod:`~pf_gym.bench.speed` (+ :mod:`~pf_gym.bench.speed_harness`) -- ``pf-gym speed``;
 * :mod:`~pf_gym.model.score` -- the composite score.
 
 Nothing heavy is imported here; the ``pf-gym`` command line (:mod:`pf_gym.cli`) drives it all.

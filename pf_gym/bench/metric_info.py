@@ -67,7 +67,12 @@ INFO = {
     "final_qe_scalar": ("", True, "scalar part of the rotation of q̂_e at the end (→ ±1)"),
     "final_theta_dot": ("1/s", True, "θ̇ at the end"),
     "duration": ("s", True, "simulated time of the episode"),
-    "score": ("", True, "composite score completion_time + 10·∫d⊥dt + 100·failed (pf_gym.model.score; lower is better)"),
+    "score": (
+        "",
+        True,
+        "composite score completion_time + 10·∫d⊥dt + 100·failed (pf_gym.model.score; lower is better); d⊥ does not "
+        "charge an offset along the path (a body left behind by its θ pays nothing for it): read lag_error beside it",
+    ),
 }
 
 _ERR = {
