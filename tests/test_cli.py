@@ -190,4 +190,4 @@ def test_ray_backend_if_installed(tmp_path, capsys):
         ],
         capsys,
     )
-    assert rc == 1 and json.loads((out / "results.json").read_text())["run"]["backend"] == "ray"
+    assert rc == 0 and json.loads((out / "results.json").read_text())["run"]["backend"] == "ray"  # timeouts are results

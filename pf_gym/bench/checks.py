@@ -118,7 +118,7 @@ def rollout(env, controller, options: list, steps: int, seed: int = 0):
     active = np.ones(n, dtype=bool)
     failures: dict = {}
     for k in range(steps):
-        acts, errors = pred(b.obs, active)
+        acts, errors = pred(b.obs, active, np.flatnonzero(active).tolist())
         for i, msg in errors.items():
             failures.setdefault(int(i), msg)
             active[int(i)] = False
