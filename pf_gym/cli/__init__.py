@@ -1,0 +1,68 @@
+"""``pf-gym``: reproduce the paper's case studies, benchmark controllers, Monte-Carlo starts.
+
+    pf-gym reproduce {tracking-vs-following,stability,all,checks}
+    pf-gym bench --scenario S [--controllers a,NAME=SPEC,...] [--param NAME.key=value ...] [--seeds N]
+    pf-gym montecarlo --starts N [--reference R] [--profile P] [--controller SPEC]
+    pf-gym rerun PATH/results.json [--index K]
+    pf-gym speed ...
+
+Common options: ``--out DIR`` (default ``runs/<UTC timestamp>``), ``--workers K``,
+``--seed S``, ``--quiet``. Exit status: 0 on success, 1 if a paper claim or a design check
+fails (reproduce), an episode raised (bench, montecarlo; after everything is saved;
+``--keep-going`` makes it 0) or a re-run does not match (rerun), 2 on bad
+arguments (every controller spec and parameter is checked before any episode
+runs), 130 on Ctrl-C. Diverged and timed-out episodes are results, not errors.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+from pf_gym.cli import bench, montecarlo, reproduce, rerun, speed
+from pf_gym.cli.common import UsageError
+
+#: the subcommands, in the order of ``pf-gym --help``: each module has ``add_parser(sub)`` and ``run_command(args)``
+COMMANDS = {
+    "reproduce": reproduce,
+    "bench": bench,
+    "montecarlo": montecarlo,
+    "rerun": rerun,
+    "speed": speed,
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="pf-gym", description="Pose-following with dual quaternions: reproduce, benchmark, Monte-Carlo."
+    )
+    sub = p.add_subparsers(dest="command", metavar="{" + ",".join(COMMANDS) + "}")
+    for module in COMMANDS.values():
+        module.add_parser(sub)
+    return p
+
+
+def main(argv=None) -> int:
+    """Entry point of the ``pf-gym`` console script; returns the exit status."""
+    os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser()
+    if argv and argv[0] == "speed":
+        ns = argparse.Namespace(command="speed", args=argv[1:])
+    else:
+        try:
+            ns = parser.parse_args(argv)
+        except SystemExit as e:
+            return int(e.code or 0)
+    if ns.command is None:
+        parser.print_help()
+        return 2
+    try:
+        return COMMANDS[ns.command].run_command(ns)
+    except UsageError as e:
+        print(f"pf-gym {ns.command}: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130

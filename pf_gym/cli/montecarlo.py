@@ -1,0 +1,104 @@
+"""``pf-gym montecarlo``: the success rate of a controller from random starts."""
+
+from __future__ import annotations
+
+import sys
+
+from pf_gym.cli.common import (
+    UsageError,
+    add_common,
+    add_compare_options,
+    int_at_least,
+    out_dir,
+    positive_float,
+    report_errors,
+    run,
+    say,
+)
+
+
+def add_parser(sub) -> None:
+    m = sub.add_parser(
+        "montecarlo",
+        help="success rate from random starts",
+        description="Random starts from the env's sampler; "
+        "success = pose error below --tolerance and θ̇ at the profile before θf. Prints the success rate with a "
+        "95%% Wilson interval and saves the failures' seeds (failures.json).",
+    )
+    m.add_argument("--starts", type=int_at_least("--starts", 1), required=True, help="number of random starts")
+    m.add_argument("--reference", default="spatial", help="reference name (default spatial)")
+    m.add_argument("--profile", default="fast", help="velocity profile preset (default fast)")
+    m.add_argument("--controller", default="pose-following", help="controller spec (default pose-following)")
+    m.add_argument("--radius", type=positive_float("--radius"), default=3.0, help="start-position ball radius, m (default 3)")
+    m.add_argument("--dt", type=positive_float("--dt"), default=1e-3, help="control period, s (default 1e-3)")
+    m.add_argument(
+        "--tolerance", type=positive_float("--tolerance"), default=1e-3, help="pose-error bound (m and rad, default 1e-3)"
+    )
+    m.add_argument(
+        "--theta-dot-tolerance",
+        type=positive_float("--theta-dot-tolerance"),
+        default=1e-3,
+        help="|θ̇ − θ_vd| bound (default 1e-3)",
+    )
+    add_compare_options(m)
+    add_common(m)
+
+
+def run_command(args) -> int:
+    from pf_gym.bench import montecarlo as MC
+    from pf_gym.bench.io import write_json
+    from pf_gym.bench.results import save_run
+
+    try:
+        sc = MC.montecarlo_scenario(
+            args.starts,
+            reference=args.reference,
+            profile=args.profile,
+            controller=args.controller,
+            seed=0 if args.seed is None else args.seed,
+            radius=args.radius,
+            dt=args.dt,
+            max_time=args.max_time or 120.0,
+            params=montecarlo_params(args),
+        )
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    out = out_dir(args)
+    res = run(sc, args, desc="montecarlo", success=(args.tolerance, args.tolerance, args.theta_dot_tolerance))
+    summary = MC.summarize(res, args.tolerance, args.theta_dot_tolerance)
+    save_run(res, out, figures=False, argv=sys.argv, extra={"montecarlo": {k: v for k, v in summary.items() if k != "failures"}})
+    write_json(out / "failures.json", summary["failures"])
+    if not summary["starts"]:
+        print(f"interrupted before any start finished; nothing to report in {out}", file=sys.stderr)
+        return 130
+    lo, hi = summary["wilson95"]
+    say(
+        args,
+        f"\nmontecarlo: {summary['successes']}/{summary['starts']} starts converge "
+        f"(‖p_e‖, φ_e < {args.tolerance:g} and |θ̇ − θ_vd| < {args.theta_dot_tolerance:g} before θf)",
+    )
+    med = summary["median_time_to_success"]
+    say(
+        args,
+        f"success rate {summary['success_rate']:.4f}, 95% Wilson interval [{lo:.4f}, {hi:.4f}]; median time to success "
+        + ("n/a" if med is None else f"{med:.2f} s")
+        + f"; {res.wall_time:.1f} s wall",
+    )
+    say(args, f"{len(summary['failures'])} failures' seeds in {out / 'failures.json'}")
+    if res.interrupted:
+        print(f"interrupted: the finished episodes are saved in {out}", file=sys.stderr)
+        return 130
+    return report_errors(res, args, out)
+
+
+def montecarlo_params(args) -> dict:
+    from pf_gym.bench.selection import parse_params
+
+    try:
+        params = parse_params(args.param)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    unknown = sorted(set(params) - {args.controller})
+    if unknown:
+        raise UsageError(f"--param: unknown variant(s) {unknown}; the run's only variant is {args.controller!r}")
+    return params.get(args.controller, {})

@@ -1,0 +1,88 @@
+"""``pf-gym reproduce``: the paper's two case studies, the claims and the design checks."""
+
+from __future__ import annotations
+
+import sys
+import time
+
+from pf_gym.cli.common import (
+    add_common,
+    out_dir,
+    overrides,
+    run,
+    say,
+)
+
+STUDIES = ("tracking-vs-following", "stability")
+
+
+def add_parser(sub) -> None:
+    r = sub.add_parser(
+        "reproduce",
+        help="reproduce the paper's case studies and check its claims",
+        description="Run study 1 (tracking-vs-following), study 2 (stability) or both; save results, "
+        "figures and the claims check. 'all' also runs the design checks (pf_gym.bench.checks: closed-loop error "
+        "dynamics on an anisotropic plant, the tracking baseline's designed convergence, the origin sensitivity of "
+        "the paper's law); --max-time and --seed apply to the studies only. Exit status 1 if a claim or check fails.",
+    )
+    r.add_argument(
+        "study",
+        choices=(*STUDIES, "all", "checks"),
+        help="which study; 'all' runs both and the design checks, 'checks' the design checks only",
+    )
+    r.add_argument("--no-figures", action="store_true", help="skip the figures")
+    add_common(r)
+
+
+def run_command(args) -> int:
+    from pf_gym.bench import claims as C
+    from pf_gym.bench.checks import design_checks
+    from pf_gym.bench.io import atomic_write_text, write_json
+    from pf_gym.bench.report import metrics_table
+    from pf_gym.bench.results import save_run
+    from pf_gym.bench.scenarios import load_scenario
+
+    out = out_dir(args)
+    studies = {"all": STUDIES, "checks": ()}.get(args.study, (args.study,))
+    all_claims, interrupted = [], False
+    for name in studies:
+        sc = overrides(load_scenario(name), args)
+        res = run(sc, args, desc=name)
+        cl = C.check(res)
+        d = out / name if args.study == "all" else out
+        save_run(res, d, claims=cl, figures=not args.no_figures, argv=sys.argv)
+        labels = {v.name: v.display for v in sc.variants}
+        say(args, f"\n## {name}  ({len(res.rows)} episodes, {res.wall_time:.1f} s)\n")
+        say(args, metrics_table(res.rows, sc.kind, labels))
+        all_claims += cl
+        interrupted |= res.interrupted
+        if res.interrupted:
+            break
+    if args.study in ("all", "checks") and not interrupted:
+        t0 = time.perf_counter()
+        try:
+            checks = design_checks()
+        except KeyboardInterrupt:
+            checks, interrupted = [], True
+        all_claims += checks
+        say(args, f"\n## Design checks  ({len(checks)} checks, {time.perf_counter() - t0:.1f} s)")
+    if args.study in ("all", "checks"):
+        out.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(out / "claims.md", "# Claims check\n\n" + C.claims_markdown(all_claims) + "\n")
+        write_json(out / "claims.json", C.ordered(all_claims))
+    say(args, "\n## Claims (what each row tests; the evidence of every row is in claims.md)\n")
+    say(args, C.claims_table(all_claims))
+    failed = [c["id"] for c in C.ordered(all_claims) if c["passed"] is False]
+    na = [c["id"] for c in C.ordered(all_claims) if c["passed"] is None]
+    n_ok = len(all_claims) - len(failed) - len(na)
+    say(
+        args,
+        f"\n{n_ok}/{len(all_claims)} checks pass"
+        + (f"; not judged (metric not available): {na}" if na else "")
+        + (f"; FAILED: {failed}" if failed else ""),
+    )
+    say(args, f"results in {out}")
+    if interrupted:
+        print(f"interrupted: the finished episodes are saved in {out}", file=sys.stderr)
+        return 130
+    return 1 if failed else 0

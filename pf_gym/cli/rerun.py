@@ -1,0 +1,36 @@
+"""``pf-gym rerun``: re-run a saved run and compare every number bit for bit."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pf_gym.cli.common import (
+    UsageError,
+    int_at_least,
+)
+
+
+def add_parser(sub) -> None:
+    rr = sub.add_parser(
+        "rerun",
+        help="re-run a saved run and compare every number",
+        description="Re-run the episodes of a results.json with the same controllers, seeds and env and compare every "
+        "per-episode number bit for bit: prints 'match' or a table of differences, and any changed source or "
+        "variant that cannot be re-created. Exit status 0 on a match, 1 otherwise.",
+    )
+    rr.add_argument("results", type=Path, help="path to a results.json (or the folder holding it)")
+    rr.add_argument("--index", type=int_at_least("--index", 0), default=None, help="re-run only the row with this index")
+    rr.add_argument("--workers", type=int_at_least("--workers", 1), default=None, help="worker processes (default: the recorded)")
+    rr.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+def run_command(args) -> int:
+    from pf_gym.bench.rerun import rerun_run
+
+    path = args.results / "results.json" if args.results.is_dir() else args.results
+    try:
+        report = rerun_run(path, args.index, workers=args.workers, progress=not args.quiet)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    print(report.text() or "nothing to re-run", flush=True)
+    return 0 if report.match else 1

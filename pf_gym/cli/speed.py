@@ -1,0 +1,21 @@
+"""``pf-gym speed``: the speed benchmarks (:mod:`pf_gym.bench.speed`); its own argument parser."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def add_parser(sub) -> None:
+    s = sub.add_parser("speed", help="speed benchmarks (pf_gym.bench.speed)", add_help=False)
+    s.add_argument("args", nargs=argparse.REMAINDER)
+
+
+def run_command(args) -> int:
+    try:
+        from pf_gym.bench import speed
+    except ModuleNotFoundError:
+        print("pf-gym speed: pf_gym.bench.speed is not available in this installation", file=sys.stderr)
+        return 2
+    rc = speed.main(args.args)
+    return int(rc or 0)
