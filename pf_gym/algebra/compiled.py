@@ -18,6 +18,9 @@ import math
 
 import numba as nb
 
+from pf_gym._cache import purge_stale
+
+purge_stale()  # numba's cache does not see changes in other modules: start afresh when any source changed
 NJIT = dict(cache=True, nogil=True, error_model="numpy")
 
 
