@@ -407,3 +407,26 @@ def test_a_module_in_the_current_directory_is_found_as_with_python_dash_m(tmp_pa
         ValueError, match="importing 'needs_dep' failed: ModuleNotFoundError: No module named 'no_such_dependency_xyz'"
     ):
         CT.resolve("needs_dep:X", env)
+
+
+def test_load_tuned_reads_the_format_and_refuses_anything_else(tmp_path):
+    import json as _json
+
+    from pf_gym.bench.tuned import FORMAT, load_tuned
+
+    doc = {"format": FORMAT, "controllers": {"pf": {"spec": "pose-following", "params": {"kp": 5.0}}}}
+    (tmp_path / "tuned.json").write_text(_json.dumps(doc))
+    got = load_tuned(tmp_path)
+    assert got["pf"]["spec"] == "pose-following" and got["pf"]["params"] == {"kp": 5.0}
+    assert got["pf"]["tuned_from"]["path"].endswith("tuned.json") and len(got["pf"]["tuned_from"]["sha256"]) == 64
+    for bad, why in (
+        ("{", "not a JSON"),
+        (_json.dumps({"format": "x"}), "format"),
+        (_json.dumps({"format": FORMAT, "controllers": {}}), "no tuned controllers"),
+        (_json.dumps({"format": FORMAT, "controllers": {"a": {"spec": 3, "params": {}}}}), "spec string"),
+    ):
+        (tmp_path / "bad.json").write_text(bad)
+        with pytest.raises(ValueError, match=why):
+            load_tuned(tmp_path / "bad.json")
+    with pytest.raises(ValueError, match="no tuned.json"):
+        load_tuned(tmp_path / "missing.json")

@@ -1,0 +1,76 @@
+"""``tuned.json``: the file ``pf-gym tune`` writes, and reading it back for ``bench --tuned`` / ``suite --tuned``.
+
+Layout (every key is written by :func:`pf_gym.bench.tune` and checked here)::
+
+    {
+      "format": "pf_gym.tuned/1",
+      "provenance": {...},                       # pf_gym / optuna versions, git commit, command line, time
+      "scenario": "tracking-vs-following",       # what was tuned on (name or path) ...
+      "scenario_resolved": {...},                # ... and its resolved contents
+      "trials": 50, "sampler": {"name": "TPESampler", "seed": 0},
+      "train_seeds": [...], "test_seeds": [...],
+      "objective": "mean composite score over the training seeds (lower is better)",
+      "controllers": {
+        LABEL: {
+          "spec": "pose-following",              # a controller spec (pf_gym.bench.controllers)
+          "fixed_params": {...},                 # parameters not tuned
+          "space": {NAME: {"low": .., "high": .., "log": bool} | {"choices": [...]}},
+          "best_params": {...},                  # the tuned values
+          "params": {...},                       # fixed_params + best_params: what to run
+          "best_train_score": float,
+          "test_score": {"mean": .., "ci95_low": .., "ci95_high": .., "n": ..},
+          "history": [{"number": k, "params": {...}, "score": float | null, "state": "COMPLETE" | ...}, ...]
+        }, ...
+      }
+    }
+
+:func:`load_tuned` returns, per label, the spec and the parameters to run,
+with the file's path and sha256 so that the provenance of a run that used
+them can say where its parameters came from.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+FORMAT = "pf_gym.tuned/1"
+CONTROLLER_KEYS = ("spec", "fixed_params", "space", "best_params", "params", "best_train_score", "test_score", "history")
+
+
+def load_tuned(path) -> dict:
+    """``{label: {"spec", "params", "tuned_from": {"path", "sha256", "label"}}}`` of a ``tuned.json``.
+
+    A missing file, a file that is not JSON, or one without this format's keys
+    is a ``ValueError`` naming the file and what is wrong.
+    """
+    p = Path(path)
+    if p.is_dir():
+        p = p / "tuned.json"
+    if not p.is_file():
+        raise ValueError(f"--tuned: no tuned.json at {str(path)!r}")
+    raw = p.read_bytes()
+    try:
+        doc = json.loads(raw.decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise ValueError(f"--tuned: {str(p)!r} is not a JSON file ({e})") from None
+    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
+        raise ValueError(f"--tuned: {str(p)!r} is not a tuned.json of format {FORMAT!r} (written by pf-gym tune)")
+    ctrls = doc.get("controllers")
+    if not isinstance(ctrls, dict) or not ctrls:
+        raise ValueError(f"--tuned: {str(p)!r} has no tuned controllers")
+    digest = hashlib.sha256(raw).hexdigest()
+    out = {}
+    for label, entry in ctrls.items():
+        missing = [k for k in ("spec", "params") if not isinstance(entry, dict) or k not in entry]
+        if missing:
+            raise ValueError(f"--tuned: {str(p)!r}: controller {label!r} lacks {missing}")
+        if not isinstance(entry["spec"], str) or not isinstance(entry["params"], dict):
+            raise ValueError(f"--tuned: {str(p)!r}: controller {label!r} needs a spec string and a params table")
+        out[label] = {
+            "spec": entry["spec"],
+            "params": dict(entry["params"]),
+            "tuned_from": {"path": str(p.resolve()), "sha256": digest, "label": label},
+        }
+    return out
