@@ -46,7 +46,13 @@ def as_array(x, name: str = "q", last: int = 4) -> np.ndarray:
 
     Raises ``ValueError`` naming ``name`` for a wrong shape or a non-finite entry.
     """
-    a = np.asarray(x, dtype=np.float64)
+    try:
+        a = np.asarray(x)
+    except (TypeError, ValueError):  # ragged
+        a = None
+    if a is None or a.dtype.kind not in "iuf" or isinstance(x, (str, bytes)):  # no strings, booleans, complex numbers
+        raise ValueError(f"{name} must be an array of real numbers of shape (..., {last}), got {x!r}")
+    a = a.astype(np.float64, copy=False)
     if a.ndim == 0 or a.shape[-1] != last:
         raise ValueError(f"{name} must have shape (..., {last}), got shape {a.shape}")
     if not np.all(np.isfinite(a)):
