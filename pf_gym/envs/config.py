@@ -16,12 +16,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pf_gym._validate import finite_number, float_array, integer, positive_number
+from pf_gym._validate import finite_number, float_array, integer, positive_number, shown
 from pf_gym.envs import kernel as K
 from pf_gym.model import disturbances as dist
-from pf_gym.model.dynamics import THETA, THETA_DOT, P, Q, V, W, inertia_matrix
+from pf_gym.model.dynamics import MAX_SUBSTEPS, THETA, THETA_DOT, P, Q, V, W, inertia_matrix
 from pf_gym.model.plant import Plant
 from pf_gym.model.references import Reference, make_reference
+from pf_gym.model.references import table as T
 
 DEFAULT_REWARD_WEIGHTS = {"progress": 1.0, "position": 1.0, "attitude": 0.5, "effort": 0.01}
 REWARD_SCALES = {"progress": 0.075, "position": 1.0, "effort": 10.0}
@@ -39,6 +40,21 @@ POSITIVE_LIMITS = (
 OPTIONAL_LIMITS = ("force_norm_limit", "torque_norm_limit", "arrival_radius", "tube_radius")
 #: the longest ``action_delay`` (control periods) accepted
 MAX_ACTION_DELAY = 10_000
+#: the most control periods an episode may have (``⌈max_time / dt⌉``). The clock is accumulated
+#: (``t += dt``); after ``N`` periods its rounding error is at most ``u·N²·dt/2`` (``u = 2⁻⁵³``), which
+#: reaches the half period of slack of ``t_truncate`` at ``N ≈ 10⁸`` -- up to there an episode is
+#: truncated after exactly ``⌈max_time / dt⌉`` steps. (10⁸ periods are also ~10 minutes of one env's compute.)
+MAX_EPISODE_STEPS = 10**8
+#: the shortest control period ``dt`` (s): a 1 GHz control loop
+MIN_DT = 1e-9
+#: the longest episode ``max_time`` (s), about 30 years; keeps the observation bounds (which grow
+#: with ``theta_ddot_limit · max_time²``) finite
+MAX_TIME = 1e9
+#: upper bound of every positive limit (forces N, torques N·m, θ̈ 1/s², speeds, distances m): far
+#: beyond any rigid body, and small enough that the observation bounds derived from them stay finite
+MAX_LIMIT = 1e12
+#: the shortest ``timing_law`` ``T`` (s): ``θ̇ = 1/T`` stays ≤ 1e9
+MIN_TIMING_LAW = 1e-9
 
 
 @dataclass
@@ -77,16 +93,21 @@ class TaskConfig:
             raise ValueError(f"reference must be a reference name or a pf_gym.model.references.Reference, got {self.reference!r}")
         self.mass = positive_number(self.mass, "mass")
         self.inertia = inertia_matrix(self.inertia, "inertia")
-        self.dt = positive_number(self.dt, "dt")
-        self.substeps = integer(self.substeps, "substeps", lo=1)
+        self.dt = positive_number(self.dt, "dt", lo=MIN_DT, why=" (s; a 1 GHz control loop at most)")
+        self.substeps = integer(self.substeps, "substeps", lo=1, hi=MAX_SUBSTEPS)
         self.disturbances = dist.parse_all(self.disturbances)
         if self.timing_law is not None:
-            self.timing_law = positive_number(self.timing_law, "timing_law")
-        self.max_time = positive_number(self.max_time, "max_time")
+            self.timing_law = positive_number(self.timing_law, "timing_law", lo=MIN_TIMING_LAW, why=" (s)")
+        self.max_time = positive_number(self.max_time, "max_time", hi=MAX_TIME, why=" (s)")
+        if self.max_time / self.dt > MAX_EPISODE_STEPS:
+            raise ValueError(
+                f"max_time / dt = {self.max_time:g} / {self.dt:g} = {self.max_time / self.dt:.3g} control periods; an episode "
+                f"may have at most {MAX_EPISODE_STEPS:.0e} (pf_gym.envs.config.MAX_EPISODE_STEPS): lower max_time or raise dt"
+            )
         self.reward_weights = _reward_weights(self.reward_weights)
         for name in POSITIVE_LIMITS:
-            setattr(self, name, positive_number(getattr(self, name), name))
-        self.table_nodes = integer(self.table_nodes, "table_nodes", lo=8, allow_none=True)
+            setattr(self, name, positive_number(getattr(self, name), name, hi=MAX_LIMIT))
+        self.table_nodes = integer(self.table_nodes, "table_nodes", lo=8, hi=T.MAX_EXPLICIT_NODES, allow_none=True)
         self.gravity = gravity_vector(self.gravity)
         self.action_delay = integer(self.action_delay, "action_delay", lo=0, hi=MAX_ACTION_DELAY)
         for name in OPTIONAL_LIMITS:
@@ -185,9 +206,9 @@ def _optional_positive(value, name: str) -> float | None:
     if value is None:
         return None
     try:
-        return positive_number(value, name)
+        return positive_number(value, name, hi=MAX_LIMIT)
     except ValueError:
-        raise ValueError(f"{name} must be None or a positive finite number, got {value!r}") from None
+        raise ValueError(f"{name} must be None or a positive finite number <= {MAX_LIMIT:g}, got {shown(value)}") from None
 
 
 def _or_inf(value) -> float:
@@ -275,6 +296,12 @@ def observation_bounds(cfg: TaskConfig) -> tuple[np.ndarray, np.ndarray]:
     high[K.OBS_WE + 4 : K.OBS_DIM] = vmax + pmax * wmax + thd * (dpd + pd * wd + pe * wd)  # ṗ + p × ω_w − θ̇ (…)
     low = -high
     low[THETA], high[THETA] = ref.theta0 - th_pad, ref.thetaf + th_pad
+    if not (np.all(np.isfinite(low)) and np.all(np.isfinite(high))):  # e.g. a user reference reaching 1e300 m
+        raise ValueError(
+            f"the observation bounds overflow: reference {ref.name!r} reaches ‖p_d‖ = {pd:.3g} m, ‖p_d′‖ = {dpd:.3g} m, "
+            f"‖ω_d‖ = {wd:.3g} rad with max_position_error = {cfg.max_position_error:g}, max_speed = {cfg.max_speed:g}, "
+            f"max_angular_speed = {cfg.max_angular_speed:g}, |θ̇| ≤ {thd:g}; scale the reference or the limits down"
+        )
     return low, high
 
 

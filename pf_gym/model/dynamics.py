@@ -27,6 +27,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+from pf_gym._validate import finite_number, integer, positive_number, real_array, shown, vector
 from pf_gym.algebra.compiled import NJIT, matvec, qmul, qrot, vadd, vcross, vscale, vsub
 
 # --- state and input layout (the one definition; kernels index with the X_*/U_* offsets) ----
@@ -45,6 +46,12 @@ F = slice(U_F, U_F + 3)  #: input: force (world)
 TAU = slice(U_TAU, U_TAU + 3)  #: input: torque (body)
 
 STATE_FIELDS = ("p", "v", "q", "w", "theta", "theta_dot")
+
+#: the most RK4 steps per call of :func:`rk4_body` (``substeps``). A million steps of one control
+#: period already cost ~0.1 s each and bring the step ``h = dt/substeps`` to where the rounding of
+#: double precision, not the RK4 truncation error ``O(h⁴)``, limits the accuracy; far above, the
+#: kernels' 64-bit step counter overflows (at 2⁶³ the state silently stopped moving)
+MAX_SUBSTEPS = 10**6
 
 
 def make_state(p=(0, 0, 0), v=(0, 0, 0), q=(1, 0, 0, 0), w=(0, 0, 0), theta=0.0, theta_dot=0.0) -> np.ndarray:
@@ -72,11 +79,12 @@ def split_state(x) -> dict:
 
 def inertia_matrix(inertia, name: str = "inertia") -> np.ndarray:
     """Validate ``inertia`` (3 diagonal values or a 3×3 SPD matrix) and return it as 3×3."""
-    j = np.asarray(inertia, dtype=np.float64)
+    expected = "3 diagonal values or a symmetric positive-definite 3x3 matrix of real numbers (kg m^2)"
+    j = real_array(inertia, name, expected)
     if j.shape == (3,):
         j = np.diag(j)
     if j.shape != (3, 3):
-        raise ValueError(f"{name} must be 3 diagonal values or a 3x3 matrix, got shape {j.shape}")
+        raise ValueError(f"{name} must be {expected}, got {shown(inertia)} (shape {np.shape(j)})")
     if not np.all(np.isfinite(j)):
         raise ValueError(f"{name} must be finite, got {j.tolist()}")
     if not np.allclose(j, j.T, rtol=1e-12, atol=1e-15):
@@ -217,20 +225,17 @@ def integrate(x, u, dt: float, mass: float = 1.0, inertia=(0.01, 0.01, 0.01), su
     may be negative (integrates backwards). ``gravity`` (world 3-vector, m/s²,
     default none) adds ``m g`` to the force. Same compiled RK4 as the envs.
     """
-    x = np.asarray(x, dtype=np.float64)
-    u = np.asarray(u, dtype=np.float64)
+    x = real_array(x, "x", f"states of real numbers, shape (..., {NX})")
+    u = real_array(u, "u", f"inputs of real numbers, shape (..., {NU})")
     if x.shape[-1:] != (NX,):
         raise ValueError(f"x must have shape (..., {NX}), got {x.shape}")
     if u.shape[-1:] != (NU,):
         raise ValueError(f"u must have shape (..., {NU}), got {u.shape}")
     if not (np.all(np.isfinite(x)) and np.all(np.isfinite(u))):
         raise ValueError("x and u must be finite")
-    if not float(mass) > 0.0 or not np.isfinite(mass):
-        raise ValueError(f"mass must be a positive finite number, got {mass}")
-    if not np.isfinite(float(dt)):
-        raise ValueError(f"dt must be a finite number, got {dt}")
-    if int(substeps) < 1:
-        raise ValueError(f"substeps must be >= 1, got {substeps}")
+    mass = positive_number(mass, "mass")
+    dt = finite_number(dt, "dt")
+    substeps = integer(substeps, "substeps", lo=1, hi=MAX_SUBSTEPS)
     j = inertia_matrix(inertia)
     try:
         shape = np.broadcast_shapes(x.shape[:-1], u.shape[:-1])
@@ -239,9 +244,7 @@ def integrate(x, u, dt: float, mass: float = 1.0, inertia=(0.01, 0.01, 0.01), su
     xb = np.ascontiguousarray(np.broadcast_to(x, shape + (NX,)).reshape(-1, NX)).copy()
     ub = np.ascontiguousarray(np.broadcast_to(u, shape + (NU,)).reshape(-1, NU))
     if gravity is not None:
-        g = np.asarray(gravity, dtype=np.float64)
-        if g.shape != (3,) or not np.all(np.isfinite(g)):
-            raise ValueError(f"gravity must be None or 3 finite numbers (world frame, m/s^2), got {gravity!r}")
+        g = vector(gravity, 3, "gravity (world frame, m/s^2)")
         ub = ub.copy()
         ub[:, F] += float(mass) * g
     n = xb.shape[0]

@@ -22,8 +22,10 @@ from gymnasium import spaces
 from baselines.base import dual_gain, law_params, positive
 from baselines.pose_following import dq_law_batch
 from baselines.profiles import MODE_EXTERNAL, law_row
+from pf_gym._validate import float_array
 from pf_gym.algebra.compiled import NJIT, dq_translation, matvec, qrot_inv, vcross, vdot, vnorm, vscale, vsub
 from pf_gym.envs import plant_of
+from pf_gym.envs.config import MAX_EPISODE_STEPS
 from pf_gym.envs.kernel import OBS_DIM, OBS_QE, OBS_QE_D, OBS_WE_A, OBS_WE_B
 from pf_gym.model import disturbances as dist
 from pf_gym.model.dynamics import NU, NX, THETA, THETA_DOT, X_P, X_V, X_W
@@ -387,15 +389,21 @@ class ThetaFeatures:
 
 
 def decision_steps(decision_period: float, dt: float) -> int:
-    """Control periods per decision; ``decision_period`` must be a multiple of ``dt``."""
-    k = int(round(decision_period / dt))
+    """Control periods per decision; ``decision_period`` must be a multiple of ``dt``, at most ``MAX_EPISODE_STEPS`` of them."""
+    ratio = decision_period / dt
+    if not ratio <= MAX_EPISODE_STEPS:
+        raise ValueError(
+            f"decision_period = {decision_period!r} s is {ratio:.3g} control periods of dt = {dt}; at most "
+            f"{MAX_EPISODE_STEPS:.0e} (pf_gym.envs.config.MAX_EPISODE_STEPS, the longest episode)"
+        )
+    k = int(round(ratio))
     if k < 1 or abs(k * dt - decision_period) > 1e-9 * max(1.0, decision_period):
         raise ValueError(f"decision_period must be a positive multiple of dt = {dt}, got {decision_period!r}")
     return k
 
 
 def _v_range(value) -> tuple:
-    a = np.asarray(value, dtype=np.float64)
-    if a.shape != (2,) or not np.all(np.isfinite(a)) or not 0.0 <= a[0] < a[1]:
+    a = float_array(value)
+    if a is None or a.shape != (2,) or not np.all(np.isfinite(a)) or not 0.0 <= a[0] < a[1]:
         raise ValueError(f"v_range must be (v_min, v_max) with 0 <= v_min < v_max, got {value!r}")
     return float(a[0]), float(a[1])

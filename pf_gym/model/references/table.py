@@ -40,10 +40,12 @@ interpolants instead, which the controllers' feedforward uses.
 from __future__ import annotations
 
 import math
+from functools import cached_property
 
 import numba as nb
 import numpy as np
 
+from pf_gym._validate import integer
 from pf_gym.algebra.compiled import NJIT
 
 NCH = 20
@@ -51,6 +53,8 @@ P, DP, DDP, Q, W, DW, S = 0, 3, 6, 9, 13, 16, 19
 DEFAULT_NODES = 4097
 #: the largest table (2¹⁸ intervals, 84 MB) a reference may need
 MAX_NODES = 2**18 + 1
+#: the most nodes an explicit ``n`` may ask for (2 · NCH floats a node: 1.3 GB)
+MAX_EXPLICIT_NODES = 2**22 + 1
 #: interpolation tolerances checked when a table is built: position (× max(1 m, max‖p_d‖)) and attitude (rad)
 POSITION_TOLERANCE = 1e-6
 ATTITUDE_TOLERANCE = 1e-5
@@ -242,6 +246,11 @@ class ReferenceTable:
         self.thetaf = float(thetaf)
         self.h = (self.thetaf - self.theta0) / (self.data.shape[0] - 1)
 
+    @cached_property
+    def position_tolerance(self) -> float:
+        """The position error (m) a checked table is within: :data:`POSITION_TOLERANCE` × max(1 m, max‖p_d‖ at its nodes)."""
+        return POSITION_TOLERANCE * max(1.0, float(np.max(np.linalg.norm(self.data[:, P : P + 3], axis=1))))
+
     @classmethod
     def from_reference(cls, ref, n: int | None = None, check: bool = True) -> "ReferenceTable":
         """The table of ``ref`` with ``n`` nodes, its interpolation error checked (:meth:`check_resolution`).
@@ -253,7 +262,7 @@ class ReferenceTable:
         an explicit ``n`` unchecked (for studying the interpolation itself).
         """
         if n is not None:
-            table = cls._build(ref, int(n))
+            table = cls._build(ref, integer(n, "n (table nodes)", lo=8, hi=MAX_EXPLICIT_NODES))
             if check:
                 table.check_resolution(ref, name="table_nodes")
             return table
