@@ -189,12 +189,18 @@ def reset_batch(b, rows, data, cfg):
 
 @nb.njit(inline="always")
 def _clip_obs(o, c):
+    """Clip ``o`` to ``[obs_low, obs_high]``; ``±inf`` go to the nearer bound and a NaN entry to ``obs_high``.
+
+    (A NaN compares false with both bounds; it arises only from ``inf − inf`` in the
+    errors of a diverging state, which saturates, so it saturates too.)
+    """
     lo = c.obs_low
     hi = c.obs_high
     for k in range(OBS_DIM):
-        if o[k] < lo[k]:
+        v = o[k]
+        if v < lo[k]:
             o[k] = lo[k]
-        elif o[k] > hi[k]:
+        elif not v <= hi[k]:
             o[k] = hi[k]
 
 

@@ -20,7 +20,7 @@ from typing import Any, Sequence
 import numba as nb
 import numpy as np
 
-from pf_gym._validate import finite_number, float_array, integer, vector
+from pf_gym._validate import finite_number, float_array, integer, positive_number, shown, vector
 
 # --- wind row layout (rows of the kernel's ``wind`` array: one cosine of one axis each) -------
 WIND_AXIS = 0  #: world axis (0, 1, 2) the row adds to
@@ -34,21 +34,29 @@ def vec3(value, name: str) -> tuple:
     return tuple(float(v) for v in vector(value, 3, name))
 
 
+#: the largest noise standard deviation accepted (SI units: N, N·m, m, m/s, rad, rad/s). A million
+#: is far beyond any sensor or actuator, and keeps every draw (and the errors computed from a noisy
+#: observation, products of such entries) finite: with ``std ≤ 1e6`` no sum or product overflows
+MAX_STD = 1e6
+#: the shortest ``random_wind.time_scale`` (s): a nanosecond (its frequencies ``~ N(0, 1/time_scale²)`` stay finite)
+MIN_TIME_SCALE = 1e-9
+
+
 def std3(value, name: str) -> tuple:
     a = float_array(value)
     if a is not None and a.shape in ((), (1,)):
         a = np.broadcast_to(a.reshape(()), (3,))
-    if a is None or a.shape != (3,) or not np.all(np.isfinite(a)) or np.any(a < 0):
-        raise ValueError(f"{name} must be a non-negative number or 3 non-negative numbers, got {value!r}")
+    if a is None or a.shape != (3,) or not np.all(np.isfinite(a)) or np.any(a < 0) or np.any(a > MAX_STD):
+        raise ValueError(f"{name} must be a non-negative number or 3 of them, each <= {MAX_STD:g}, got {shown(value)}")
     return tuple(float(v) for v in a)
 
 
 def interval(value, name: str, positive: bool = False) -> tuple:
     a = float_array(value)
     if a is None or a.shape != (2,) or not np.all(np.isfinite(a)) or a[1] < a[0]:
-        raise ValueError(f"{name} must be an interval (lo, hi) with lo <= hi, got {value!r}")
+        raise ValueError(f"{name} must be an interval (lo, hi) of finite numbers with lo <= hi, got {shown(value)}")
     if positive and a[0] < 0:
-        raise ValueError(f"{name} must be non-negative, got {value!r}")
+        raise ValueError(f"{name} must be non-negative, got {shown(value)}")
     return float(a[0]), float(a[1])
 
 
@@ -97,9 +105,7 @@ class RandomWind:
     def __post_init__(self):
         object.__setattr__(self, "mean", vec3(self.mean, "random_wind.mean"))
         object.__setattr__(self, "std", std3(self.std, "random_wind.std"))
-        ts = finite_number(self.time_scale, "random_wind.time_scale") if not isinstance(self.time_scale, str) else None
-        if ts is None or not ts > 0:
-            raise ValueError(f"random_wind.time_scale must be a positive number of seconds, got {self.time_scale!r}")
+        ts = positive_number(self.time_scale, "random_wind.time_scale", lo=MIN_TIME_SCALE, why=" (s)")
         object.__setattr__(self, "time_scale", ts)
         object.__setattr__(self, "harmonics", integer(self.harmonics, "random_wind.harmonics", lo=1, hi=4096))
 
