@@ -6,6 +6,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from pf_gym._validate import float_array, shown
 from pf_gym.envs import kernel as K
 from pf_gym.envs.config import PlantShortcuts, TaskConfig, action_high_f32, observation_bounds
 from pf_gym.envs.info import InfoExtras, info_from_aux
@@ -72,7 +73,8 @@ class PoseFollowingEnv(PlantShortcuts, gym.Env):
     divergence limits (``pf_gym.envs.config.observation_bounds``; e.g. ``|ṗ_i| ≤
     max_speed``, ``|ω_i| ≤ max_angular_speed``, ``|q_i| ≤ 1``). A state that has
     not diverged always lies inside them; the observation is clipped to them,
-    which only acts on the step where the state diverges.
+    which only acts on the step where the state diverges (an entry that is NaN
+    there, from ``inf − inf``, becomes its upper bound), so it is always finite.
 
     | Index | Observation                                   | Frame | Unit      |
     |-------|-----------------------------------------------|-------|-----------|
@@ -147,6 +149,9 @@ class PoseFollowingEnv(PlantShortcuts, gym.Env):
     * ``truncated`` when ``t ≥ max_time`` (s), i.e. after ``⌈max_time/dt⌉``
       steps, whatever ``dt``. No ``TimeLimit`` is registered: ``max_time`` is the
       limit (pass ``max_episode_steps`` to ``gym.make`` to add one).
+    * After ``terminated`` or ``truncated``, ``step()`` raises
+      ``gymnasium.error.ResetNeeded`` until ``reset()`` (the vector env's
+      autoreset modes define what happens there instead).
 
     ## Info
 
@@ -219,7 +224,10 @@ class PoseFollowingEnv(PlantShortcuts, gym.Env):
     | `render_mode`        | `None`               | `"rgb_array"`, `"human"` or `None` |
 
     An unknown keyword is a ``TypeError`` naming it and listing the accepted
-    ones; a bad value is a ``ValueError`` naming it.
+    ones; a bad value is a ``ValueError`` naming it. Numbers are real numbers
+    (not strings, booleans or complex) within ``pf_gym.envs.config``'s bounds:
+    ``dt ≥ 1e-9`` s, ``max_time ≤ 1e9`` s and ``max_time/dt ≤ 1e8`` periods,
+    ``substeps ≤ 1e6``, every limit ``≤ 1e12``, ``timing_law ≥ 1e-9`` s.
 
     ## Version History
 
@@ -299,6 +307,7 @@ class PoseFollowingEnv(PlantShortcuts, gym.Env):
         self._u = np.zeros((1, NU))
         self._bind_views()
         self._started = False
+        self._live = False  # reset and not ended since: step() is allowed
         self._renderer = None
         self._trail = np.zeros((1024, 3))
         self._trail_n = 0
@@ -331,9 +340,15 @@ class PoseFollowingEnv(PlantShortcuts, gym.Env):
         return self._batch.J[0].copy()
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        before = (self._np_random, self._np_random_seed)
         super().reset(seed=seed)
-        self._batch.reset_rows([0], [self.np_random], [options])
+        try:
+            self._batch.reset_rows([0], [self.np_random], [options])
+        except BaseException:  # a rejected reset leaves the env as it was, its generator included
+            self._np_random, self._np_random_seed = before
+            raise
         self._started = True
+        self._live = True
         self._trail_n = 0
         self._push_trail()
         if self.render_mode == "human":
@@ -341,19 +356,26 @@ class PoseFollowingEnv(PlantShortcuts, gym.Env):
         return self._obs0.copy(), self._info()
 
     def step(self, action):
-        if not self._started:
-            raise gym.error.ResetNeeded("call reset() before step()")
-        if np.shape(action) != (NU,):
-            raise ValueError(f"action must have shape ({NU},) = [f(3), tau(3), theta_ddot], got shape {np.shape(action)}")
-        try:
-            self._u0[:] = action
-        except (TypeError, ValueError):
-            raise ValueError(f"action must be {NU} real numbers, got {action!r}") from None
+        if not self._live:
+            raise gym.error.ResetNeeded(
+                "the episode has ended (terminated or truncated): call reset() before step()"
+                if self._started
+                else "call reset() before step()"
+            )
+        if type(action) is not np.ndarray or action.dtype.kind not in "fiu":  # no strings, booleans, complex, objects
+            a = float_array(action)
+            if a is None:
+                raise ValueError(f"action must be {NU} real numbers [f(3), tau(3), theta_ddot], got {shown(action)}")
+            action = a
+        if action.shape != (NU,):
+            raise ValueError(f"action must have shape ({NU},) = [f(3), tau(3), theta_ddot], got shape {action.shape}")
+        self._u0[:] = action
         b = self._batch
         b.step(self._u)
         info = self._info()
         terminated = bool(b.terminated[0])
         truncated = bool(b.truncated[0])
+        self._live = not (terminated or truncated)
         if self.render_mode is not None:
             self._push_trail()
             if self.render_mode == "human" and (self._trail_n - 1) % self._human_every == 0:

@@ -13,6 +13,7 @@ import copy as _copy
 
 import numpy as np
 
+from pf_gym._validate import available_memory
 from pf_gym.envs import kernel as K
 from pf_gym.envs.config import TaskConfig
 from pf_gym.envs.starts import initial_state
@@ -85,6 +86,12 @@ class Batch:
         self.any_obs_noise = False
         self._bodies = None
 
+    @classmethod
+    def row_bytes(cls, cfg: TaskConfig) -> int:
+        """Bytes of one body's rows of :attr:`ROW_ARRAYS` for ``cfg`` (measured on a batch of one)."""
+        b = cls(cfg, 1)
+        return int(sum(getattr(b, name).nbytes for name in cls.ROW_ARRAYS))
+
     # -- the kernel's view of the arrays ----------------------------------------------------------
     @property
     def bodies(self) -> K.Bodies:
@@ -103,19 +110,27 @@ class Batch:
         """Reset bodies ``rows``, each with its generator and options; refresh their observations.
 
         Every row's start is computed (and validated) before any row is
-        written, so a rejected start leaves the whole batch as it was.
+        written, so a rejected start leaves the whole batch as it was --
+        generators included: their states are restored, so the draws of the
+        rows before the rejected one are not lost from their streams.
         """
         cfg = self.cfg
         rows = [int(i) for i in rows]
         rngs, options_list = list(rngs), list(options_list)
         if not len(rows) == len(rngs) == len(options_list):
             raise ValueError(f"reset_rows: {len(rows)} rows, {len(rngs)} generators and {len(options_list)} option dicts")
+        states = [rng.bit_generator.state for rng in rngs]
         drawn = []
-        for rng, opts in zip(rngs, options_list):
-            comp = dist.compile_episode(cfg.disturbances, rng)
-            x0 = initial_state(cfg, rng, opts)
-            obs_noise = rng.normal(0.0, comp.obs_std) if comp.has_obs_noise else 0.0
-            drawn.append((comp, x0, obs_noise))
+        try:
+            for rng, opts in zip(rngs, options_list):
+                comp = dist.compile_episode(cfg.disturbances, rng)
+                x0 = initial_state(cfg, rng, opts)
+                obs_noise = rng.normal(0.0, comp.obs_std) if comp.has_obs_noise else 0.0
+                drawn.append((comp, x0, obs_noise))
+        except BaseException:
+            for rng, state in zip(reversed(rngs), reversed(states)):  # reversed: a repeated generator gets its first state
+                rng.bit_generator.state = state
+            raise
         plant = cfg.plant
         for i, rng, (comp, x0, obs_noise) in zip(rows, rngs, drawn):
             self.rngs[i] = rng
@@ -188,6 +203,34 @@ class Batch:
         self.rngs = [g for g, k in zip(self.rngs, keep) if k]
         self.n = int(keep.sum())
         self._bodies = None
+
+
+#: bytes per body of a stepping env besides its rows of the batch (:meth:`Batch.row_bytes`): its
+#: generator (~0.9 kB), the bounds of the batched spaces (~0.7 kB) and the arrays one step returns,
+#: ``info`` included (~0.9 kB) -- measured with tracemalloc (``tests/test_reliability.py``)
+BODY_OVERHEAD_BYTES = 2500
+
+
+def estimated_bytes(cfg: TaskConfig, n: int) -> int:
+    """Memory ``n`` stepping bodies of ``cfg`` need (bytes; within ~15 % for the vector env)."""
+    return n * (Batch.row_bytes(cfg) + BODY_OVERHEAD_BYTES)
+
+
+def check_memory(cfg: TaskConfig, n: int, name: str = "num_envs") -> None:
+    """Refuse ``n`` bodies (argument ``name``) whose arrays would not fit in the memory this process may still use.
+
+    The limit is :func:`pf_gym._validate.available_memory` (``MemAvailable``, or a
+    cgroup's limit); where it cannot be read, nothing is refused.
+    """
+    avail = available_memory()
+    if avail is None:
+        return
+    per = estimated_bytes(cfg, 1)
+    if n * per > avail:
+        raise ValueError(
+            f"{name} = {n} needs about {n * per / 2**30:.3g} GiB ({per / 1024:.2g} kiB per body) but only "
+            f"{avail / 2**30:.3g} GiB are available; at most about {int(avail // per)} bodies fit"
+        )
 
 
 assert set(K.BODY_FIELDS) <= set(Batch.ROW_ARRAYS), "every array of the kernel's Bodies is a row array"

@@ -8,10 +8,11 @@ draw comes from the generator it is given, always in the same order.
 from __future__ import annotations
 
 import math
+import pickle
 
 import numpy as np
 
-from pf_gym._validate import finite_number
+from pf_gym._validate import finite_number, float_array, shown
 from pf_gym.algebra import quat
 from pf_gym.envs.config import TaskConfig, max_theta_dot
 from pf_gym.envs.kernel import TUBE_RESET_COARSE, TUBE_RESET_WINDOW
@@ -20,6 +21,8 @@ from pf_gym.model.references import table as T
 
 RESET_OPTIONS = ("p", "v", "q", "w", "theta", "theta_dot", "random_start")
 RANDOM_START_KEYS = ("radius", "max_angle", "theta")
+#: draws on which :func:`check_starts` tries a ``random_start`` combined with an explicit ``p`` or ``theta``
+START_CHECK_DRAWS = 32
 #: per-env shape of each reset option (a value with one more leading axis of length N is per env)
 OPTION_NDIM = {"p": 1, "v": 1, "q": 1, "w": 1, "theta": 0, "theta_dot": 0}
 
@@ -27,12 +30,10 @@ OPTION_NDIM = {"p": 1, "v": 1, "q": 1, "w": 1, "theta": 0, "theta_dot": 0}
 def _option_vec(options, key, n, default):
     if key not in options or options[key] is None:
         return default
-    try:
-        a = np.asarray(options[key], dtype=np.float64)
-    except (TypeError, ValueError):
-        a = None
+    a = float_array(options[key])  # strings, booleans and complex numbers are not coerced
     if a is None or a.shape != np.shape(default) or not np.all(np.isfinite(a)):
-        raise ValueError(f"reset option {key!r} must be {n} finite number(s), got {options[key]!r}")
+        what = "a finite real number" if n == 1 else f"{n} finite real numbers"
+        raise ValueError(f"reset option {key!r} must be {what}, got {shown(options[key])}")
     return a
 
 
@@ -83,14 +84,15 @@ def initial_state(cfg: TaskConfig, rng: np.random.Generator, options: dict | Non
         radius = _spec_number(spec, "radius", 3.0)
         max_angle = _spec_number(spec, "max_angle", math.pi)
         if radius < 0:
-            raise ValueError(f"random_start['radius'] must be a non-negative number, got {spec.get('radius')!r}")
+            raise ValueError(f"random_start['radius'] must be a non-negative number, got {shown(spec.get('radius'))}")
+        _check_radius(cfg, radius)
         if not 0 <= max_angle <= math.pi:
-            raise ValueError(f"random_start['max_angle'] must lie in [0, pi], got {spec.get('max_angle')!r}")
+            raise ValueError(f"random_start['max_angle'] must lie in [0, pi], got {shown(spec.get('max_angle'))}")
         win = spec.get("theta", (ref.theta0, ref.theta0 + 0.1 * span))
-        try:
-            lo, hi = (float(v) for v in win)
-        except (TypeError, ValueError):
-            raise ValueError(f"random_start['theta'] must be an interval (lo, hi), got {win!r}") from None
+        a = float_array(win)
+        if a is None or a.shape != (2,) or not np.all(np.isfinite(a)):
+            raise ValueError(f"random_start['theta'] must be an interval (lo, hi) of finite real numbers, got {shown(win)}")
+        lo, hi = float(a[0]), float(a[1])
         if not (ref.theta0 <= lo <= hi <= ref.thetaf):
             raise ValueError(f"random_start['theta'] must be an interval inside [{ref.theta0}, {ref.thetaf}], got {win!r}")
         anchor = rng.uniform(lo, hi)
@@ -127,16 +129,62 @@ def initial_state(cfg: TaskConfig, rng: np.random.Generator, options: dict | Non
         ("v", float(np.linalg.norm(v)), cfg.max_speed),
         ("w", float(np.linalg.norm(w)), cfg.max_angular_speed),
     ):
-        if value > limit:
+        if not value <= limit:  # NaN-safe: a NaN distance is a violation too
             what = "distance to p_d(theta)" if name == "p" else "norm"
             raise ValueError(f"reset option {name!r}: {what} {value:g} exceeds the divergence limit {limit:g}")
     if cfg.tube_radius is not None:  # the kernel's reset search, so both find the same closest point
         _, contour = cfg.table.closest(p, theta, half_window=TUBE_RESET_WINDOW * span, n_coarse=TUBE_RESET_COARSE)
-        if float(contour) > cfg.tube_radius:
+        if not float(contour) <= cfg.tube_radius:
             raise ValueError(
                 f"reset: the start's distance to the path {float(contour):g} m exceeds tube_radius = {cfg.tube_radius:g} m"
             )
     return make_state(p, v, q, w, theta, theta_dot)
+
+
+def _check_radius(cfg: TaskConfig, radius: float) -> None:
+    """A random start within ``radius`` of the path must satisfy the start limits whatever the draw.
+
+    The sampled position lies within ``radius`` of ``p_d(θ_a)``, and θ is then the
+    closest path point, so its distance to ``p_d(θ)`` is at most ``radius`` -- up to
+    twice the table's position tolerance ``e`` (both points are read from the table,
+    the projection uses the exact path). So ``radius ≤ max_position_error − 2e``
+    (and ``≤ tube_radius − 2e``) makes every draw of ``random_start`` alone a valid
+    start, and a reset -- or an autoreset -- does not fail by chance.
+    """
+    slack = 2.0 * cfg.table.position_tolerance
+    for limit, name in ((cfg.max_position_error, "max_position_error"), (cfg.tube_radius, "tube_radius")):
+        if limit is not None and radius > limit - slack:
+            raise ValueError(
+                f"random_start['radius'] = {radius:g} m exceeds {name} = {limit:g} m (less twice the table's position "
+                f"tolerance, {slack:.2g} m): some draws would start beyond it; use a radius <= {limit - slack:.12g}"
+            )
+
+
+def check_starts(cfg: TaskConfig, options_list: list, name: str) -> None:
+    """Compute the start for each body's options with throwaway generators, so that a bad option is refused now.
+
+    Explicit options are deterministic, and ``random_start`` alone gives a valid
+    start at every draw once its radius is within the limits (:func:`_check_radius`),
+    so one draw decides. ``random_start`` with an explicit ``p`` or ``theta`` makes
+    the start distance depend on the draw: those are checked on
+    :data:`START_CHECK_DRAWS` draws. Equal option dicts are checked once.
+    """
+    seen = set()
+    for i, opts in enumerate(options_list):
+        try:
+            key = pickle.dumps(opts)
+        except Exception:  # unpicklable values: compare by identity
+            key = id(opts)
+        if key in seen:
+            continue
+        seen.add(key)
+        o = opts or {}
+        mixed = bool(o.get("random_start")) and (o.get("p") is not None or o.get("theta") is not None)
+        try:
+            for seed in range(START_CHECK_DRAWS if mixed else 1):
+                initial_state(cfg, np.random.default_rng(seed), opts)
+        except ValueError as e:
+            raise ValueError(f"{name} (body {i}): {e}") from None
 
 
 def split_options(options, n: int, name: str = "options") -> list:

@@ -20,12 +20,12 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from pf_gym._validate import integer
+from pf_gym._validate import float_array, integer, shown
 from pf_gym.envs import kernel as K
 from pf_gym.envs.config import PlantShortcuts, TaskConfig, action_high_f32, observation_bounds
 from pf_gym.envs.info import InfoExtras, infos_from_aux
-from pf_gym.envs.simulator import Batch
-from pf_gym.envs.starts import RESET_OPTIONS, split_options  # noqa: F401 - re-exported
+from pf_gym.envs.simulator import Batch, check_memory
+from pf_gym.envs.starts import RESET_OPTIONS, check_starts, split_options  # noqa: F401 - re-exported
 from pf_gym.model.dynamics import NU
 
 CONFIG_KEYWORDS = TaskConfig.keywords()
@@ -108,7 +108,10 @@ class PoseFollowingVectorEnv(PlantShortcuts, VectorEnv):
 
     Automatic resets draw from each body's generator and use
     ``autoreset_options`` (default ``None``: the default start, like
-    ``SyncVectorEnv``, which calls ``env.reset()`` without options).
+    ``SyncVectorEnv``, which calls ``env.reset()`` without options); these are
+    checked at construction (each body's start computed once), so an automatic
+    reset cannot fail. A rejected ``reset`` leaves every body as it was:
+    states, clocks, step counts, generators and seeds.
 
     ## Episode end
 
@@ -128,7 +131,8 @@ class PoseFollowingVectorEnv(PlantShortcuts, VectorEnv):
 
     ## Arguments
 
-    ``num_envs`` (``N`` ≥ 1); every keyword of the single env (``reference``,
+    ``num_envs`` (``N`` ≥ 1, and its arrays must fit in the available memory:
+    ``pf_gym.envs.simulator.check_memory``); every keyword of the single env (``reference``,
     ``mass``, ``inertia``, ``dt``, ``substeps``, ``disturbances``,
     ``timing_law``, ``max_time``, ... -- one validated
     :class:`~pf_gym.envs.config.TaskConfig` shared by the bodies); and
@@ -188,6 +192,7 @@ class PoseFollowingVectorEnv(PlantShortcuts, VectorEnv):
             raise ValueError(f"copy must be True or False, got {copy!r}")
 
         self.config = cfg = TaskConfig(**kwargs)
+        check_memory(cfg, num_envs)
         self.num_envs = n = num_envs
         self.max_episode_steps = max_episode_steps
         self.autoreset_mode = mode
@@ -195,17 +200,20 @@ class PoseFollowingVectorEnv(PlantShortcuts, VectorEnv):
         self.render_mode = None
         self.copy = bool(copy)
         self._autoreset_options = split_options(autoreset_options, n, "autoreset_options")
+        check_starts(cfg, self._autoreset_options, "autoreset_options")
 
         high = action_high_f32(cfg)
         self.single_action_space = spaces.Box(-high, high, (NU,), np.float32)
         low, high = observation_bounds(cfg)
         self.single_observation_space = spaces.Box(low, high, (K.OBS_DIM,), np.float64)
-        self.action_space = batch_space(self.single_action_space, n)
-        self.observation_space = batch_space(self.single_observation_space, n)
-
-        self._batch = Batch(cfg, n)
+        try:  # where the available memory is unknown, check_memory cannot refuse up front
+            self.action_space = batch_space(self.single_action_space, n)
+            self.observation_space = batch_space(self.single_observation_space, n)
+            self._batch = Batch(cfg, n)
+            self._u = np.zeros((n, NU))
+        except MemoryError:
+            raise MemoryError(f"num_envs = {n}: not enough memory for the arrays of {n} bodies") from None
         self._extras = InfoExtras(cfg)
-        self._u = np.zeros((n, NU))
         self._rngs: list = [None] * n
         self._seeds: list = [None] * n
         self._steps = np.zeros(n, dtype=np.int64)
@@ -323,10 +331,15 @@ class PoseFollowingVectorEnv(PlantShortcuts, VectorEnv):
                 raise gym.error.ResetNeeded("the first reset must reset every body (no reset_mask, or an all-True one)")
         opts = split_options(options, n)
         rows = np.arange(n) if mask is None else np.flatnonzero(mask)
+        before = (list(self._rngs), list(self._seeds))
         for i in rows:
             if seeds[i] is not None or self._rngs[i] is None:
                 self._rngs[i], self._seeds[i] = seeding.np_random(seeds[i])
-        self._reset_rows(rows, [opts[i] for i in rows])
+        try:
+            self._reset_rows(rows, [opts[i] for i in rows])
+        except BaseException:  # a rejected reset leaves every body as it was: generators and seeds too
+            self._rngs, self._seeds = before
+            raise
         self._started = True
         return self._obs(), self._infos(mask)
 
@@ -336,18 +349,27 @@ class PoseFollowingVectorEnv(PlantShortcuts, VectorEnv):
         self._ended[rows] = False
         self._any_ended = bool(self._ended.any())
 
+    def _autoreset(self, rows: np.ndarray) -> None:
+        try:
+            self._reset_rows(rows, [self._autoreset_options[i] for i in rows])
+        except ValueError as e:  # not expected (the options were checked): stop rather than step on
+            self._started = False
+            raise gym.error.ResetNeeded(f"the automatic reset of bodies {rows.tolist()} failed ({e}); call reset()") from e
+
     def step(self, actions):
         """Advance every body by one control period (autoreset per ``metadata["autoreset_mode"]``)."""
         if not self._started:
             raise gym.error.ResetNeeded("call reset() before step()")
         n = self.num_envs
-        if np.shape(actions) != (n, NU):
-            raise ValueError(f"actions must have shape (num_envs, {NU}) = ({n}, {NU}), got shape {np.shape(actions)}")
+        if type(actions) is not np.ndarray or actions.dtype.kind not in "fiu":  # no strings, booleans, complex, objects
+            a = float_array(actions)
+            if a is None:
+                raise ValueError(f"actions must be real numbers of shape ({n}, {NU}), got {shown(actions)}")
+            actions = a
+        if actions.shape != (n, NU):
+            raise ValueError(f"actions must have shape (num_envs, {NU}) = ({n}, {NU}), got shape {actions.shape}")
         u = self._u
-        try:
-            u[...] = actions
-        except (TypeError, ValueError):
-            raise ValueError(f"actions must be real numbers of shape ({n}, {NU})") from None
+        u[...] = actions
         mode = self.autoreset_mode
         ended = self._ended.copy() if self._any_ended else None
         if ended is not None:
@@ -370,7 +392,7 @@ class PoseFollowingVectorEnv(PlantShortcuts, VectorEnv):
         if mode == AutoresetMode.NEXT_STEP:
             if ended is not None:
                 rows = np.flatnonzero(ended)
-                self._reset_rows(rows, [self._autoreset_options[i] for i in rows])
+                self._autoreset(rows)
                 reward[ended] = 0.0
                 terminated[ended] = False
                 truncated[ended] = False
@@ -385,7 +407,7 @@ class PoseFollowingVectorEnv(PlantShortcuts, VectorEnv):
             for i in rows:
                 final_obs[i] = b.obs[i].copy()
             final_info = self._infos(done)
-            self._reset_rows(rows, [self._autoreset_options[i] for i in rows])
+            self._autoreset(rows)
             info = self._infos()
             info.update(final_obs=final_obs, _final_obs=done.copy(), final_info=final_info, _final_info=done.copy())
             return self._obs(), reward, terminated, truncated, info

@@ -18,12 +18,11 @@ identically in this env and on ``PoseFollowing-v0``:
 
 from __future__ import annotations
 
-import math
-
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from pf_gym._validate import finite_number, positive_number
 from pf_gym.envs.pose_following import PoseFollowingEnv
 from pf_gym.model.score import FAILURE_PENALTY, W_DEVIATION, DeviationIntegral, episode_failed, episode_score
 from pf_gym.rl.theta_features import (
@@ -106,6 +105,7 @@ class ThetaPolicyEnv(gym.Env):
 
     ``terminated`` when the inner env terminates (``θ ≥ θf − 1e-3``, or divergence);
     ``truncated`` when ``t ≥ max_time`` (s), counted as failure in the score.
+    ``step()`` after either raises ``gymnasium.error.ResetNeeded`` (as ``PoseFollowing-v0``).
 
     ## Info
 
@@ -160,7 +160,7 @@ class ThetaPolicyEnv(gym.Env):
         self.reference = self.inner.reference
         self.dt = self.inner.dt
         self.max_time = self.inner.config.max_time
-        self.decision_period = float(decision_period)
+        self.decision_period = positive_number(decision_period, "decision_period")
         self.k = decision_steps(self.decision_period, self.dt)
         self.v_range = _v_range(v_range)
         if not isinstance(random_start, (bool, dict)):
@@ -169,10 +169,10 @@ class ThetaPolicyEnv(gym.Env):
         if progress_weight is None:
             progress_weight = 1.0 / self.v_range[1]
         try:
-            progress_weight = float(progress_weight)
-        except (TypeError, ValueError):
+            progress_weight = finite_number(progress_weight, "progress_weight")
+        except ValueError:
             raise ValueError(f"progress_weight must be a non-negative number, got {progress_weight!r}") from None
-        if not (math.isfinite(progress_weight) and progress_weight >= 0):
+        if not progress_weight >= 0:
             raise ValueError(f"progress_weight must be a non-negative number, got {progress_weight!r}")
         self.progress_weight = progress_weight
         if not isinstance(lambda_switch, (bool, np.bool_)):
@@ -182,6 +182,7 @@ class ThetaPolicyEnv(gym.Env):
         self.action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
         self.observation_space = spaces.Box(-FEATURE_CLIP, FEATURE_CLIP, (FEATURE_DIM,), np.float32)
         self._obs = None
+        self._done = False
         self._info: dict = {}
         self._deviation = DeviationIntegral(self.dt)
 
@@ -203,6 +204,7 @@ class ThetaPolicyEnv(gym.Env):
             options = {"random_start": self.random_start} if self.random_start else None
         obs, info = self.inner.reset(seed=seed, options=options)
         self._obs = obs[None]
+        self._done = False
         self._deviation.reset(info["transverse_distance"])
         self.features.reset(self._obs)
         info = dict(info, theta_command=float("nan"), int_transverse_distance=0.0)
@@ -212,6 +214,8 @@ class ThetaPolicyEnv(gym.Env):
     def step(self, action):
         if self._obs is None:
             raise gym.error.ResetNeeded("call reset() before step()")
+        if self._done:
+            raise gym.error.ResetNeeded("the episode has ended (terminated or truncated): call reset() before step()")
         v = theta_command(action, self.v_range)
         if v.shape != (1,):
             raise ValueError(f"action must have shape (1,), got {np.shape(action)}")
@@ -228,6 +232,7 @@ class ThetaPolicyEnv(gym.Env):
             if terminated or truncated:
                 break
         done = terminated or truncated
+        self._done = done
         integral = self._deviation.value
         failed = done and episode_failed(terminated, truncated, info["failure"])
         # a failed episode is charged the time limit as its completion time (pf_gym.model.score)
