@@ -15,12 +15,15 @@ never from the simulator's ground truth. Only the physical state
 from __future__ import annotations
 
 import abc
+import math
 
+import numba as nb
 import numpy as np
 
 from baselines.profiles import LAW_WIDTH, MODE_CLOCK, MODE_EXTERNAL, Profile, law_row, make_profile
-from pf_gym._validate import float_array
+from pf_gym._validate import finite_number, float_array, shown
 from pf_gym._validate import positive_number as positive
+from pf_gym.algebra.compiled import NJIT
 from pf_gym.envs import plant_of
 from pf_gym.model.dynamics import NU, NX, THETA, THETA_DOT, P
 from pf_gym.model.plant import Plant
@@ -70,7 +73,7 @@ def dual_gain(value, name: str) -> np.ndarray:
     """A gain as an 8-vector ``[0, k_r | 0, k_d]`` from a scalar, 2 numbers (k_r, k_d), 6 numbers or 8."""
     a = float_array(value)
     if a is None:
-        raise ValueError(f"{name} must be a scalar, 2 (rot, trans), 6 or 8 numbers, got {value!r}")
+        raise ValueError(f"{name} must be a scalar, 2 (rot, trans), 6 or 8 real numbers, got {shown(value)}")
     a = a.reshape(-1)
     g = np.zeros(8)
     if a.size == 1:
@@ -86,6 +89,16 @@ def dual_gain(value, name: str) -> np.ndarray:
     if not np.all(np.isfinite(g)) or np.any(g[GAIN_ROT] <= 0) or np.any(g[GAIN_TRANS] <= 0):
         raise ValueError(f"{name} must be positive and finite (Theorem 1, condition i), got {value!r}")
     return g
+
+
+@nb.njit(**NJIT)
+def first_non_finite_row(a):
+    """Index of the first row of ``a`` (N, k) with a non-finite entry, or −1."""
+    for i in range(a.shape[0]):
+        for k in range(a.shape[1]):
+            if not math.isfinite(a[i, k]):
+                return i
+    return -1
 
 
 class Controller(abc.ABC):
@@ -136,14 +149,32 @@ class Controller(abc.ABC):
         if not np.all(np.isfinite(x)):
             raise ValueError("observation must be finite")
         if self.theta_law is not None:
-            return np.array([float(self.theta_law(row)) for row in x])
-        th, thd = x[:, THETA], x[:, THETA_DOT]
-        ref = self.plant.reference
-        thc = np.clip(th, ref.theta0, ref.thetaf)
-        if self.profile.depends_on == "distance":
-            delta = ref.transverse_distance(x[:, P], thc) ** 2
-            return -self.k_theta * (thd - self.profile.value(delta))
-        return -self.k_theta * (thd - self.profile.value(thc)) + thd * self.profile.derivative(thc)
+            u = np.array([self._theta_law_value(row) for row in x])
+            what = "theta_law"
+        else:
+            th, thd = x[:, THETA], x[:, THETA_DOT]
+            ref = self.plant.reference
+            thc = np.clip(th, ref.theta0, ref.thetaf)
+            if self.profile.depends_on == "distance":
+                delta = ref.transverse_distance(x[:, P], thc) ** 2
+                u = -self.k_theta * (thd - self.profile.value(delta))
+            else:
+                u = -self.k_theta * (thd - self.profile.value(thc)) + thd * self.profile.derivative(thc)
+            what = f"the profile {self.profile!r}"
+        bad = np.flatnonzero(~np.isfinite(u))
+        if bad.size:
+            i = int(bad[0])
+            raise ValueError(f"{what} gave a non-finite theta_ddot U_theta = {u[i]!r} at the state of row {i}: {x[i].tolist()}")
+        return u
+
+    def _theta_law_value(self, row: np.ndarray) -> float:
+        v = self.theta_law(row)
+        try:
+            return finite_number(v, "theta_law's value") if not isinstance(v, float) else v
+        except ValueError:
+            raise ValueError(
+                f"theta_law must return a real number (theta_ddot), got {shown(v)} at the state {row.tolist()}"
+            ) from None
 
     def reset(self) -> None:  # noqa: B027 - optional in the protocol; these controllers are memoryless
         """The hand-designed controllers are memoryless; kept for the common interface."""
@@ -155,7 +186,13 @@ class Controller(abc.ABC):
         PoseFollowing env (31) or a bare state (15) both work. ``state`` is
         returned unchanged (the controllers are memoryless).
         """
-        obs = np.asarray(observation, dtype=np.float64)
+        obs = observation
+        if type(obs) is not np.ndarray or obs.dtype != np.float64:
+            obs = float_array(observation)  # no strings, booleans, complex numbers, ragged lists
+            if obs is None:
+                raise ValueError(
+                    f"observation must be real numbers of shape (obs_dim,) or (N, obs_dim), got {shown(observation)}"
+                )
         single = obs.ndim == 1
         if single:
             obs = obs[None]
@@ -168,4 +205,11 @@ class Controller(abc.ABC):
         bad = self._kernel_call(obs, self._external_u(obs), out)
         if bad >= 0:
             raise ValueError(f"observation must be finite; row {bad} has {obs[bad, :NX].tolist()}")
+        bad = first_non_finite_row(out)
+        if bad >= 0:
+            raise ValueError(
+                f"{type(self).__name__} computed a non-finite action {out[bad].tolist()} for observation row {bad} "
+                f"(state {obs[bad, :NX].tolist()}): the state is too far out for the law in floating point "
+                "(or the gains and profile are too large)"
+            )
         return (out[0] if single else out), state

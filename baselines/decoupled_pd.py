@@ -29,6 +29,7 @@ import numpy as np
 from baselines.base import Controller, dual_gain, law_params
 from baselines.pose_following import first_non_finite, write_action
 from baselines.profiles import theta_law
+from pf_gym._validate import boolean
 from pf_gym.algebra.compiled import NJIT, matvec, qconj, qmul, qrot, qrot_inv, vadd, vcross, vscale, vsub
 from pf_gym.envs import plant_of
 from pf_gym.model.dynamics import THETA, state_parts
@@ -97,9 +98,7 @@ class DecoupledPD(Controller):
         super().__init__(env, profile=profile, k_theta=k_theta, theta_law=theta_law)
         self.kp = dual_gain(kp, "kp")
         self.kv = dual_gain(kv, "kv")
-        if not isinstance(lambda_switch, (bool, np.bool_)):
-            raise ValueError(f"lambda_switch must be True or False, got {lambda_switch!r}")
-        self.lambda_switch = bool(lambda_switch)
+        self.lambda_switch = boolean(lambda_switch, "lambda_switch")
         self._prm = law_params(
             self.plant, kp=self.kp, kv=self.kv, k_theta=self.k_theta, law=self._law, lambda_switch=self.lambda_switch
         )

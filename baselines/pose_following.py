@@ -73,6 +73,7 @@ import numpy as np
 
 from baselines.base import Controller, dual_gain, law_params
 from baselines.profiles import LAW_MODE, MODE_CLOCK, theta_law
+from pf_gym._validate import boolean, finite_number, shown
 from pf_gym.algebra.compiled import NJIT, dq_translation, dv_Ad, dv_cross, matvec, qrot_inv, vcross, vscale, vsub
 from pf_gym.envs import plant_of
 from pf_gym.model.dynamics import NX, THETA, THETA_DOT, X_P, X_Q, X_V, X_W, _rhs, dual_drift, input_parts, state_parts
@@ -227,13 +228,11 @@ class PoseFollowing(Controller):
         if not (self.kp[5] == self.kp[6] == self.kp[7]):
             raise ValueError(f"kp: the three translational (dual) gains must be equal (Theorem 1, condition i), got {kp!r}")
         self.kv = dual_gain(kv, "kv")
-        if not isinstance(lambda_switch, (bool, np.bool_)):
-            raise ValueError(f"lambda_switch must be True or False, got {lambda_switch!r}")
-        self.lambda_switch = bool(lambda_switch)
+        self.lambda_switch = boolean(lambda_switch, "lambda_switch")
         try:
-            lookahead = float(lookahead)
-        except (TypeError, ValueError):
-            raise ValueError(f"lookahead must be a number in [0, 1], got {lookahead!r}") from None
+            lookahead = finite_number(lookahead, "lookahead")
+        except ValueError:
+            raise ValueError(f"lookahead must be a number in [0, 1], got {shown(lookahead)}") from None
         if not 0.0 <= lookahead <= 1.0:
             raise ValueError(f"lookahead must lie in [0, 1], got {lookahead!r}")
         self.lookahead = lookahead
