@@ -30,6 +30,7 @@ from typing import Any, Sequence
 import numba as nb
 import numpy as np
 
+from pf_gym._validate import shown
 from pf_gym.model.random_specs import WIND_WIDTH, ModelMismatch, RandomWind, mismatched_inertia
 from pf_gym.model.random_specs import interval as _interval
 from pf_gym.model.random_specs import std3 as _std3
@@ -214,7 +215,7 @@ class RandomPulse:
             object.__setattr__(self, f, _interval(getattr(self, f), f"random_pulse.{f}", positive=f != "start"))
         if not isinstance(self.planar, (bool, np.bool_)):
             raise ValueError(f"random_pulse.planar must be True or False, got {self.planar!r}")
-        if self.window not in ("theta", "time"):
+        if not isinstance(self.window, str) or self.window not in ("theta", "time"):
             raise ValueError(f"random_pulse.window must be 'theta' or 'time', got {self.window!r}")
 
     def sample(self, rng: np.random.Generator) -> WrenchPulse:
@@ -252,14 +253,18 @@ def parse(spec) -> Any:
     if dataclasses.is_dataclass(spec) and type(spec) in SPECS.values():
         return spec
     if not isinstance(spec, dict):
-        raise ValueError(f"a disturbance must be a spec object or a dict with a 'type' key, got {spec!r}")
+        raise ValueError(f"a disturbance must be a spec object or a dict with a 'type' key, got {shown(spec)}")
     spec = dict(spec)
-    kind = spec.pop("type", None)
+    if "type" not in spec:
+        raise ValueError(f"a disturbance dict needs a 'type' key (one of {sorted(SPECS)}), got {shown(spec)}")
+    kind = spec.pop("type")
+    if not isinstance(kind, str):
+        raise ValueError(f"a disturbance's 'type' must be a string, one of {sorted(SPECS)}; got {shown(kind)}")
     if kind not in SPECS:
         raise ValueError(f"unknown disturbance type {kind!r}; expected one of {sorted(SPECS)}")
     cls = SPECS[kind]
     names = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(spec) - names)
+    unknown = sorted(set(spec) - names, key=str)
     if unknown:
         raise ValueError(f"unknown field(s) {unknown} for disturbance type {kind!r}; expected some of {sorted(names)}")
     return cls(**spec)
@@ -272,8 +277,14 @@ def parse_all(specs) -> tuple:
     if isinstance(specs, dict) or dataclasses.is_dataclass(specs):
         specs = [specs]
     if isinstance(specs, (str, bytes)) or not hasattr(specs, "__iter__"):
-        raise ValueError(f"disturbances must be a list of specs (objects or dicts with a 'type' key), got {specs!r}")
-    return tuple(parse(s) for s in specs)
+        raise ValueError(f"disturbances must be a list of specs (objects or dicts with a 'type' key), got {shown(specs)}")
+    out = []
+    for i, s in enumerate(specs):
+        try:
+            out.append(parse(s))
+        except ValueError as e:
+            raise ValueError(f"disturbances[{i}]: {e}") from None
+    return tuple(out)
 
 
 def study1_disturbance() -> WrenchPulse:

@@ -90,12 +90,22 @@ class Path(abc.ABC):
         name = name or self.name
         th = np.unique(np.concatenate([np.linspace(self.theta0, self.thetaf, n), self.breakpoints]))
         for label, fn in (("p", self.p), ("dp", self.dp), ("ddp", self.ddp), ("dddp", self.dddp)):
-            v = np.asarray(fn(th))
+            try:
+                with np.errstate(all="ignore"):  # an overflow is reported below, as a non-finite value
+                    v = np.asarray(fn(th))
+            except (OverflowError, FloatingPointError):
+                v = np.full(th.shape + (3,), np.inf)
             if v.shape != th.shape + (3,):
                 raise ValueError(f"path {name!r}: {label}(θ) must return shape θ.shape + (3,), got {v.shape}")
             if not np.all(np.isfinite(v)):
-                raise ValueError(f"path {name!r}: {label}(θ) is not finite on [{self.theta0}, {self.thetaf}]")
-        speed = np.linalg.norm(self.dp(th), axis=-1)
+                raise ValueError(
+                    f"path {name!r}: {label}(θ) is not finite on [{self.theta0}, {self.thetaf}] (its parameters overflow "
+                    "double precision, or the path is not defined there)"
+                )
+        with np.errstate(over="ignore"):
+            speed = np.linalg.norm(self.dp(th), axis=-1)
+        if not np.all(np.isfinite(speed)):
+            raise ValueError(f"path {name!r}: its speed ‖dp/dθ‖ overflows double precision (its parameters are too large)")
         if speed.min() <= MIN_SPEED:
             i = int(np.argmin(speed))
             raise ValueError(
@@ -309,6 +319,8 @@ class Reference:
 
     def table(self, n: int | None = None):
         """Dense interpolation table (:class:`~pf_gym.model.references.table.ReferenceTable`), cached per n."""
+        if n is not None and not isinstance(n, (int, np.integer)) or isinstance(n, (bool, np.bool_)):
+            raise ValueError(f"n (table nodes) must be None or an integer, got {n!r}")
         if n not in self._tables:
             from pf_gym.model.references.table import ReferenceTable
 

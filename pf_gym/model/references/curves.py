@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pf_gym._validate import finite_number, vector
+from pf_gym._validate import boolean, finite_number, float_array, real_array, shown, vector
 from pf_gym.model.references.base import Path
 from pf_gym.model.references.fd import FD_REL_STEP, fd_derivative
 
@@ -158,15 +158,15 @@ class WaypointSpline(Path):
     """
 
     def __init__(self, points, closed: bool = False, theta=None, end_condition: str = "not-a-knot", name: str | None = None):
-        pts = np.array(points, dtype=np.float64, copy=True) if _is_numeric(points) else None
+        pts = float_array(points)  # a copy; strings, booleans, complex numbers and ragged lists are refused
         if pts is None or pts.ndim != 2 or pts.shape[1] != 3:
-            shape = None if pts is None else pts.shape
-            raise ValueError(f"points must be an array of shape (N, 3), got shape {shape}")
+            shape = "" if pts is None else f" (shape {pts.shape})"
+            raise ValueError(f"points must be an array of real numbers of shape (N, 3), got {shown(points)}{shape}")
         if not np.all(np.isfinite(pts)):
             raise ValueError("points must be finite")
         if end_condition not in ("not-a-knot", "natural"):
             raise ValueError(f"end_condition must be 'not-a-knot' or 'natural', got {end_condition!r}")
-        self.closed = bool(closed)
+        self.closed = boolean(closed, "closed")
         scale = max(1.0, float(np.abs(pts).max())) if pts.size else 1.0
         if self.closed and len(pts) >= 1 and np.linalg.norm(pts[-1] - pts[0]) > 1e-12 * scale:
             pts = np.vstack([pts, pts[:1]])
@@ -186,7 +186,7 @@ class WaypointSpline(Path):
             cum = np.concatenate([[0.0], np.cumsum(seg)])
             knots = cum / cum[-1]
         else:
-            knots = np.asarray(theta, dtype=np.float64)
+            knots = real_array(theta, "theta (spline knots)", "an array of real numbers")
             if knots.shape != (len(pts),):
                 raise ValueError(
                     f"theta must have one knot per waypoint{' of the closed polygon' if self.closed else ''} "
@@ -226,14 +226,6 @@ class WaypointSpline(Path):
     def dddp(self, t):
         i, _ = self._piece(t)
         return 6.0 * self._d[i]
-
-
-def _is_numeric(x) -> bool:
-    try:
-        np.asarray(x, dtype=np.float64)
-        return True
-    except (TypeError, ValueError):
-        return False
 
 
 def _spline_coefficients(t, y, closed: bool, end_condition: str):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from pf_gym._validate import float_array, shown
 from pf_gym.algebra import quat
 
 #: θ may exceed the domain by this much (then it is clamped); beyond → ValueError.
@@ -25,10 +26,9 @@ def as_theta(theta, theta0: float, thetaf: float, name: str = "theta") -> np.nda
 
     Values outside ``[θ0 − 1e-9, θf + 1e-9]`` or non-finite raise ``ValueError``.
     """
-    try:
-        t = np.asarray(theta, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a real number or array of reals, got {theta!r}") from exc
+    t = float_array(theta)  # strings, booleans and complex numbers are not pose parameters
+    if t is None:
+        raise ValueError(f"{name} must be a real number or array of reals, got {shown(theta)}")
     if not np.all(np.isfinite(t)) or np.any(t < theta0 - THETA_TOL) or np.any(t > thetaf + THETA_TOL):
         raise ValueError(f"{name} must lie in [θ0, θf] = [{theta0!r}, {thetaf!r}], got {_summary(t)}")
     return np.clip(t, theta0, thetaf)

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from pf_gym._validate import boolean, float_array, integer, positive_number, shown
 from pf_gym.algebra import quat
 from pf_gym.model.references.base import Frame
 from pf_gym.model.references.fd import FD_REL_STEP, fd_derivative
@@ -25,12 +26,14 @@ from pf_gym.model.references.fd import FD_REL_STEP, fd_derivative
 __all__ = ["PlanarFrame", "RotationMinimizingFrame", "AttitudeFunction", "tangent_kinematics"]
 
 _X = np.array([1.0, 0.0, 0.0])
+#: the most integration steps / grid points of a frame (10⁷ steps take ~10 s and ~1 GB to tabulate)
+MAX_FRAME_STEPS = 10**7
 
 
 def _unit_vec(x, name: str) -> np.ndarray:
-    a = np.asarray(x, dtype=np.float64)
-    if a.shape != (3,) or not np.all(np.isfinite(a)) or np.linalg.norm(a) < 1e-12:
-        raise ValueError(f"{name} must be a finite non-zero 3-vector, got {x!r}")
+    a = float_array(x)
+    if a is None or a.shape != (3,) or not np.all(np.isfinite(a)) or not 1e-12 <= np.linalg.norm(a) < np.inf:
+        raise ValueError(f"{name} must be a finite non-zero 3-vector of real numbers, got {shown(x)}")
     return a / np.linalg.norm(a)
 
 
@@ -117,8 +120,8 @@ class PlanarFrame(_TangentFrame):
 
     def __init__(self, normal=(0.0, 0.0, 1.0), tol: float = 1e-8, n_grid: int = 4096):
         self.normal = _unit_vec(normal, "normal")
-        self.tol = float(tol)
-        self.n_grid = int(n_grid)
+        self.tol = positive_number(tol, "tol")
+        self.n_grid = integer(n_grid, "n_grid", lo=16, hi=MAX_FRAME_STEPS)
 
     def _setup(self):
         path, n = self.path, self.normal
@@ -189,9 +192,7 @@ class RotationMinimizingFrame(_TangentFrame):
 
     def __init__(self, up=(0.0, 0.0, 1.0), n_steps: int = 20000):
         self.up = _unit_vec(up, "up")
-        self.n_steps = int(n_steps)
-        if self.n_steps < 16:
-            raise ValueError(f"n_steps must be >= 16, got {n_steps!r}")
+        self.n_steps = integer(n_steps, "n_steps", lo=16, hi=MAX_FRAME_STEPS)
 
     def _setup(self):
         path = self.path
@@ -266,7 +267,8 @@ class AttitudeFunction(Frame):
         if q_of_theta is None:
             raise ValueError("q_of_theta must be a callable θ -> (len(θ), 4)")
         self._qf, self._wf, self._dwf = q_of_theta, omega, d_omega
-        self.fd_step, self.extrapolate, self.tol = fd_step, bool(extrapolate), float(tol)
+        self.fd_step = None if fd_step is None else positive_number(fd_step, "fd_step")
+        self.extrapolate, self.tol = boolean(extrapolate, "extrapolate"), positive_number(tol, "tol")
 
     def _setup(self):
         path = self.path

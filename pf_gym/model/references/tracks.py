@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from pf_gym._validate import finite_number
+from pf_gym._validate import finite_number, float_array, shown, vector
 from pf_gym.model.references.base import Path
 
 __all__ = ["CurvatureTrack", "FigureEight", "ClimbPath", "TRACK_HALF"]
@@ -55,16 +55,16 @@ class CurvatureTrack(Path):
     """
 
     def __init__(self, half=TRACK_HALF, ramp: float = 0.3, climb: float = 1.5, name: str = "track"):
-        seg = np.asarray(half, dtype=np.float64)
-        if seg.ndim != 2 or seg.shape[1] != 2 or seg.shape[0] < 1 or not np.all(np.isfinite(seg)):
-            raise ValueError(f"half must be a sequence of (length, turn angle) pairs, got {half!r}")
+        seg = float_array(half)
+        if seg is None or seg.ndim != 2 or seg.shape[1] != 2 or seg.shape[0] < 1 or not np.all(np.isfinite(seg)):
+            raise ValueError(f"half must be a sequence of (length, turn angle) pairs of real numbers, got {shown(half)}")
         if np.any(seg[:, 0] <= 0):
             raise ValueError(f"half: every segment length must be positive, got {seg[:, 0].tolist()}")
         if abs(seg[:, 1].sum() - math.pi) > 1e-9:
             raise ValueError(f"half: the turn angles must sum to pi (half a loop), got {seg[:, 1].sum()!r}")
         self.ramp = finite_number(ramp, "ramp")
-        if not 0.0 < self.ramp <= seg[:, 0].min():
-            raise ValueError(f"ramp must lie in (0, shortest segment = {seg[:, 0].min():g}] m, got {ramp!r}")
+        if not 1e-6 <= self.ramp <= seg[:, 0].min():
+            raise ValueError(f"ramp must lie in [1e-6, shortest segment = {seg[:, 0].min():g}] m, got {ramp!r}")
         self.climb = finite_number(climb, "climb")
         self.half = tuple(map(tuple, seg.tolist()))
         ends = np.concatenate([[0.0], np.cumsum(seg[:, 0])])
@@ -161,9 +161,7 @@ class FigureEight(Path):
         self.a, self.b, self.h = (finite_number(v, n) for v, n in ((a, "a"), (b, "b"), (h, "h")))
         if self.a <= 0 or self.b <= 0 or self.h <= 0:
             raise ValueError(f"a, b and h must be positive, got {a!r}, {b!r}, {h!r}")
-        self.center = np.asarray(center, dtype=np.float64)
-        if self.center.shape != (3,) or not np.all(np.isfinite(self.center)):
-            raise ValueError(f"center must be 3 finite numbers, got {center!r}")
+        self.center = vector(center, 3, "center")
         self.theta0, self.thetaf, self.closed, self.name = 0.0, 1.0, True, "figure8"
 
     def _d(self, t, k):
