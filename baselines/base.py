@@ -164,7 +164,9 @@ class Controller(abc.ABC):
         bad = np.flatnonzero(~np.isfinite(u))
         if bad.size:
             i = int(bad[0])
-            raise ValueError(f"{what} gave a non-finite theta_ddot U_theta = {u[i]!r} at the state of row {i}: {x[i].tolist()}")
+            raise ValueError(
+                f"{what} gave a non-finite theta_ddot U_theta = {float(u[i])} at the state of row {i}: {x[i].tolist()}"
+            )
         return u
 
     def _theta_law_value(self, row: np.ndarray) -> float:
