@@ -35,6 +35,7 @@ import numba as nb
 import numpy as np
 
 from pf_gym import _plugins
+from pf_gym._validate import shown
 from pf_gym.model.random_specs import WIND_WIDTH, ModelMismatch, RandomWind, mismatched_inertia
 from pf_gym.model.random_specs import interval as _interval
 from pf_gym.model.random_specs import std3 as _std3
@@ -220,7 +221,7 @@ class RandomPulse:
             object.__setattr__(self, f, _interval(getattr(self, f), f"random_pulse.{f}", positive=f != "start"))
         if not isinstance(self.planar, (bool, np.bool_)):
             raise ValueError(f"random_pulse.planar must be True or False, got {self.planar!r}")
-        if self.window not in ("theta", "time"):
+        if not isinstance(self.window, str) or self.window not in ("theta", "time"):
             raise ValueError(f"random_pulse.window must be 'theta' or 'time', got {self.window!r}")
 
     def sample(self, rng: np.random.Generator) -> WrenchPulse:
@@ -261,16 +262,20 @@ def parse(spec) -> Any:
     if callable(spec) and not isinstance(spec, type):
         return CallableDisturbance(fn=spec)
     if not isinstance(spec, dict):
-        raise ValueError(f"a disturbance must be a spec object or a dict with a 'type' key, got {spec!r}")
+        raise ValueError(f"a disturbance must be a spec object or a dict with a 'type' key, got {shown(spec)}")
     spec = dict(spec)
-    kind = spec.pop("type", None)
+    if "type" not in spec:
+        raise ValueError(f"a disturbance dict needs a 'type' key (one of {sorted(SPECS)}), got {shown(spec)}")
+    kind = spec.pop("type")
+    if not isinstance(kind, str):
+        raise ValueError(f"a disturbance's 'type' must be a string, one of {sorted(SPECS)}; got {shown(kind)}")
     if kind not in SPECS:
         raise ValueError(f"unknown disturbance type {kind!r}; expected one of {sorted(SPECS)}")
     if kind == "python":
         return _python(spec)
     cls = SPECS[kind]
     names = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(spec) - names)
+    unknown = sorted(set(spec) - names, key=str)
     if unknown:
         raise ValueError(f"unknown field(s) {unknown} for disturbance type {kind!r}; expected some of {sorted(names)}")
     return cls(**spec)
@@ -296,8 +301,14 @@ def parse_all(specs) -> tuple:
     if isinstance(specs, dict) or dataclasses.is_dataclass(specs) or (callable(specs) and not hasattr(specs, "__iter__")):
         specs = [specs]
     if isinstance(specs, (str, bytes)) or not hasattr(specs, "__iter__"):
-        raise ValueError(f"disturbances must be a list of specs (objects or dicts with a 'type' key), got {specs!r}")
-    return tuple(parse(s) for s in specs)
+        raise ValueError(f"disturbances must be a list of specs (objects or dicts with a 'type' key), got {shown(specs)}")
+    out = []
+    for i, s in enumerate(specs):
+        try:
+            out.append(parse(s))
+        except ValueError as e:
+            raise ValueError(f"disturbances[{i}]: {e}") from None
+    return tuple(out)
 
 
 def study1_disturbance() -> WrenchPulse:
