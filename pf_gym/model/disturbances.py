@@ -283,10 +283,18 @@ def parse(spec) -> Any:
 
 def _python(spec: dict):
     """``{"spec": "module:attr"}``: the spec object (or dict) it names, or a :class:`CallableDisturbance`."""
-    unknown = sorted(set(spec) - {"spec"})
-    if unknown or not isinstance(spec.get("spec"), str):
-        raise ValueError(f"disturbance type 'python' takes spec = 'module:attr' or 'path/to/file.py:attr' only, got {spec!r}")
-    obj, _ = _plugins.load(spec["spec"])
+    unknown = sorted(set(spec) - {"spec"}, key=str)
+    if unknown:
+        raise ValueError(
+            f"python.{unknown[0]}: disturbance type 'python' takes only spec = 'module:attr' or 'path/to/file.py:attr', "
+            f"got {shown(spec)}"
+        )
+    if not isinstance(spec.get("spec"), str):
+        raise ValueError(f"python.spec must be 'package.module:attr' or 'path/to/file.py:attr', got {shown(spec.get('spec'))}")
+    try:
+        obj, _ = _plugins.load(spec["spec"])
+    except ValueError as e:
+        raise ValueError(f"python.spec: {e}") from None
     if isinstance(obj, dict) or (dataclasses.is_dataclass(obj) and type(obj) in SPECS.values()):
         return parse(obj)
     if callable(obj) and not isinstance(obj, type):
