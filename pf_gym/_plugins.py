@@ -20,6 +20,7 @@ contents change (so that a re-run in the same process sees the edited file).
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib
 import importlib.metadata as _md
@@ -61,12 +62,19 @@ def parse(spec) -> tuple[str, str, str]:
     raise PluginError(f"{spec!r}: {target!r} is neither a module name nor a path to a .py file")
 
 
+@functools.lru_cache(maxsize=1)
+def _packages_distributions() -> dict:
+    """``importlib.metadata.packages_distributions()``, read once per process (it scans every installed package)."""
+    try:
+        return _md.packages_distributions()
+    except Exception:  # a broken installation must not stop a run
+        return {}
+
+
+@functools.lru_cache(maxsize=None)
 def _distribution_of(module_name: str) -> tuple[str | None, str | None]:
     top = module_name.split(".")[0]
-    try:
-        dists = _md.packages_distributions().get(top) or []
-    except Exception:  # a broken installation must not stop a run
-        dists = []
+    dists = _packages_distributions().get(top) or []
     for d in dists:
         try:
             return d, _md.version(d)
