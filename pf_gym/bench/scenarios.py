@@ -48,6 +48,11 @@ naming the file, the section and the key)::
     starts = ["a", "b"]          # restrict to these starts (default: all)
 
     [claims]                     # settings of the claim checks of this kind (pf_gym.bench.claims)
+
+    [tune]                       # what a seed of `pf-gym tune` draws (Scenario.tuning; bench/reproduce ignore it):
+    description = "..."          # e.g. study 1, whose episodes are the same for every seed
+    env = {...}                  # updates [env] ([[tune.env.disturbances]]: random ones)
+    starts = [...]               # replaces [[starts]] ([[tune.starts]] tables)
 """
 
 from __future__ import annotations
@@ -69,7 +74,8 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
 KINDS = ("generic", "tracking-vs-following", "stability")
-TOP_KEYS = ("name", "kind", "description", "env", "run", "starts", "variants", "claims")
+TOP_KEYS = ("name", "kind", "description", "env", "run", "starts", "variants", "claims", "tune")
+TUNE_KEYS = ("description", "env", "starts")
 VARIANT_KEYS = ("name", "label", "controller", "params", "env", "starts")
 ENV_KEYS = TaskConfig.keywords()
 #: claim settings accepted per kind (defaults in pf_gym.bench.claims)
@@ -146,6 +152,8 @@ class Scenario:
     variants: tuple
     claims: dict
     source: str = "<dict>"
+    #: the ``[tune]`` table (module docstring)
+    tune: dict = field(default_factory=dict)
 
     # -- lookup
     def variant(self, name: str) -> Variant:
@@ -203,6 +211,20 @@ class Scenario:
             d["variants"] = [v if isinstance(v, dict) else variant_dict(v) for v in variants]
         return from_dict(d, self.source)
 
+    def tuning(self) -> "Scenario":
+        """The scenario ``pf-gym tune`` runs: ``[env]`` updated by ``[tune] env``, the starts replaced by
+        ``[tune] starts`` (when given), without the ``[tune]`` table; ``self`` as it is without one."""
+        if not self.tune:
+            return self
+        d = self.to_dict()
+        t = d.pop("tune")
+        d["env"].update(tables.plain_copy(t.get("env", {})))
+        if "starts" in t:
+            d["starts"] = tables.plain_copy(t["starts"])
+            for v in d["variants"]:
+                v.pop("starts", None)  # the variants' start names are those of [[starts]]
+        return from_dict(d, f"{self.source} [tune]")
+
     def to_dict(self) -> dict:
         """The fully resolved scenario as plain data (what results.json stores; :func:`from_dict` inverts it)."""
         return {
@@ -214,6 +236,7 @@ class Scenario:
             "starts": [{"name": s.name, **tables.plain_copy(s.spec)} for s in self.starts],
             "variants": [variant_dict(v) for v in self.variants],
             "claims": tables.plain_copy(self.claims),
+            **({"tune": tables.plain_copy(self.tune)} if self.tune else {}),
         }
 
 
@@ -312,10 +335,27 @@ def from_dict(data: dict, source: str = "<dict>", deep: bool = True) -> Scenario
     tables.unique([v.name for v in variants], f"{source}: variant names")
     claims = dict(tables.table(data.get("claims", {}), f"{source} [claims]"))
     tables.unknown(claims, CLAIM_KEYS[kind], f"{source} [claims]")
-    sc = Scenario(name, kind, description, env, run, starts, tuple(variants), claims, source)
+    tune = _check_tune(data.get("tune", {}), f"{source} [tune]")
+    sc = Scenario(name, kind, description, env, run, starts, tuple(variants), claims, source, tune)
     if deep:
         _deep_validate(sc)
+        sc.tuning()  # a bad [tune] value fails on load too
     return sc
+
+
+def _check_tune(t, where: str) -> dict:
+    t = dict(tables.table(t, where))
+    tables.unknown(t, TUNE_KEYS, where)
+    if not isinstance(t.get("description", ""), str):
+        raise ValueError(f"{where} description must be a string")
+    if "env" in t:
+        t["env"] = _check_env(t["env"], f"{where} env")
+    if "starts" in t:
+        if not isinstance(t["starts"], list) or not t["starts"]:
+            raise ValueError(f"{where} starts must be a non-empty array of tables")
+        for i, s in enumerate(t["starts"]):
+            check_start(s, f"{where} starts[{i}]")
+    return t
 
 
 def _deep_validate(sc: Scenario) -> None:

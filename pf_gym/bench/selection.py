@@ -91,3 +91,21 @@ def select_variants(sc, controllers: str | None, params: dict) -> list:
     if len(set(names)) != len(names):
         raise ValueError(f"--controllers: repeated name(s) in {names}")
     return with_params(variants, params)
+
+
+def scenario_env(sc, spec) -> dict:
+    """The ``env`` overrides of the scenario's first variant whose controller is ``spec`` (``{}`` if none).
+
+    A controller named by its spec on a scenario meets the plant the scenario
+    gives that controller: pose-tracking on study 1 the scenario's timing law
+    ``T`` (the comparison stays the paper's).
+    """
+    for v in sc.variants:
+        if CT.is_spec(v.controller) and v.controller == spec:
+            return dict(v.env)
+    return {}
+
+
+def with_scenario_env(sc, variants: list) -> list:
+    """``variants`` (from :func:`select_variants`), those named by a bare spec given :func:`scenario_env`."""
+    return [v if "env" in v else {**v, "env": scenario_env(sc, v["controller"])} for v in variants]

@@ -26,7 +26,11 @@ Layout (every key is written by :func:`pf_gym.bench.tune` and checked here)::
 
 :func:`load_tuned` returns, per label, the spec and the parameters to run,
 with the file's path and sha256 so that the provenance of a run that used
-them can say where its parameters came from.
+them can say where its parameters came from. :func:`tuned_scenario` and
+:func:`tuned_variants` build the run of ``bench --tuned``: variants named
+``tuned:LABEL``, on the file's own scenario and test seeds or on another
+scenario. What :mod:`pf_gym.bench.tune_report` adds to each controller
+(``label``, ``env``, the defaults' scores, ...) is documented there.
 """
 
 from __future__ import annotations
@@ -74,3 +78,65 @@ def load_tuned(path) -> dict:
             "tuned_from": {"path": str(p.resolve()), "sha256": digest, "label": label},
         }
     return out
+
+
+def _document(path) -> dict:
+    p = Path(path)
+    p = p / "tuned.json" if p.is_dir() else p
+    return json.loads(p.read_text(encoding="utf-8"))
+
+
+#: the prefix of the variant names of tuned controllers in a run (``tuned:LABEL``)
+PREFIX = "tuned:"
+
+
+def tuned_scenario(path):
+    """The scenario a ``tuned.json`` was tuned on (its ``scenario_resolved``) on its test seeds; ``ValueError`` if absent.
+
+    Its variants are the controllers at their fixed parameters (the defaults of the tuning).
+    """
+    from pf_gym.bench.record import strip_sources
+    from pf_gym.bench.scenarios import from_dict
+
+    load_tuned(path)
+    doc = _document(path)
+    d = doc.get("scenario_resolved")
+    seeds = doc.get("test_seeds")
+    if not isinstance(d, dict) or not isinstance(seeds, list) or not seeds:
+        raise ValueError(f"--tuned: {str(path)!r} records no scenario_resolved and test_seeds; give --scenario")
+    if seeds != list(range(seeds[0], seeds[0] + len(seeds))):
+        raise ValueError(f"--tuned: {str(path)!r}: the test seeds are not consecutive; give --scenario and --seed/--seeds")
+    d = dict(d)
+    d["env"] = strip_sources(d.get("env", {}))
+    d["variants"] = [{**v, "env": strip_sources(v.get("env", {}))} for v in d.get("variants", [])]
+    d["run"] = {**d.get("run", {}), "seed": seeds[0], "seeds": len(seeds)}
+    return from_dict(d, f"{path} (scenario_resolved)")
+
+
+def tuned_variants(path, sc, from_file: bool) -> tuple[list, dict]:
+    """The variant tables ``tuned:LABEL`` of a ``tuned.json`` on scenario ``sc``, and ``{name: tuned_from}``.
+
+    A variant takes its env overrides from the file (``from_file``: ``sc`` is
+    the file's own scenario) or, on another scenario, those ``sc`` gives its
+    spec (:func:`pf_gym.bench.selection.scenario_env`).
+    """
+    from pf_gym.bench.selection import scenario_env
+
+    tuned = load_tuned(path)
+    doc = _document(path) if from_file else {}
+    variants, origin = [], {}
+    for label, t in tuned.items():
+        env = (doc["controllers"][label].get("env") or {}) if from_file else scenario_env(sc, t["spec"])
+        name = PREFIX + label
+        variants.append(
+            {"name": name, "controller": t["spec"], "params": t["params"], "env": dict(env), "label": f"{label} (tuned)"}
+        )
+        origin[name] = t["tuned_from"]
+    return variants, origin
+
+
+def recorded_test_scores(path) -> dict:
+    """``{tuned:LABEL: test_score}`` of a ``tuned.json`` (what ``bench --tuned`` on its own scenario reproduces)."""
+    load_tuned(path)
+    doc = _document(path)
+    return {PREFIX + label: c.get("test_score") for label, c in doc["controllers"].items()}

@@ -1,15 +1,17 @@
 """``pf-gym``: reproduce the paper's case studies, benchmark controllers, Monte-Carlo starts.
 
     pf-gym reproduce {tracking-vs-following,stability,all,checks}
-    pf-gym bench --scenario S [--controllers a,NAME=SPEC,...] [--param NAME.key=value ...] [--seeds N]
+    pf-gym bench --scenario S [--controllers a,NAME=SPEC,...] [--param NAME.key=value ...] [--seeds N] [--tuned PATH]
     pf-gym montecarlo --starts N [--reference R] [--profile P] [--controller SPEC]
+    pf-gym tune --scenario S --controllers SPEC,... --trials N [--train-seeds N|A:B] [--test-seeds N|A:B] [--space NAME.key=low:high[:log]]
     pf-gym rerun PATH/results.json [--index K]
     pf-gym speed ...
 
 Common options: ``--out DIR`` (default ``runs/<UTC timestamp>``), ``--workers K``,
 ``--seed S``, ``--quiet``. Exit status: 0 on success, 1 if a paper claim or a design check
 fails (reproduce), an episode raised (bench, montecarlo; after everything is saved;
-``--keep-going`` makes it 0) or a re-run does not match (rerun), 2 on bad
+``--keep-going`` makes it 0), trials raised or a controller completed none (tune),
+or a re-run does not match (rerun), 2 on bad
 arguments (every controller spec and parameter is checked before any episode
 runs), 130 on Ctrl-C. Diverged and timed-out episodes are results, not errors.
 """
@@ -20,7 +22,7 @@ import argparse
 import os
 import sys
 
-from pf_gym.cli import bench, montecarlo, reproduce, rerun, speed
+from pf_gym.cli import bench, montecarlo, reproduce, rerun, speed, tune
 from pf_gym.cli.common import UsageError
 
 #: the subcommands, in the order of ``pf-gym --help``: each module has ``add_parser(sub)`` and ``run_command(args)``
@@ -28,6 +30,7 @@ COMMANDS = {
     "reproduce": reproduce,
     "bench": bench,
     "montecarlo": montecarlo,
+    "tune": tune,
     "rerun": rerun,
     "speed": speed,
 }
@@ -35,7 +38,7 @@ COMMANDS = {
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
-        prog="pf-gym", description="Pose-following with dual quaternions: reproduce, benchmark, Monte-Carlo."
+        prog="pf-gym", description="Pose-following with dual quaternions: reproduce, benchmark, Monte-Carlo, tune."
     )
     sub = p.add_subparsers(dest="command", metavar="{" + ",".join(COMMANDS) + "}")
     for module in COMMANDS.values():

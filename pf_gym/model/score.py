@@ -7,6 +7,20 @@
 distance over the episode and ``failed`` is 1 when the episode diverged or did
 not complete. With ``W_DEVIATION = 10 s/(m·s)`` a controller may spend one more
 second on the path for every 0.1 m·s of deviation it avoids.
+
+``d⊥`` is the distance to the tangent line at ``p_d(θ)``: it does not charge
+the lag along the path, so a controller that races θ ahead of the body is
+not charged for leaving the body behind. The objective of ``pf-gym tune``
+(:func:`tuning_score`) adds the lag ``ℓ = s(θ) − s(θ*)`` (arc length from the
+body's closest path point ``p_d(θ*)`` to ``p_d(θ)``) at the same weight::
+
+    tuning score = score + W_DEVIATION · ∫ |ℓ| dt
+
+At ``ℓ = 0`` the offset ``p − p_d(θ*)`` is normal to the path, so ``d⊥`` is the
+contour error (the distance to the path); for small ``ℓ``, contour error
+``≤ d⊥ + |ℓ|`` to first order, so the tuning score charges at least the
+integral of the distance to the path, however θ is driven. (The tuning
+episodes also fail when they reach θf off the path: the env's ``arrival_radius``.)
 """
 
 from __future__ import annotations
@@ -59,3 +73,11 @@ class DeviationIntegral:
         self.value += 0.5 * self.dt * (self._last + d_perp)
         self._last = float(d_perp)
         return self.value
+
+
+def tuning_score(score: float, int_lag_error: float) -> float:
+    """``score + W_DEVIATION · ∫|ℓ|dt`` of one episode (see the module docstring)."""
+    for name, v in (("score", score), ("int_lag_error", int_lag_error)):
+        if not math.isfinite(v) or (name == "int_lag_error" and v < 0):
+            raise ValueError(f"{name} must be a {'non-negative ' if name == 'int_lag_error' else ''}finite number, got {v!r}")
+    return float(score) + W_DEVIATION * float(int_lag_error)

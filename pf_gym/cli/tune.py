@@ -1,0 +1,110 @@
+"""``pf-gym tune``: equal tuning effort -- one optuna study per controller, the winners judged on held-out seeds."""
+
+from __future__ import annotations
+
+import sys
+
+from pf_gym.cli.common import UsageError, add_common, add_compare_options, int_at_least, out_dir, say
+
+
+def add_parser(sub) -> None:
+    t = sub.add_parser(
+        "tune",
+        help="tune controllers at equal budget and judge them on held-out seeds",
+        description="Per controller an optuna study (TPE, sampler seed --seed) over its declared tunable parameters "
+        "(or --space): the same number of trials and the same training seeds for every controller; each winner and "
+        "the defaults are then run on the test seeds (mean and 95%% CI). A trial scores the mean over its episodes of "
+        "the composite score plus 10·∫|lag|dt; an episode that ends farther than arrival_radius from the path's end "
+        "has failed (pf_gym.bench.tune). Writes tuned.json, summary.md and history.png; pf-gym bench --tuned "
+        "PATH/tuned.json runs the tuned controllers. Exit status 1 if trials raised (--keep-going: 0) or a controller "
+        "completed no trial.",
+    )
+    t.add_argument(
+        "--scenario",
+        required=True,
+        help="built-in scenario name or path to a .toml file (its [tune] table says what a seed draws)",
+    )
+    t.add_argument(
+        "--controllers",
+        default=None,
+        help="comma-separated controller specs, variant names of the scenario or NAME=SPEC (default: the scenario's "
+        "variants); a spec meets the env the scenario gives it (pose-tracking: its timing law)",
+    )
+    t.add_argument("--trials", type=int_at_least("--trials", 1), required=True, help="trials per controller (the same for all)")
+    t.add_argument("--train-seeds", default="16", metavar="N|A:B", help="training seeds: N (0..N-1) or A:B (A..B-1); default 16")
+    t.add_argument(
+        "--test-seeds",
+        default="64",
+        metavar="N|A:B",
+        help="held-out test seeds: N (the N seeds after the training seeds) or A:B; default 64",
+    )
+    t.add_argument(
+        "--space",
+        action="append",
+        default=[],
+        metavar="NAME.key=low:high[:log]",
+        help="search range of parameter key of controller NAME (repeatable): low:high (uniform), low:high:log, or a "
+        "list of choices [a, b, c]; replaces the declared range",
+    )
+    add_compare_options(t)
+    add_common(t)
+    seed = next(a for a in t._actions if "--seed" in a.option_strings)
+    seed.help = "seed of the TPE sampler of every study (default 0)"
+
+
+def run_command(args) -> int:
+    try:
+        import optuna  # noqa: F401
+    except ModuleNotFoundError:
+        raise UsageError("pf-gym tune needs optuna: pip install 'pf_gym[tune]'") from None
+    from pf_gym.bench import tune as TU
+    from pf_gym.bench.scenarios import load_scenario
+    from pf_gym.bench.selection import parse_params
+    from pf_gym.bench.tune_report import table, write_outputs
+    from pf_gym.bench.tune_space import parse_space
+
+    try:
+        sc = load_scenario(args.scenario)
+    except ValueError as e:
+        raise UsageError(f"--scenario: {e}") from None
+    try:
+        params = parse_params(args.param)
+        spaces = parse_space(args.space)
+        train = TU.seed_range(args.train_seeds, "--train-seeds")
+        test = TU.seed_range(args.test_seeds, "--test-seeds", default_start=train.stop)
+        if args.max_time is not None:
+            sc = sc.replace(max_time=args.max_time)
+        plan = TU.prepare(sc, args.controllers, params, spaces, train, test, source=args.scenario)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    out = out_dir(args)
+    try:
+        res = TU.tune(
+            plan,
+            args.trials,
+            0 if args.seed is None else args.seed,
+            workers=args.workers,
+            backend=args.backend,
+            address=args.address,
+            progress=not args.quiet,
+        )
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    paths, doc = write_outputs(res, out, argv=sys.argv)
+    doc_name = "tuned.partial.json" if res.interrupted else "tuned.json"
+    say(args, f"\n## tune {plan.source}: {args.trials} trials per controller ({res.wall_time:.1f} s)\n")
+    say(args, table(doc))
+    say(args, f"\nresults in {out} ({', '.join(paths)})")
+    if res.interrupted:
+        print(f"interrupted: the finished trials are saved in {out / doc_name}", file=sys.stderr)
+        return 130
+    status = 0
+    for r in res.results:
+        fails = [h for h in r.history if h["state"] == "FAIL"]
+        if r.best is None:
+            print(f"{r.target.name}: no trial completed; first failure: {fails[0].get('failure')}", file=sys.stderr)
+            status = 1
+        elif fails:
+            print(f"{r.target.name}: {len(fails)} trial(s) raised; first: {fails[0].get('failure')}", file=sys.stderr)
+            status = status or (0 if args.keep_going else 1)
+    return status
