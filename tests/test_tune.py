@@ -320,3 +320,35 @@ def test_an_interrupted_tune_keeps_its_finished_trials(monkeypatch, tmp_path):
     assert "tuned.partial.json" in paths and not (tmp_path / "tuned.json").exists()
     assert doc["complete"] is False and doc["trials_per_controller"] == {"decoupled-pd": 2}
     assert load_tuned(tmp_path / "tuned.partial.json")["decoupled-pd"]["params"] == doc["controllers"]["decoupled-pd"]["params"]
+
+
+def test_the_readme_section_runs_as_written(tmp_path, capsys):
+    """The commands of the README's "Equal tuning effort", with 2 trials, fewer seeds and another output folder."""
+    import re
+    import shlex
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    section = readme[readme.index("## Equal tuning effort") :]
+    block = re.search(r"```bash\n(.*?)\n```", section, flags=re.S).group(1)
+    commands = [shlex.split(line) for line in block.splitlines() if line.startswith("pf-gym ")]
+    assert [c[1] for c in commands] == ["tune", "bench"]
+    for argv in commands:
+        argv = [a.replace("runs/", f"{tmp_path}/") for a in argv[1:]]
+        if argv[0] == "tune":
+            argv[argv.index("--trials") + 1] = "2"
+            argv += ["--train-seeds", "2", "--test-seeds", "2"]
+        argv += ["--quiet"] + (["--no-figures"] if argv[0] == "bench" else [])
+        rc = main(argv)
+        cap = capsys.readouterr()
+        assert rc == 0, cap.err
+    assert cap.out.count("reproduces the test score of tuned.json") == 3
+
+
+def test_a_spec_named_on_the_command_line_meets_the_env_the_scenario_gives_it(tmp_path, capsys):
+    out = tmp_path / "b"
+    argv = ["bench", "--scenario", "tracking-vs-following", "--controllers", "pose-tracking,decoupled-pd"]
+    assert main(argv + ["--max-time", "0.2", "--quiet", "--no-figures", "--out", str(out)]) == 0, capsys.readouterr().err
+    resolved = json.loads((out / "results.json").read_text())["resolved"]
+    assert resolved["pose-tracking"]["env"]["timing_law"] == 14.445  # the scenario's "tracking" variant's T
+    assert resolved["decoupled-pd"]["env"]["timing_law"] is None  # no variant of the scenario uses it: the plain env

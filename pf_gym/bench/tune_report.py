@@ -13,7 +13,6 @@ controller also records ``label``, ``env`` (its env overrides),
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 from pf_gym.bench import io
@@ -142,10 +141,11 @@ def summary(result: TuneResult, doc: dict) -> str:
 
 
 def history_figure(result: TuneResult, path) -> Path:
-    """Score against trial, one colour per controller: every completed trial (dots) and the best so far (line)."""
-    fig = _figure(7.5, 4.2)
-    ax = fig.add_subplot(1, 1, 1)
-    every = []
+    """Score against trial, one colour per controller: every completed trial (dots, left, log scale when failures
+    make the range wide) and the best so far (lines; right: the best so far alone, on a linear scale)."""
+    fig = _figure(10.0, 4.2)
+    ax, zoom = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
+    every, settled = [], []
     for i, res in enumerate(result.results):
         c = COLORS[i % len(COLORS)]
         pts = [(h["number"], h["score"]) for h in res.history if h["score"] is not None]
@@ -153,20 +153,24 @@ def history_figure(result: TuneResult, path) -> Path:
             continue
         xs, ys = zip(*pts)
         every += ys
+        best = [min(ys[: k + 1]) for k in range(len(ys))]
+        settled += best[len(best) // 5 :]  # the best so far after the first fifth of the trials
         ax.scatter(xs, ys, s=10, color=c, alpha=0.45)
-        best, by = math.inf, []
-        for y in ys:
-            best = min(best, y)
-            by.append(best)
-        ax.step(xs, by, where="post", color=c, lw=1.8, label=f"{res.target.name} (best {best:.2f})")
+        for a in (ax, zoom):
+            a.step(xs, best, where="post", color=c, lw=1.8, label=f"{res.target.name} (best {best[-1]:.2f})")
     if every and min(every) > 0 and max(every) / min(every) > 5:
         ax.set_yscale("log")  # failures cost 100 and more: keep the good trials readable
-    ax.set_xlabel("trial")
+    for a, title in ((ax, "every trial"), (zoom, "best so far")):
+        a.set_xlabel("trial")
+        a.set_title(title, fontsize=10)
+        a.grid(True, alpha=0.3)
     ax.set_ylabel("training score (lower is better)")
-    ax.set_title(f"{result.plan.scenario.name}: {result.trials} trials per controller, TPE seed {result.seed}")
-    ax.grid(True, alpha=0.3)
     if every:
-        ax.legend(fontsize=8)
+        zoom.legend(fontsize=8)
+        lo, hi = min(settled), max(settled)
+        pad = 0.1 * (hi - lo) or 0.05 * abs(hi) or 1.0
+        zoom.set_ylim(lo - pad, hi + pad)
+    fig.suptitle(f"{result.plan.scenario.name}: {result.trials} trials per controller, TPE seed {result.seed}", fontsize=11)
     return _save(fig, Path(path))
 
 

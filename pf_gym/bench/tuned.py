@@ -1,6 +1,6 @@
 """``tuned.json``: the file ``pf-gym tune`` writes, and reading it back for ``bench --tuned`` / ``suite --tuned``.
 
-Layout (every key is written by :func:`pf_gym.bench.tune` and checked here)::
+Layout (written by :func:`pf_gym.bench.tune_report.document`; ``spec`` and ``params`` checked here)::
 
     {
       "format": "pf_gym.tuned/1",

@@ -28,7 +28,8 @@ def add_parser(sub) -> None:
         "--controllers",
         default=None,
         help="comma-separated variant names of the scenario, controller specs (pose-following, package.module:attr, "
-        "path/to/file.py:attr, an entry-point name, sb3:PATH, learned-theta[:PATH]) or NAME=SPEC (default: all variants)",
+        "path/to/file.py:attr, an entry-point name, sb3:PATH, learned-theta[:PATH]) or NAME=SPEC (default: all variants); "
+        "a spec meets the env the scenario gives that spec (pose-tracking on study 1: its timing law)",
     )
     b.add_argument("--seeds", type=int_at_least("--seeds", 1), default=None, help="episodes per start (default: the scenario's)")
     b.add_argument("--no-figures", action="store_true", help="skip the figures")
@@ -48,7 +49,7 @@ def run_command(args) -> int:
     from pf_gym.bench.report import metrics_table
     from pf_gym.bench.results import save_run
     from pf_gym.bench.scenarios import load_scenario
-    from pf_gym.bench.selection import parse_params, select_variants
+    from pf_gym.bench.selection import parse_params, select_variants, with_scenario_env
 
     if args.scenario is None and args.tuned is None:
         raise UsageError("--scenario is required (or --tuned PATH: the scenario the controllers were tuned on)")
@@ -62,7 +63,8 @@ def run_command(args) -> int:
         if args.tuned is not None:
             sc, origin = _with_tuned(sc, args, params)
         elif args.controllers is not None or params:
-            sc = sc.replace(variants=select_variants(sc, args.controllers, params))  # every spec loaded, constructed once
+            # every spec loaded, constructed once; a bare spec meets the env the scenario gives it (pose-tracking: T)
+            sc = sc.replace(variants=with_scenario_env(sc, select_variants(sc, args.controllers, params)))
     except ValueError as e:
         raise UsageError(str(e)) from None
     sc = overrides(sc, args, seeds=args.seeds)
