@@ -283,6 +283,15 @@ def test_study1_tuning_keeps_the_plant_and_draws_a_pulse_per_seed():
     assert rows[0]["score"] != rows[1]["score"]  # the seeds draw different disturbances
     plain = run_scenario(sc.replace(seeds=2, variants=[sc.variant("progressive")]), progress=False).rows
     assert plain[0]["score"] == plain[1]["score"]  # the paper's episode is the same for every seed
+    assert TU.draws_per_seed(t) and not TU.draws_per_seed(sc) and not TU.draws_per_seed(load_scenario("stability"))
+    rs = from_dict(
+        {
+            "name": "r",
+            "starts": [{"name": "s", "random_start": True}],
+            "variants": [{"name": "f", "controller": "pose-following"}],
+        }
+    )
+    assert TU.draws_per_seed(rs)
 
 
 def test_a_trial_is_a_pure_function_batching_and_workers_do_not_change_it():

@@ -19,6 +19,9 @@
 * :mod:`~pf_gym.bench.results` -- the files of a run (``save_run``; :mod:`~pf_gym.bench.record` what
   results.json records), :mod:`~pf_gym.bench.rerun` -- re-running it and comparing bit for bit;
 * :mod:`~pf_gym.bench.montecarlo` -- random starts with a Wilson interval;
+* :mod:`~pf_gym.bench.tune` -- ``pf-gym tune``: equal tuning effort (optuna studies, ``prepare``, ``evaluate``,
+  ``tune``), :mod:`~pf_gym.bench.tune_space` the search spaces, :mod:`~pf_gym.bench.tune_report` its files,
+  :mod:`~pf_gym.bench.tuned` reading ``tuned.json`` (``load_tuned``) for ``bench --tuned``;
 * :mod:`~pf_gym.bench.speed` (+ :mod:`~pf_gym.bench.speed_harness`) -- ``pf-gym speed``;
 * :mod:`~pf_gym.model.score` -- the composite score.
 

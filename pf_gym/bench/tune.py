@@ -155,6 +155,8 @@ class Plan:
     test_seeds: range
     #: what a seed draws (the scenario's ``[tune] description``)
     description: str = ""
+    #: whether a seed changes anything (:func:`draws_per_seed`); if not, the test seeds repeat the training episodes
+    seeded: bool = True
 
 
 def seed_range(text, what: str, default_start: int = 0) -> range:
@@ -178,6 +180,20 @@ def tuning_scenario(sc: Scenario) -> Scenario:
     d = t.to_dict()
     d["env"]["arrival_radius"] = t.run.convergence_threshold
     return from_dict(d, t.source)
+
+
+def draws_per_seed(sc: Scenario) -> bool:
+    """Whether the seed changes an episode of ``sc``: a random start, or a disturbance that draws (a python one may)."""
+    from pf_gym.model import disturbances as D
+
+    drawing = (D.WrenchNoise, D.ObservationNoise, D.MassRandomization, D.RandomPulse, D.RandomWind, D.ModelMismatch)
+    if any("random_start" in s.spec for s in sc.starts):
+        return True
+    for v in sc.variants:
+        specs = D.parse_all(sc.env_kwargs(v).get("disturbances"))
+        if any(isinstance(d, (*drawing, D.CallableDisturbance)) for d in specs):
+            return True
+    return False
 
 
 def _spec(controller, name: str) -> str:
@@ -227,7 +243,7 @@ def prepare(
         defaults = CT.describe(spec, dict(v.params))["params"]
         targets.append(Target(v.name, spec, dict(v.params), dict(v.env), space, v.label, defaults))
     src = str(source if source is not None else sc.source)
-    return Plan(base, src, targets, train_seeds, test_seeds, sc.tune.get("description", ""))
+    return Plan(base, src, targets, train_seeds, test_seeds, sc.tune.get("description", ""), draws_per_seed(base))
 
 
 @dataclass

@@ -21,6 +21,12 @@ from pf_gym.bench.figures import COLORS, _figure, _save
 from pf_gym.bench.tune import OBJECTIVE, SAMPLER, ControllerResult, TuneResult
 from pf_gym.bench.tuned import FORMAT
 
+#: what summary.md and pf-gym tune say of a scenario whose episodes a seed does not change
+NOT_SEEDED = (
+    "the seed changes nothing in these episodes (no random start or disturbance, no [tune] table): every training "
+    "and test seed is the same episode, so the test score is not a held-out score"
+)
+
 
 def _controller(res: ControllerResult) -> dict:
     t = res.target
@@ -66,6 +72,7 @@ def document(result: TuneResult, argv=None) -> dict:
         "test_seeds": list(plan.test_seeds),
         "starts": [s.name for s in plan.scenario.starts],
         "tuning_episodes": plan.description,
+        "seeds_draw": plan.seeded,
         "objective": OBJECTIVE,
         "controllers": ctrls,
         **({"untuned": untuned} if untuned else {}),
@@ -129,6 +136,8 @@ def summary(result: TuneResult, doc: dict) -> str:
     ]
     if tune_desc:
         out.append(f"- Tuning episodes: {tune_desc}")
+    if not plan.seeded:
+        out.append(f"- **Warning**: {NOT_SEEDED}")
     out += [
         f"- Wall time: {result.wall_time:.1f} s with {result.workers} worker(s).",
         "",

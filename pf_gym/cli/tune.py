@@ -13,7 +13,7 @@ def add_parser(sub) -> None:
         help="tune controllers at equal budget and judge them on held-out seeds",
         description="Per controller an optuna study (TPE, sampler seed --seed) over its declared tunable parameters "
         "(or --space): the same number of trials and the same training seeds for every controller; each winner and "
-        "the defaults are then run on the test seeds (mean and 95%% CI). A trial scores the mean over its episodes of "
+        "the defaults are then run on the test seeds (mean and 95 % CI). A trial scores the mean over its episodes of "
         "the composite score plus 10·∫|lag|dt; an episode that ends farther than arrival_radius from the path's end "
         "has failed (pf_gym.bench.tune). Writes tuned.json, summary.md and history.png; pf-gym bench --tuned "
         "PATH/tuned.json runs the tuned controllers. Exit status 1 if trials raised (--keep-going: 0) or a controller "
@@ -60,7 +60,7 @@ def run_command(args) -> int:
     from pf_gym.bench import tune as TU
     from pf_gym.bench.scenarios import load_scenario
     from pf_gym.bench.selection import parse_params
-    from pf_gym.bench.tune_report import table, write_outputs
+    from pf_gym.bench.tune_report import NOT_SEEDED, table, write_outputs
     from pf_gym.bench.tune_space import parse_space
 
     try:
@@ -77,6 +77,8 @@ def run_command(args) -> int:
         plan = TU.prepare(sc, args.controllers, params, spaces, train, test, source=args.scenario)
     except ValueError as e:
         raise UsageError(str(e)) from None
+    if not plan.seeded:
+        print(f"warning: {NOT_SEEDED}", file=sys.stderr)
     out = out_dir(args)
     try:
         res = TU.tune(
@@ -92,7 +94,10 @@ def run_command(args) -> int:
         raise UsageError(str(e)) from None
     paths, doc = write_outputs(res, out, argv=sys.argv)
     doc_name = "tuned.partial.json" if res.interrupted else "tuned.json"
-    say(args, f"\n## tune {plan.source}: {args.trials} trials per controller ({res.wall_time:.1f} s)\n")
+    say(
+        args,
+        f"\n## tune {plan.source}: {args.trials} trial{'s' if args.trials != 1 else ''} per controller ({res.wall_time:.1f} s)\n",
+    )
     say(args, table(doc))
     say(args, f"\nresults in {out} ({', '.join(paths)})")
     if res.interrupted:
