@@ -93,6 +93,7 @@ def test_bench_tuned_reproduces_the_test_scores_and_records_where_the_parameters
         assert prov["tuned_from"] == {"path": str(path.resolve()), "sha256": digest, "label": label}
         assert all(prov["params"][k] == v for k, v in c["params"].items())
         assert res["tuned"]["controllers"][name]["reproduced"] is True
+    assert load_tuned(path)["pose-tracking"]["env"] == {"timing_law": 14.445}
 
 
 def test_bench_tuned_says_when_the_file_no_longer_matches(study1, tmp_path, capsys):

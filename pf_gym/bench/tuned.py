@@ -44,7 +44,10 @@ CONTROLLER_KEYS = ("spec", "fixed_params", "space", "best_params", "params", "be
 
 
 def load_tuned(path) -> dict:
-    """``{label: {"spec", "params", "tuned_from": {"path", "sha256", "label"}}}`` of a ``tuned.json``.
+    """``{label: {"spec", "params", "env", "tuned_from": {"path", "sha256", "label"}}}`` of a ``tuned.json``.
+
+    ``env`` is the env overrides the controller was tuned with (``{}`` if the
+    file records none; pose-tracking on study 1: the scenario's timing law).
 
     A missing file, a file that is not JSON, or one without this format's keys
     is a ``ValueError`` naming the file and what is wrong.
@@ -72,9 +75,11 @@ def load_tuned(path) -> dict:
             raise ValueError(f"--tuned: {str(p)!r}: controller {label!r} lacks {missing}")
         if not isinstance(entry["spec"], str) or not isinstance(entry["params"], dict):
             raise ValueError(f"--tuned: {str(p)!r}: controller {label!r} needs a spec string and a params table")
+        env = entry.get("env")
         out[label] = {
             "spec": entry["spec"],
             "params": dict(entry["params"]),
+            "env": dict(env) if isinstance(env, dict) else {},
             "tuned_from": {"path": str(p.resolve()), "sha256": digest, "label": label},
         }
     return out
@@ -123,10 +128,9 @@ def tuned_variants(path, sc, from_file: bool) -> tuple[list, dict]:
     from pf_gym.bench.selection import scenario_env
 
     tuned = load_tuned(path)
-    doc = _document(path) if from_file else {}
     variants, origin = [], {}
     for label, t in tuned.items():
-        env = (doc["controllers"][label].get("env") or {}) if from_file else scenario_env(sc, t["spec"])
+        env = t["env"] if from_file else scenario_env(sc, t["spec"])
         name = PREFIX + label
         variants.append(
             {"name": name, "controller": t["spec"], "params": t["params"], "env": dict(env), "label": f"{label} (tuned)"}
