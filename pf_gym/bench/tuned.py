@@ -1,6 +1,6 @@
 """``tuned.json``: the file ``pf-gym tune`` writes, and reading it back for ``bench --tuned`` / ``suite --tuned``.
 
-Layout (every key is written by :func:`pf_gym.bench.tune` and checked here)::
+Layout (written by :func:`pf_gym.bench.tune_report.document`; ``spec`` and ``params`` checked here)::
 
     {
       "format": "pf_gym.tuned/1",
@@ -26,7 +26,11 @@ Layout (every key is written by :func:`pf_gym.bench.tune` and checked here)::
 
 :func:`load_tuned` returns, per label, the spec and the parameters to run,
 with the file's path and sha256 so that the provenance of a run that used
-them can say where its parameters came from.
+them can say where its parameters came from. :func:`tuned_scenario` and
+:func:`tuned_variants` build the run of ``bench --tuned``: variants named
+``tuned:LABEL``, on the file's own scenario and test seeds or on another
+scenario. What :mod:`pf_gym.bench.tune_report` adds to each controller
+(``label``, ``env``, the defaults' scores, ...) is documented there.
 """
 
 from __future__ import annotations
@@ -40,7 +44,10 @@ CONTROLLER_KEYS = ("spec", "fixed_params", "space", "best_params", "params", "be
 
 
 def load_tuned(path) -> dict:
-    """``{label: {"spec", "params", "tuned_from": {"path", "sha256", "label"}}}`` of a ``tuned.json``.
+    """``{label: {"spec", "params", "env", "tuned_from": {"path", "sha256", "label"}}}`` of a ``tuned.json``.
+
+    ``env`` is the env overrides the controller was tuned with (``{}`` if the
+    file records none; pose-tracking on study 1: the scenario's timing law).
 
     A missing file, a file that is not JSON, or one without this format's keys
     is a ``ValueError`` naming the file and what is wrong.
@@ -68,9 +75,72 @@ def load_tuned(path) -> dict:
             raise ValueError(f"--tuned: {str(p)!r}: controller {label!r} lacks {missing}")
         if not isinstance(entry["spec"], str) or not isinstance(entry["params"], dict):
             raise ValueError(f"--tuned: {str(p)!r}: controller {label!r} needs a spec string and a params table")
+        env = entry.get("env")
         out[label] = {
             "spec": entry["spec"],
             "params": dict(entry["params"]),
+            "env": dict(env) if isinstance(env, dict) else {},
             "tuned_from": {"path": str(p.resolve()), "sha256": digest, "label": label},
         }
     return out
+
+
+def _document(path) -> dict:
+    p = Path(path)
+    p = p / "tuned.json" if p.is_dir() else p
+    return json.loads(p.read_text(encoding="utf-8"))
+
+
+#: the prefix of the variant names of tuned controllers in a run (``tuned:LABEL``)
+PREFIX = "tuned:"
+
+
+def tuned_scenario(path):
+    """The scenario a ``tuned.json`` was tuned on (its ``scenario_resolved``) on its test seeds; ``ValueError`` if absent.
+
+    Its variants are the controllers at their fixed parameters (the defaults of the tuning).
+    """
+    from pf_gym.bench.record import strip_sources
+    from pf_gym.bench.scenarios import from_dict
+
+    load_tuned(path)
+    doc = _document(path)
+    d = doc.get("scenario_resolved")
+    seeds = doc.get("test_seeds")
+    if not isinstance(d, dict) or not isinstance(seeds, list) or not seeds:
+        raise ValueError(f"--tuned: {str(path)!r} records no scenario_resolved and test_seeds; give --scenario")
+    if seeds != list(range(seeds[0], seeds[0] + len(seeds))):
+        raise ValueError(f"--tuned: {str(path)!r}: the test seeds are not consecutive; give --scenario and --seed/--seeds")
+    d = dict(d)
+    d["env"] = strip_sources(d.get("env", {}))
+    d["variants"] = [{**v, "env": strip_sources(v.get("env", {}))} for v in d.get("variants", [])]
+    d["run"] = {**d.get("run", {}), "seed": seeds[0], "seeds": len(seeds)}
+    return from_dict(d, f"{path} (scenario_resolved)")
+
+
+def tuned_variants(path, sc, from_file: bool) -> tuple[list, dict]:
+    """The variant tables ``tuned:LABEL`` of a ``tuned.json`` on scenario ``sc``, and ``{name: tuned_from}``.
+
+    A variant takes its env overrides from the file (``from_file``: ``sc`` is
+    the file's own scenario) or, on another scenario, those ``sc`` gives its
+    spec (:func:`pf_gym.bench.selection.scenario_env`).
+    """
+    from pf_gym.bench.selection import scenario_env
+
+    tuned = load_tuned(path)
+    variants, origin = [], {}
+    for label, t in tuned.items():
+        env = t["env"] if from_file else scenario_env(sc, t["spec"])
+        name = PREFIX + label
+        variants.append(
+            {"name": name, "controller": t["spec"], "params": t["params"], "env": dict(env), "label": f"{label} (tuned)"}
+        )
+        origin[name] = t["tuned_from"]
+    return variants, origin
+
+
+def recorded_test_scores(path) -> dict:
+    """``{tuned:LABEL: test_score}`` of a ``tuned.json`` (what ``bench --tuned`` on its own scenario reproduces)."""
+    load_tuned(path)
+    doc = _document(path)
+    return {PREFIX + label: c.get("test_score") for label, c in doc["controllers"].items()}
