@@ -62,19 +62,19 @@ def parse(spec) -> tuple[str, str, str]:
     raise PluginError(f"{spec!r}: {target!r} is neither a module name nor a path to a .py file")
 
 
-@functools.lru_cache(maxsize=1)
-def _packages_distributions() -> dict:
-    """``importlib.metadata.packages_distributions()``, read once per process (it scans every installed package)."""
+@functools.lru_cache(maxsize=4)
+def _packages_distributions(path: tuple) -> dict:
+    """``importlib.metadata.packages_distributions()`` for the import path ``path`` (it scans every installed
+    package, so it is read once per distinct ``sys.path``)."""
     try:
         return _md.packages_distributions()
     except Exception:  # a broken installation must not stop a run
         return {}
 
 
-@functools.lru_cache(maxsize=None)
 def _distribution_of(module_name: str) -> tuple[str | None, str | None]:
     top = module_name.split(".")[0]
-    dists = _packages_distributions().get(top) or []
+    dists = _packages_distributions(tuple(sys.path)).get(top) or []
     for d in dists:
         try:
             return d, _md.version(d)
