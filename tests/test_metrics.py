@@ -38,15 +38,15 @@ def test_metrics_on_a_synthetic_trajectory_match_closed_forms():
     pulses = np.zeros((1, 1, 12))
     pulses[0, 0, :3] = (1, 0.2, 0.4)
     pulses[0, 0, 11] = 1.0
-    lim = np.array([100.0] * 3 + [1.0] * 3 + [10.0])
     from baselines.profiles import Constant
 
-    acc = _line_acc(dt=dt, theta_goal=0.999, early_time=3.0, profile=Constant(0.05), pulses=pulses, ulo=-lim, uhi=lim)
+    acc = _line_acc(dt=dt, theta_goal=0.999, early_time=3.0, profile=Constant(0.05), pulses=pulses)
     x = np.zeros((1, NX))
     aux = np.zeros((1, K.NAUX))
     obs = np.zeros((1, K.OBS_DIM))
     obs[0, K.OBS_QE] = 1.0
-    u = np.array([[3.0, 4.0, 0.0, 2.0, -2.0, 0.5, 0.0]])  # torque clipped to (1, -1, 0.5)
+    # the input the plant applied (the kernel's AUX_U): what the effort integrals read, whatever was commanded
+    applied = np.array([3.0, 4.0, 0.0, 1.0, -1.0, 0.5, 0.0])
 
     def state(k):
         t = k * dt
@@ -61,12 +61,13 @@ def test_metrics_on_a_synthetic_trajectory_match_closed_forms():
             t,
         )
         aux[0, K.A_CLIP] = float(k % 2 == 0)
+        aux[0, K.AUX_U] = applied
         return x, aux, obs
 
     acc.begin(np.zeros(1), *state(0))
     off = np.zeros(1, dtype=bool)
     for k in range(1, steps + 1):
-        acc.update(*state(k), u, off)
+        acc.update(*state(k), off)
     m = acc.result(0)
     rel = dict(rel=2e-3)
     e = math.exp
@@ -113,7 +114,7 @@ def test_disturbed_integrals_are_null_without_a_window():
     aux, obs = np.zeros((1, K.NAUX)), np.zeros((1, K.OBS_DIM))
     acc.begin(np.zeros(1), x, aux, obs)
     off = np.zeros(1, dtype=bool)
-    acc.update(x, aux, obs, np.zeros((1, 7)), off)
+    acc.update(x, aux, obs, off)
     m = acc.result(0)
     assert m["int_position_error_disturbed"] is None
     assert all(m[f"int_{e}_disturbed"] is None for e in ("cartesian_error", "attitude_angle", "contour_error", "lag_error"))
@@ -128,7 +129,7 @@ def test_convergence_point_is_the_last_entry_into_the_ball():
     for k, err in enumerate(errors, 1):
         x[0, 13] = 0.1 * k
         aux[0, K.A_PE] = err
-        acc.update(x, aux, obs, np.zeros((1, 7)), off)
+        acc.update(x, aux, obs, off)
     assert acc.result(0)["theta_converged"] == pytest.approx(0.6)
     assert acc.result(0)["time_converged"] == pytest.approx(6.0)
 

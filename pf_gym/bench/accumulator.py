@@ -77,8 +77,7 @@ class Accumulator:
     """Running metrics of ``n`` episodes on the reference table ``table`` (see :mod:`pf_gym.bench.metrics`).
 
     ``pulses`` (n, K, 12) are the batch's pulse rows (for the disturbance
-    window), ``ulo``/``uhi`` the action bounds, ``profile`` the controller's
-    velocity profile (or ``None``), ``success = (position_tol, attitude_tol,
+    window), ``profile`` the controller's velocity profile (or ``None``), ``success = (position_tol, attitude_tol,
     theta_dot_tol)`` the convergence criterion that ends an episode (or
     ``None``). ``contour_check_every`` is the period of the full closest-point
     search (:mod:`pf_gym.bench.contour`; 1: every period; default ``contour.CHECK_EVERY``). :meth:`begin` at
@@ -98,8 +97,6 @@ class Accumulator:
         convergence_threshold: float = 1e-2,
         profile=None,
         pulses=None,
-        ulo=None,
-        uhi=None,
         success=None,
         contour_check_every: int | None = None,
     ):
@@ -121,8 +118,6 @@ class Accumulator:
         span = table.thetaf - table.theta0
         self.cfg = acc_config(
             dt=float(dt),
-            ulo=np.full(7, -np.inf) if ulo is None else np.asarray(ulo, dtype=float),
-            uhi=np.full(7, np.inf) if uhi is None else np.asarray(uhi, dtype=float),
             law=law,
             mode=mode,
             early_time=float(early_time),
@@ -151,16 +146,17 @@ class Accumulator:
         self._vd(x, aux)
         acc_begin(self.S, np.asarray(t, dtype=float), x, aux, obs, self.data, self.cfg)
 
-    def update(self, x, aux, obs, u, truncated) -> int:
-        """A control period ended: post-period ``x``, ``aux``, ``obs``; ``u`` (n, 7) the action held; ``truncated`` the batch's flags.
+    def update(self, x, aux, obs, truncated) -> int:
+        """A control period ended: post-period ``x``, ``aux``, ``obs``; ``truncated`` the batch's flags.
 
-        Only the rows still running are updated (:meth:`stop` ends a row).
+        The effort integrals read the input the plant applied (``aux[:, AUX_U]``),
+        so an action delay and the norm limits count as the plant saw them. Only the rows still running are updated (:meth:`stop` ends a row).
         Returns how many of them are done (terminated, truncated or converged):
         :attr:`done` marks them and :attr:`conv` the converged ones.
         """
         if self.mode == VD_GIVEN:
             self._vd(x, aux)
-        return acc_update(self.S, x, aux, obs, u, self.pulses, self.data, self.cfg, truncated)
+        return acc_update(self.S, x, aux, obs, self.pulses, self.data, self.cfg, truncated)
 
     def stop(self, rows) -> None:
         """The episodes of ``rows`` ended: they are no longer updated (their metrics stay those of their last period)."""

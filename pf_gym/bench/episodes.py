@@ -13,6 +13,14 @@ Bodies that finish (θ reached θf, diverged, time limit, or a stop criterion)
 are frozen: their metrics are taken at that step and their rows are dropped
 from the batch (compaction). An exception or a non-finite action from the
 controller for one row ends that episode only, recorded as an error.
+
+Statuses (:data:`STATUSES`): ``completed`` -- θ reached θf − theta_tolerance
+with the body within the task's ``arrival_radius`` when it sets one (the row's
+``arrived``); ``converged`` -- the success criterion stopped it; ``failed`` --
+the task's own criterion ended it (``failure`` "left the tube" or "finished
+off the path"); ``diverged`` -- a divergence bound or a non-finite state;
+``timeout``; ``error``; ``interrupted``. ``completion_time`` is null unless the
+episode completed or converged after θ reached θf.
 """
 
 from __future__ import annotations
@@ -30,11 +38,13 @@ from pf_gym.bench.predictor import Predictor, non_finite_rows
 from pf_gym.bench.recorder import ALL, DONE, RUNNING, TRAJ_COLUMNS, TRAJ_WIDTH, Recorder, trajectory_dict  # noqa: F401 - re-exported
 from pf_gym.envs import kernel as K
 from pf_gym.envs.simulator import Batch
-from pf_gym.model.dynamics import NU, THETA
+from pf_gym.model.dynamics import THETA
 from pf_gym.model.score import episode_score
 
-STATUSES = ("completed", "converged", "timeout", "diverged", "error", "interrupted")
-FAILED = ("timeout", "diverged", "error", "interrupted")
+STATUSES = ("completed", "converged", "failed", "timeout", "diverged", "error", "interrupted")
+FAILED = ("failed", "timeout", "diverged", "error", "interrupted")
+#: failure codes of the task's own criteria (a tube, an arrival radius): status "failed", not "diverged"
+TASK_FAILURES = (K.FAIL_TUBE, K.FAIL_OFF_PATH)
 
 
 class Interrupted(KeyboardInterrupt):
@@ -91,7 +101,6 @@ def run_batch(
     b.strict_disturbances = False  # a failing user disturbance ends its episode only
     rngs = [seeding.np_random(int(s))[0] for s in seeds]
     bad_start = _reset(b, rngs, list(options), seeds)
-    ulo, uhi = plant.action_low, plant.action_high
     profile = profile_of(controller)
     if hasattr(controller, "reset"):
         controller.reset()
@@ -109,8 +118,6 @@ def run_batch(
         convergence_threshold=convergence_threshold,
         profile=profile,
         pulses=b.pulses,
-        ulo=ulo,
-        uhi=uhi,
         success=success,
         contour_check_every=contour_check_every,
     )
@@ -125,12 +132,11 @@ def run_batch(
         for i in range(n)
     ]
     rec = Recorder(n) if record_every else None
-    u_applied = np.zeros((n, NU))
     has_tde = acc.theta_dot_error() is not None
 
     def record(which):
         if record_every:
-            rec.record(which, ids, active, acc.S[:, S_DONE], b, u_applied, ulo, uhi, acc.S[:, S_TDE] if has_tde else None)
+            rec.record(which, ids, active, acc.S[:, S_DONE], b, acc.S[:, S_TDE] if has_tde else None)
 
     active = np.ones(n, dtype=bool)
     idx = list(range(n))  # the active rows, in order
@@ -152,6 +158,7 @@ def run_batch(
             out[i] = {
                 "status": status[j],
                 "failed": failed,
+                "arrived": status[j] == "completed",
                 "failure": failures[j],
                 **start_info[i],
                 **m,
@@ -184,7 +191,6 @@ def run_batch(
                 acts[~active] = 0.0
                 if not n_active:
                     break
-            u_applied = acts
             try:
                 b.step(acts)
             except ValueError:  # a non-finite action: nothing was stepped, this period's noise is drawn
@@ -200,7 +206,7 @@ def run_batch(
                 if not n_active:
                     break
             step += 1
-            n_done = acc.update(b.x, b.aux, b.obs, acts, b.truncated)
+            n_done = acc.update(b.x, b.aux, b.obs, b.truncated)
             if record_every and step % record_every == 0:
                 record(RUNNING)
             if n_done:
@@ -211,7 +217,7 @@ def run_batch(
                 st, why = [], []
                 for r in rows:
                     if fail[r] > 0:
-                        st.append("diverged"), why.append(K.FAILURES[fail[r]])
+                        st.append("failed" if fail[r] in TASK_FAILURES else "diverged"), why.append(K.FAILURES[fail[r]])
                     elif term[r]:
                         st.append("completed"), why.append("")
                     elif conv[r]:
@@ -225,7 +231,6 @@ def run_batch(
                     b.compact(keep)
                     acc.keep(keep)
                     ids = ids[keep]
-                    u_applied = u_applied[keep]
                     active = np.ones(b.n, dtype=bool)
                     bad = np.zeros(b.n, dtype=bool)
                     idx = list(range(b.n))

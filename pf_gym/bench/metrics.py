@@ -34,9 +34,9 @@ import numpy as np
 from baselines.profiles import vd_of_row
 from pf_gym.algebra.compiled import NJIT
 from pf_gym.bench.contour import contour_lag
-from pf_gym.envs.kernel import A_AD, A_AE, A_CLIP, A_DPERP, A_PE, A_TERM, OBS_QE, OBS_WE
+from pf_gym.envs.kernel import A_AD, A_AE, A_CLIP, A_DPERP, A_PE, A_TERM, A_U, OBS_QE, OBS_WE
 from pf_gym.model.disturbances import PULSE_KIND, WINDOW_ALWAYS, pulse_on
-from pf_gym.model.dynamics import NU, THETA, THETA_DOT, U_F, U_TAU, X_P, X_V, X_W
+from pf_gym.model.dynamics import THETA, THETA_DOT, U_F, U_TAU, X_P, X_V, X_W
 from pf_gym.model.references.table import NCH, P
 
 #: the four frame-invariant errors, each with the statistics of :data:`E_STATS` (slots ``S_<ERR> + E_*``)
@@ -121,8 +121,6 @@ VD_GIVEN, VD_NONE = -1, -2
 ACC_CONFIG = np.dtype(
     [
         ("dt", "f8"),
-        ("ulo", "f8", (NU,)),
-        ("uhi", "f8", (NU,)),
         ("law", "f8", (6,)),
         ("mode", "i8"),
         ("early_time", "f8"),
@@ -230,7 +228,7 @@ def acc_begin(S, t, X, AUX, OBS, data, cfg):
 
 
 @nb.njit(**NJIT)
-def acc_update(S, X, AUX, OBS, U, pulses, data, cfg, trunc):
+def acc_update(S, X, AUX, OBS, pulses, data, cfg, trunc):
     """One control period ended for the active rows (slot ``S_ACTIVE``; module docstring); returns how many are done.
 
     Slot ``S_DONE`` is set to 1 for the active rows that terminated (the
@@ -258,9 +256,9 @@ def acc_update(S, X, AUX, OBS, U, pulses, data, cfg, trunc):
                 win = True
         fn = 0.0
         tn = 0.0
-        for k in range(3):
-            f = min(max(U[i, U_F + k], c.ulo[U_F + k]), c.uhi[U_F + k])
-            tq = min(max(U[i, U_TAU + k], c.ulo[U_TAU + k]), c.uhi[U_TAU + k])
+        for k in range(3):  # the applied input (after delay and clipping), held over the period
+            f = AUX[i, A_U + U_F + k]
+            tq = AUX[i, A_U + U_TAU + k]
             fn += f * f
             tn += tq * tq
         s[S_IFRC] += dt * math.sqrt(fn)

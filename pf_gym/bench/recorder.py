@@ -2,8 +2,10 @@
 
 Rows are appended to one growing buffer (column 0 the episode's id, then the
 layout :data:`TRAJ_COLUMNS`) and split per episode at the end
-(:meth:`Recorder.trajectories`). The action recorded is the one applied --
-clipped to the action box -- over the period ending at ``t``.
+(:meth:`Recorder.trajectories`). The action recorded is the input the plant
+applied over the period ending at ``t`` (the kernel's ``AUX_U``: the action
+chosen ``action_delay`` periods earlier, clipped to the box and the norm
+limits; θ̈ is 0 under a timing law); zero at reset.
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ _C_DIST, _C_VD = _C_PE + 3, _C_PE + 9
 
 
 @nb.njit(**NJIT)
-def record_rows(buf, pos, ids, which, active, done, t, x, u, ulo, uhi, obs, aux, tde, has_tde):
+def record_rows(buf, pos, ids, which, active, done, t, x, obs, aux, tde, has_tde):
     """Append the selected rows (``which``; ``done`` is nonzero for the rows done this period) at ``buf[pos:]``.
 
     Returns the new ``pos``, or −1 if ``buf`` is too small (nothing is written then).
@@ -56,7 +58,7 @@ def record_rows(buf, pos, ids, which, active, done, t, x, u, ulo, uhi, obs, aux,
         for k in range(NX):
             r[_C_X + k] = x[i, k]
         for k in range(NU):
-            r[_C_U + k] = min(max(u[i, k], ulo[k]), uhi[k])
+            r[_C_U + k] = aux[i, K.A_U + k]
         for k in range(8):
             r[_C_QE + k] = obs[i, K.OBS_QE + k]
         r[_C_PE] = aux[i, K.A_PE]
@@ -77,10 +79,10 @@ class Recorder:
         self.buf = np.empty((max(64, n * rows_per_episode), 1 + TRAJ_WIDTH))  # doubled when full
         self.pos = 0
 
-    def record(self, which, ids, active, done, b, u, ulo, uhi, tde) -> None:
+    def record(self, which, ids, active, done, b, tde) -> None:
         """Append the rows of batch ``b`` selected by ``which`` (ids ``ids``, ``done`` nonzero for the rows done this
-        period, applied action ``u``, θ̇ − θ_vd ``tde`` or ``None``)."""
-        args = (ids, which, active, done, b.t, b.x, u, ulo, uhi, b.obs, b.aux, b.x[:, 0] if tde is None else tde, tde is not None)
+        period, θ̇ − θ_vd ``tde`` or ``None``)."""
+        args = (ids, which, active, done, b.t, b.x, b.obs, b.aux, b.x[:, 0] if tde is None else tde, tde is not None)
         pos = record_rows(self.buf, self.pos, *args)
         while pos < 0:
             self.buf = np.concatenate([self.buf, np.empty_like(self.buf)])
