@@ -27,12 +27,31 @@ and the random wind (rows of ``wind``, layout ``WIND_*`` of
 period from the state and clock then, and held over the period like the
 action; "path" is the reference's frame ``(e1, e2, e3)`` at the current θ.
 
-Contour error (only with a tube): the distance from ``p`` to the table's path,
-:func:`pf_gym.model.references.table.closest_point` searched within
+Contour error (with a tube or an arrival radius): the distance from ``p`` to the table's path,
+:func:`pf_gym.model.references.table.closest_point_wrapped` searched within
 ``θ* ± tube_half_window`` of the previous closest parameter ``θ*`` (at reset:
 within :data:`TUBE_RESET_WINDOW` of the domain around θ), so the closest point
 is followed continuously along the path and a far part of a self-approaching
-path is never mistaken for the near one.
+path is never mistaken for the near one. On a closed path the window crosses
+the seam ``θf ≡ θ0`` and ``θ*`` is unwrapped (it counts laps; a body just
+behind the start has ``θ* < θ0``), so the distance is the true one there too.
+With an ``arrival_radius`` ``r``, ``θ*`` is followed only from the period the
+body first comes within ``r`` of the path near its own θ (a window of
+:data:`TUBE_RESET_WINDOW` around θ), taken on the lap of the start θ; before
+that (a start far off the path, whose closest point is ambiguous on a path
+that approaches itself) ``θ*`` is undefined (NaN) and the contour error is the
+distance to the whole path (:data:`TUBE_GLOBAL_COARSE` samples, then Newton).
+Without one, ``θ*`` is followed from reset.
+
+Arrival (with ``arrival_radius = r``): reaching ``θ ≥ θf − theta_tolerance`` is a
+failure ("finished off the path") when ``‖p − p_d(θ)‖ > r``, or when the body's
+own closest point has not come to the end: ``s(θ) − s(θ*) > 2 r`` in arc
+length (``s`` of the unwrapped θ* counts the laps). The second condition matters on a closed path, where ``p_d(θf) =
+p_d(θ0)``: a body that stayed at its start while θ raced to θf would otherwise
+be within ``r`` of ``p_d(θf)``. A body that arrives honestly has ``θ*`` near
+the end: its closest point lies within ``2 r`` of ``p_d(θf)`` (it is within
+``r`` of it, so the path is too), which on a smooth path is ``2 r`` of arc
+length up to the arc/chord ratio.
 """
 
 from __future__ import annotations
@@ -94,12 +113,14 @@ from pf_gym.model.dynamics import NU, NX, THETA, THETA_DOT, X_P, X_Q, X_V, X_W, 
 from pf_gym.model.errors import body_error, error_scalars, transverse_sq
 from pf_gym.model.random_specs import wind_force
 from pf_gym.model.references import table as T
-from pf_gym.model.references.table import NCH, closest_point, eval_into
+from pf_gym.model.references.table import NCH, closest_point, closest_point_wrapped, eval_into
 
 #: the closest-point search at reset: half window as a fraction of the domain, and its coarse samples
 TUBE_RESET_WINDOW, TUBE_RESET_COARSE = 0.25, 256
 #: the warm-started search of each step: half window as a fraction of the domain, and its coarse samples
 TUBE_STEP_WINDOW, TUBE_STEP_COARSE = 0.02, 8
+#: coarse samples of the search over the whole path (the distance of a body not yet on the path)
+TUBE_GLOBAL_COARSE = 1024
 
 
 # --- compiled ------------------------------------------------------------------------------------
@@ -170,21 +191,28 @@ def reset_batch(b, rows, data, cfg):
             b.aux[i, k] = 0.0
         observe_row(b.x[i], b.t[i], r, b.obs[i], b.aux[i], b.obs_noise[i])
         _clip_obs(b.obs[i], c)
-        if c.has_tube:
+        if c.follow_closest:
             xi = b.x[i]
-            span = c.thetaf - c.theta0
-            ts, d = closest_point(
-                data,
-                c.theta0,
-                c.h,
-                c.thetaf,
-                (xi[X_P], xi[X_P + 1], xi[X_P + 2]),
-                xi[THETA],
-                TUBE_RESET_WINDOW * span,
-                TUBE_RESET_COARSE,
-            )
+            p = (xi[X_P], xi[X_P + 1], xi[X_P + 2])
+            ts, d = _closest(data, c, p, xi[THETA], np.nan, b.timing[i, TIMING_THETA_START])
             b.aux[i, A_THETA_STAR] = ts
             b.aux[i, A_CONTOUR] = d
+
+
+@nb.njit(inline="always")
+def _closest(data, c, p, theta, theta_star, theta_start):
+    """``(θ*, contour error)`` of a body (module docstring, "Contour error"); ``theta_star`` NaN: not yet on the path."""
+    if theta_star == theta_star:  # on the path: follow θ* from the last period
+        return closest_point_wrapped(data, c.theta0, c.h, c.thetaf, p, theta_star, c.tube_half_window, c.tube_coarse, c.closed)
+    span = c.thetaf - c.theta0
+    th = min(max(theta, c.theta0), c.thetaf)
+    tw, dw = closest_point_wrapped(data, c.theta0, c.h, c.thetaf, p, th, TUBE_RESET_WINDOW * span, TUBE_RESET_COARSE, c.closed)
+    if dw <= c.contact_radius:  # on the path near θ: θ* from here on, on the lap of the start
+        if c.closed:
+            tw -= span * math.floor((tw - theta_start) / span + 0.5)
+        return tw, dw
+    _, dg = closest_point(data, c.theta0, c.h, c.thetaf, p, 0.5 * (c.theta0 + c.thetaf), 0.5 * span, TUBE_GLOBAL_COARSE)
+    return np.nan, min(dw, dg)
 
 
 @nb.njit(inline="always")
@@ -266,7 +294,7 @@ def step_batch(b, u, data, cfg):
     h = c.h
     g = (c.gravity[0], c.gravity[1], c.gravity[2])
     has_g = c.has_gravity
-    has_tube = c.has_tube
+    follow = c.follow_closest
     arrival = c.arrival_radius
     ulo = c.action_low
     uhi = c.action_high
@@ -275,6 +303,7 @@ def step_batch(b, u, data, cfg):
     delay = b.delay
     head = b.delay_head
     r = np.empty(NCH)
+    rs = np.empty(NCH)
     xold = np.empty(NX)
     ua = np.empty(NU)
     for i in range(n):
@@ -342,15 +371,25 @@ def step_batch(b, u, data, cfg):
                 fail = FAIL_SPEED
             elif vnorm((xi[X_W], xi[X_W + 1], xi[X_W + 2])) > c.max_angular_speed:
                 fail = FAIL_ANGULAR_SPEED
-        if has_tube:
-            ts, dcont = closest_point(data, th0, h, c.thetaf, pw, ai[A_THETA_STAR], c.tube_half_window, c.tube_coarse)
+        if follow:
+            ts, dcont = _closest(data, c, pw, xi[THETA], ai[A_THETA_STAR], b.timing[i, TIMING_THETA_START])
             ai[A_THETA_STAR] = ts
             ai[A_CONTOUR] = dcont
             if fail == FAIL_NONE and dcont > c.tube_radius:
                 fail = FAIL_TUBE
         at_end = xi[THETA] >= c.thetaf - c.theta_tolerance
-        if at_end and fail == FAIL_NONE and cart > arrival:
-            fail = FAIL_OFF_PATH
+        if at_end and fail == FAIL_NONE and arrival < math.inf:
+            if cart > arrival:
+                fail = FAIL_OFF_PATH
+            else:  # the body's own closest point must have come to the end (module docstring)
+                ts = ai[A_THETA_STAR]
+                if ts != ts:  # never on the path (cannot be: within r of p_d(θ) is on it)
+                    fail = FAIL_OFF_PATH
+                else:
+                    laps = math.floor((ts - th0) / (c.thetaf - th0)) if c.closed else 0.0
+                    eval_into(data, th0, h, ts - laps * (c.thetaf - th0), rs)
+                    if r[T.S] - (rs[T.S] + laps * data[data.shape[0] - 1, T.S]) > 2.0 * arrival:
+                        fail = FAIL_OFF_PATH
         pe_old = ai[A_PE]
         ad_old = ai[A_AD]
         observe_row(xi, b.t[i], r, b.obs[i], ai, b.obs_noise[i])

@@ -64,7 +64,7 @@ A_T, A_THETA, A_THETA_DOT, A_PE, A_AE, A_AD, A_DPERP, A_IPE, A_IAE = range(9)
 A_DIST = 9  #: applied disturbance wrench [f_world(3), τ_body(3)], 6 entries
 A_CLIP, A_FAIL, A_TERM = 15, 16, 17
 #: contour error (distance to the path, m) and the parameter θ* of the closest path point; only
-#: computed with a ``tube_radius`` (0 otherwise)
+#: computed with a ``tube_radius`` or an ``arrival_radius`` (0 otherwise); θ* is unwrapped on a closed path (counts laps)
 A_CONTOUR, A_THETA_STAR = 18, 19
 A_U = 20  #: the input u_Γ the plant applied over the last period (after delay and clipping), 7 entries
 NAUX = len(AUX_FIELDS)
@@ -121,7 +121,9 @@ STEP_CONFIG = np.dtype(
         ("force_norm_limit", "f8"),  # inf: none
         ("torque_norm_limit", "f8"),  # inf: none
         ("arrival_radius", "f8"),  # inf: none
-        ("has_tube", "b1"),
+        ("follow_closest", "b1"),  # follow the closest point θ* (a tube or an arrival radius)
+        ("closed", "b1"),  # a closed path: θ* is unwrapped across the seam θf ≡ θ0
+        ("contact_radius", "f8"),  # θ* is followed once the body is this close to the path near θ (inf: from reset)
         ("tube_radius", "f8"),  # inf: none
         ("tube_half_window", "f8"),  # θ window of the warm-started closest-point search
         ("tube_coarse", "i8"),  # its coarse samples

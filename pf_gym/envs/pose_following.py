@@ -139,11 +139,16 @@ class PoseFollowingEnv(PlantShortcuts, gym.Env):
     * With ``tube_radius``: ``terminated`` with ``info["failure"] = "left the
       tube"`` once the contour error -- the distance from ``p`` to the path, its
       closest point followed continuously from the start (warm-started search
-      around the last one, ``pf_gym.model.references.table.closest_point``) --
+      around the last one, across the seam of a closed path,
+      ``pf_gym.model.references.table.closest_point_wrapped``) --
       exceeds it. A start outside the tube is a ``ValueError``.
-    * With ``arrival_radius``: reaching ``θ ≥ θf − theta_tolerance`` with the
-      Cartesian error ``‖p − p_d(θ)‖`` above it is a failure, ``"finished off the
-      path"``; the episode *arrives* only within it.
+    * With ``arrival_radius`` ``r``: reaching ``θ ≥ θf − theta_tolerance`` with the
+      Cartesian error ``‖p − p_d(θ)‖`` above ``r`` is a failure, ``"finished off
+      the path"``; so is reaching it while the body's own closest path point
+      (followed continuously from the start, as for the tube) is more than
+      ``2 r`` of arc length before the end -- on a closed path ``p_d(θf) =
+      p_d(θ0)``, and a body parked at its start while θ raced would otherwise
+      arrive. The episode *arrives* only when neither holds.
     * ``truncated`` when ``t ≥ max_time`` (s), i.e. after ``⌈max_time/dt⌉``
       steps, whatever ``dt``. No ``TimeLimit`` is registered: ``max_time`` is the
       limit (pass ``max_episode_steps`` to ``gym.make`` to add one).

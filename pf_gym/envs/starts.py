@@ -14,7 +14,7 @@ import numpy as np
 from pf_gym._validate import finite_number
 from pf_gym.algebra import quat
 from pf_gym.envs.config import TaskConfig, max_theta_dot
-from pf_gym.envs.kernel import TUBE_RESET_COARSE, TUBE_RESET_WINDOW
+from pf_gym.envs.kernel import TUBE_GLOBAL_COARSE, TUBE_RESET_COARSE, TUBE_RESET_WINDOW
 from pf_gym.model.dynamics import make_state
 from pf_gym.model.references import table as T
 
@@ -130,8 +130,13 @@ def initial_state(cfg: TaskConfig, rng: np.random.Generator, options: dict | Non
         if value > limit:
             what = "distance to p_d(theta)" if name == "p" else "norm"
             raise ValueError(f"reset option {name!r}: {what} {value:g} exceeds the divergence limit {limit:g}")
-    if cfg.tube_radius is not None:  # the kernel's reset search, so both find the same closest point
-        _, contour = cfg.table.closest(p, theta, half_window=TUBE_RESET_WINDOW * span, n_coarse=TUBE_RESET_COARSE)
+    if cfg.tube_radius is not None:  # the kernel's reset search (kernel._closest), so both find the same distance
+        _, contour = cfg.table.closest(
+            p, theta, half_window=TUBE_RESET_WINDOW * span, n_coarse=TUBE_RESET_COARSE, closed=bool(ref.closed)
+        )
+        if cfg.arrival_radius is not None and float(contour) > cfg.arrival_radius:  # not on the path: the whole path
+            _, whole = cfg.table.closest(p, 0.5 * (ref.theta0 + ref.thetaf), half_window=0.5 * span, n_coarse=TUBE_GLOBAL_COARSE)
+            contour = min(float(contour), float(whole))
         if float(contour) > cfg.tube_radius:
             raise ValueError(
                 f"reset: the start's distance to the path {float(contour):g} m exceeds tube_radius = {cfg.tube_radius:g} m"

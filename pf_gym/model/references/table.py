@@ -209,11 +209,45 @@ def closest_point(data, theta0, h, thetaf, p, theta_c, half_window, n_coarse):
 
 
 @nb.njit(**NJIT)
-def closest_points(data, theta0, h, thetaf, points, theta_c, half_window, n_coarse, theta_out, dist_out):
-    """:func:`closest_point` for each row of ``points`` (N, 3) and ``theta_c`` (N,)."""
+def closest_point_wrapped(data, theta0, h, thetaf, p, theta_c, half_window, n_coarse, closed):
+    """:func:`closest_point` on a closed path, where θ and θ + k·span are the same point: θ is *unwrapped*.
+
+    ``theta_c`` may lie in any lap; the window ``θ_c ± half_window`` crosses the
+    seam ``θf ≡ θ0`` where it reaches it, and the returned ``θ*`` is the
+    unwrapped parameter nearest to ``theta_c`` (so a point followed from
+    period to period keeps counting laps, and one just behind ``θ0`` has
+    ``θ* < θ0``). With ``closed`` false it is :func:`closest_point`.
+    """
+    if not closed:
+        return closest_point(data, theta0, h, thetaf, p, theta_c, half_window, n_coarse)
+    span = thetaf - theta0
+    k = math.floor((theta_c - theta0) / span)
+    base = theta_c - k * span
+    lo = base - half_window
+    hi = base + half_window
+    share = n_coarse / (2.0 * half_window) if half_window > 0.0 else 0.0
+    t, d = closest_point(data, theta0, h, thetaf, p, base, half_window, n_coarse)
+    if lo < theta0:  # the part of the window before the seam: the end of the previous lap
+        a = max(theta0, thetaf - (theta0 - lo))
+        n2 = max(2, int((thetaf - a) * share + 0.5))
+        t2, d2 = closest_point(data, theta0, h, thetaf, p, 0.5 * (a + thetaf), 0.5 * (thetaf - a), n2)
+        if d2 < d:
+            t, d = t2 - span, d2
+    if hi > thetaf:  # the part after the seam: the start of the next lap
+        b = min(thetaf, theta0 + (hi - thetaf))
+        n2 = max(2, int((b - theta0) * share + 0.5))
+        t2, d2 = closest_point(data, theta0, h, thetaf, p, 0.5 * (theta0 + b), 0.5 * (b - theta0), n2)
+        if d2 < d:
+            t, d = t2 + span, d2
+    return t + k * span, d
+
+
+@nb.njit(**NJIT)
+def closest_points(data, theta0, h, thetaf, points, theta_c, half_window, n_coarse, closed, theta_out, dist_out):
+    """:func:`closest_point_wrapped` for each row of ``points`` (N, 3) and ``theta_c`` (N,)."""
     for i in range(points.shape[0]):
-        theta_out[i], dist_out[i] = closest_point(
-            data, theta0, h, thetaf, (points[i, 0], points[i, 1], points[i, 2]), theta_c[i], half_window, n_coarse
+        theta_out[i], dist_out[i] = closest_point_wrapped(
+            data, theta0, h, thetaf, (points[i, 0], points[i, 1], points[i, 2]), theta_c[i], half_window, n_coarse, closed
         )
 
 
@@ -331,10 +365,11 @@ class ReferenceTable:
             + (f" (more than the {MAX_NODES} allowed: split or simplify the reference)" if need > MAX_NODES else "")
         )
 
-    def closest(self, points, theta_c, half_window: float | None = None, n_coarse: int = 32):
+    def closest(self, points, theta_c, half_window: float | None = None, n_coarse: int = 32, closed: bool = False):
         """``(θ*, distance)`` of the path points closest to ``points`` (…, 3) near ``theta_c`` (…) (:func:`closest_point`).
 
-        ``half_window`` defaults to 10 % of the domain.
+        ``half_window`` defaults to 10 % of the domain. With ``closed`` the
+        window wraps around the seam and θ* is unwrapped (:func:`closest_point_wrapped`).
         """
         pts = np.asarray(points, dtype=np.float64)
         shape = pts.shape[:-1]
@@ -342,7 +377,7 @@ class ReferenceTable:
         tc = np.ascontiguousarray(np.broadcast_to(np.asarray(theta_c, dtype=np.float64), shape).reshape(-1))
         w = 0.1 * (self.thetaf - self.theta0) if half_window is None else float(half_window)
         th, d = np.empty(flat.shape[0]), np.empty(flat.shape[0])
-        closest_points(self.data, self.theta0, self.h, self.thetaf, flat, tc, w, int(n_coarse), th, d)
+        closest_points(self.data, self.theta0, self.h, self.thetaf, flat, tc, w, int(n_coarse), bool(closed), th, d)
         return th.reshape(shape), d.reshape(shape)
 
     @property
