@@ -37,6 +37,7 @@ naming the file, the section and the key)::
     qe_scalar_sign = -1          # choose the sign of q so that the scalar part of q_e has this sign
     v, w, theta_dot              # optional initial velocities
     random_start = {radius = 3.0, max_angle = 3.14159, theta = [0.0, 0.1]}
+    seeds = 1                    # run this start with the first k seeds only (one: the seed changes nothing)
 
     [[variants]]
     name = "..."                 # unique
@@ -177,7 +178,8 @@ class Scenario:
     def episodes(self, variant: Variant) -> list[tuple[str, int]]:
         """``(start name, seed)`` of the variant's episodes, in a fixed order."""
         names = variant.starts if variant.starts is not None else [s.name for s in self.starts]
-        return [(n, seed) for n in names for seed in self.run.seed_list]
+        seeds = self.run.seed_list
+        return [(n, seed) for n in names for seed in self.start(n).seeds(seeds)]
 
     # -- derived scenarios
     def replace(

@@ -11,15 +11,25 @@ from pf_gym.bench import tables
 from pf_gym.envs.starts import RANDOM_START_KEYS
 from pf_gym.model.references import Reference
 
-START_KEYS = ("name", "p", "v", "w", "q", "theta", "theta_dot", "attitude_ypr_deg", "qe_scalar_sign", "random_start")
+START_KEYS = ("name", "p", "v", "w", "q", "theta", "theta_dot", "attitude_ypr_deg", "qe_scalar_sign", "random_start", "seeds")
 
 
 @dataclass(frozen=True)
 class Start:
-    """One ``[[starts]]`` entry; :meth:`options` turns it into env reset options."""
+    """One ``[[starts]]`` entry; :meth:`options` turns it into env reset options.
+
+    ``spec["seeds"] = k`` (optional) runs the start with the first ``k`` seeds
+    of the run only: a start whose episodes the seed does not change (no random
+    part, in an env without random disturbances) needs one.
+    """
 
     name: str
     spec: dict = field(default_factory=dict)
+
+    def seeds(self, seed_list: list) -> list:
+        """The seeds this start runs with, out of the run's ``seed_list``."""
+        k = self.spec.get("seeds")
+        return list(seed_list) if k is None else list(seed_list)[:k]
 
     def options(self, ref: Reference) -> dict:
         """Reset options (``p, v, q, w, theta, theta_dot, random_start``) on reference ``ref``."""
@@ -75,6 +85,8 @@ def check_start(d: dict, where: str) -> Start:
             d[key] = tables.vector([d[key]], 1, f"{where} {key}")[0]
     if "q" in d and "attitude_ypr_deg" in d:
         raise ValueError(f"{where}: give q or attitude_ypr_deg, not both")
+    if "seeds" in d and (isinstance(d["seeds"], bool) or not isinstance(d["seeds"], int) or d["seeds"] < 1):
+        raise ValueError(f"{where} seeds must be a positive integer (run this start with the first k seeds), got {d['seeds']!r}")
     if "qe_scalar_sign" in d and d["qe_scalar_sign"] not in (1, -1):
         raise ValueError(f"{where} qe_scalar_sign must be 1 or -1, got {d['qe_scalar_sign']!r}")
     if "random_start" in d:
