@@ -19,6 +19,9 @@
 * :mod:`~pf_gym.bench.results` -- the files of a run (``save_run``; :mod:`~pf_gym.bench.record` what
   results.json records), :mod:`~pf_gym.bench.rerun` -- re-running it and comparing bit for bit;
 * :mod:`~pf_gym.bench.montecarlo` -- random starts with a Wilson interval;
+* :mod:`~pf_gym.bench.suite` -- ``pf-gym suite``: the named tasks (:mod:`~pf_gym.bench.task`, ``tasks/*.toml``)
+  for a list of controllers, the time-optimal bound per episode and its check (:mod:`~pf_gym.bench.bounds`),
+  the leaderboard (:mod:`~pf_gym.bench.leaderboard`) and its figures (:mod:`~pf_gym.bench.suite_figures`);
 * :mod:`~pf_gym.bench.speed` (+ :mod:`~pf_gym.bench.speed_harness`) -- ``pf-gym speed``;
 * :mod:`~pf_gym.model.score` -- the composite score.
 

@@ -20,7 +20,7 @@ import argparse
 import os
 import sys
 
-from pf_gym.cli import bench, montecarlo, reproduce, rerun, speed
+from pf_gym.cli import bench, montecarlo, reproduce, rerun, speed, suite
 from pf_gym.cli.common import UsageError
 
 #: the subcommands, in the order of ``pf-gym --help``: each module has ``add_parser(sub)`` and ``run_command(args)``
@@ -29,6 +29,7 @@ COMMANDS = {
     "bench": bench,
     "montecarlo": montecarlo,
     "rerun": rerun,
+    "suite": suite,
     "speed": speed,
 }
 

@@ -1,0 +1,249 @@
+"""The suite's leaderboard: per task and controller the score, the arrival ratio to the time-optimal bound,
+the integrated contour error, the failures and the saturation; ranks per task and overall.
+
+:func:`leaderboard` builds the data of ``leaderboard.json``::
+
+    {"tasks": {TASK: {"time_optimal_bound": seconds | null,
+                      "results": {NAME: {"score": {"mean", "ci95_low", "ci95_high", "n"},
+                                         "completion_time": [per episode, null if not arrived],
+                                         "saturation_fraction": [per episode],
+                                         "arrival_ratio": [...], "int_contour_error": [...], ...}}}},
+     "overall": {NAME: {"mean_rank", "ranks": {TASK: rank}}}, "checks": {...}, ...}
+
+Per task the controllers are ranked by mean score (lower is better; ties share
+the mean of their places); a controller with episodes that raised ranks after
+every controller without (its score is over the other episodes), one without a
+score last. The overall rank is the mean rank over the tasks it ran.
+The score is the harness's composite score (:mod:`pf_gym.model.score`), its
+interval mean ± t₀.₉₇₅ s/√n over the episodes (:func:`pf_gym.stats.summarize`;
+none for a single episode). :func:`leaderboard_markdown` renders it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+
+from pf_gym.bench.bounds import arrival_ratio
+from pf_gym.stats import summarize
+
+#: per-episode lists of a controller's results, and the row field each comes from
+EPISODE_FIELDS = {
+    "completion_time": "completion_time",
+    "saturation_fraction": "clip_fraction",
+    "int_contour_error": "int_contour_error",
+    "max_contour_error": "max_contour_error",
+    "duration": "duration",
+    "seeds": "seed",
+    "starts": "start",
+}
+
+
+def _stats(values, keys=("mean", "ci95_low", "ci95_high", "n")) -> dict:
+    s = summarize(values)
+    return {k: s[k] for k in keys}
+
+
+def controller_result(rows: list, bounds: list) -> dict:
+    """The results of one controller on one task from its rows (and each row's bound)."""
+    ok = [r for r in rows if r.get("status") != "error"]
+    ratios = [arrival_ratio(r, b) for r, b in zip(rows, bounds)]
+    fails = [r for r in rows if r.get("failed") and r.get("status") != "error"]
+    sat = [r.get("clip_fraction") for r in ok]
+    out = {
+        "score": _stats([r.get("score") for r in ok], ("mean", "ci95_low", "ci95_high")),
+        **{k: [r.get(f) for r in rows] for k, f in EPISODE_FIELDS.items()},
+        "arrival_ratio": ratios,
+        "episode_bound": bounds,
+        "episodes": len(rows),
+        "arrived": sum(bool(r.get("arrived")) for r in rows),
+        "failures": len(fails),
+        "failure_reasons": dict(Counter(r.get("failure") or r.get("status") for r in fails)),
+        "errors": len(rows) - len(ok),
+        "summary": {
+            "arrival_ratio": _stats(ratios),
+            "int_contour_error": _stats([r.get("int_contour_error") for r in ok]),
+            "saturation_fraction": {"mean": _mean(sat), "max": max((v for v in sat if v is not None), default=None)},
+            "saturated_episodes": sum(1 for v in sat if v),
+        },
+    }
+    return out
+
+
+def _mean(values):
+    v = [x for x in values if x is not None]
+    return sum(v) / len(v) if v else None
+
+
+def ranks(means: dict, errors: dict | None = None) -> dict:
+    """Ranks 1..n by ascending mean (ties: the mean of their places); a controller with episodes that raised
+    (``errors[name] > 0``) after every one without, and ``None`` means last."""
+    errors = errors or {}
+
+    def key(kv):
+        return (bool(errors.get(kv[0])), kv[1] is None, kv[1] if kv[1] is not None else 0.0)
+
+    items = sorted(means.items(), key=key)
+    out, i = {}, 0
+    while i < len(items):
+        j = i
+        while j + 1 < len(items) and key(items[j + 1]) == key(items[i]):
+            j += 1
+        for k in range(i, j + 1):
+            out[items[k][0]] = (i + j) / 2 + 1
+        i = j + 1
+    return out
+
+
+def leaderboard(entries: list, *, meta: dict | None = None) -> dict:
+    """The leaderboard of ``entries``: per task ``{"task", "bound" (TaskBound record), "rows", "bounds", "check",
+    "variants": [names in order], "labels", "controllers": {name: provenance}, "modified": {...}}``."""
+    tasks, overall, checks = {}, {}, {}
+    names: list = []
+    for e in entries:
+        by = {}
+        for r, b in zip(e["rows"], e["bounds"]):
+            by.setdefault(r["variant"], ([], []))
+            by[r["variant"]][0].append(r)
+            by[r["variant"]][1].append(b)
+        results = {}
+        for v in e["variants"]:
+            rows, bnds = by.get(v, ([], []))
+            res = {"label": e["labels"].get(v, v), **controller_result(rows, bnds)}
+            prov = e.get("controllers", {}).get(v) or {}
+            res["controller"] = {k: prov[k] for k in ("spec", "params", "tuned_from") if k in prov}
+            results[v] = res
+            if v not in names:
+                names.append(v)
+        rk = ranks({v: results[v]["score"]["mean"] for v in results}, {v: results[v]["errors"] for v in results})
+        for v in results:
+            results[v]["rank"] = rk[v]
+            overall.setdefault(v, {})[e["task"]] = rk[v]
+        tasks[e["task"]] = {"time_optimal_bound": e["bound"]["time_optimal_bound"], "results": results}
+        checks[e["task"]] = {
+            "bound": e["bound"],
+            "arrival_vs_bound": e["check"],
+            **({"modified": e["modified"]} if e.get("modified") else {}),
+        }
+    over = {v: {"mean_rank": sum(r.values()) / len(r), "ranks": r} for v, r in overall.items()}
+    order = sorted(over, key=lambda v: (over[v]["mean_rank"], names.index(v)))
+    return {
+        "tasks": tasks,
+        "overall": {v: over[v] for v in order},
+        "checks": checks,
+        **(meta or {}),
+    }
+
+
+# --------------------------------------------------------------------------- Markdown
+def _f(x, nd=2) -> str:
+    return "–" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.{nd}f}"
+
+
+def _score(s: dict) -> str:
+    if s["mean"] is None:
+        return "–"
+    if s["ci95_low"] is None:
+        return f"{s['mean']:.2f}"
+    return f"{s['mean']:.2f} ± {(s['ci95_high'] - s['ci95_low']) / 2:.2f}"
+
+
+def _ratio(res: dict) -> str:
+    s = res["summary"]["arrival_ratio"]
+    if s["mean"] is None:
+        return "–"
+    lo = min(r for r in res["arrival_ratio"] if r is not None)
+    return f"{s['mean']:.2f} (min {lo:.2f})"
+
+
+def _failures(res: dict) -> str:
+    n = res["episodes"]
+    text = f"{res['failures']}/{n}"
+    if res["failure_reasons"]:
+        text += " (" + ", ".join(f"{k}: {v}" for k, v in sorted(res["failure_reasons"].items())) + ")"
+    if res["errors"]:
+        text += f"; {res['errors']} raised"
+    return text
+
+
+def _sat(res: dict) -> str:
+    s = res["summary"]
+    if s["saturation_fraction"]["mean"] is None:
+        return "–"
+    return f"{s['saturation_fraction']['mean']:.3f} ({s['saturated_episodes']}/{res['episodes'] - res['errors']})"
+
+
+def task_table(board: dict) -> str:
+    """One table, a row per task and controller (the README's leaderboard)."""
+    lines = [
+        "| task | controller | score (mean ± 95 % CI) | arrival / bound (mean, min) | ∫contour dt [m·s] | failures | saturation (mean, episodes) | rank |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for task, t in board["tasks"].items():
+        bound = t["time_optimal_bound"]
+        tname = f"`{task}` ({_f(bound)} s)" if bound is not None else f"`{task}` (no bound)"
+        for res in sorted(t["results"].values(), key=lambda r: r["rank"]):
+            ice = res["summary"]["int_contour_error"]["mean"]
+            lines.append(
+                f"| {tname} | {res['label']} | {_score(res['score'])} | {_ratio(res)} | {_f(ice, 3)} | "
+                f"{_failures(res)} | {_sat(res)} | {_f(res['rank'], 1)} |"
+            )
+            tname = ""
+    return "\n".join(lines)
+
+
+def overall_table(board: dict) -> str:
+    tasks = list(board["tasks"])
+    lines = ["| place | controller | mean rank | " + " | ".join(tasks) + " |", "|---|---|---|" + "---|" * len(tasks)]
+    for i, (v, o) in enumerate(board["overall"].items(), 1):
+        cells = [_f(o["ranks"].get(t), 1) for t in tasks]
+        lines.append(f"| {i} | {v} | {o['mean_rank']:.2f} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def checks_markdown(board: dict) -> str:
+    out = []
+    for task, c in board["checks"].items():
+        b, a = c["bound"], c["arrival_vs_bound"]
+        bound = f"{b['time_optimal_bound']:.2f} s" if b["time_optimal_bound"] is not None else f"none ({b.get('reason', '')})"
+        used = "; ".join(b["constraints"]) or "–"
+        status = (
+            "passed" if a["passed"] else f"FAILED: {len(a['violations'])} arrival(s) more than {a['margin']:.0%} under the bound"
+        )
+        low = f", lowest ratio {a['min_ratio']:.3f}" if a["min_ratio"] is not None else ""
+        line = f"- `{task}`: bound {bound} ({used}; {'; '.join(b['notes'])}); {a['checked']} arrivals checked{low}: {status}"
+        if c.get("modified"):
+            line += f" (task modified: {c['modified']})"
+        out.append(line)
+        for viol in a["violations"][:5]:
+            out.append(f"  - {viol['variant']} start {viol['start']} seed {viol['seed']}: ratio {viol['ratio']:.3f}")
+    return "\n".join(out)
+
+
+def leaderboard_markdown(board: dict) -> str:
+    """``leaderboard.md``: the overall ranking, the per-task table, the bound checks and what was run."""
+    p = board.get("provenance", {})
+    head = [
+        "# Leaderboard",
+        "",
+        f"pf_gym {p.get('pf_gym_version', '?')}, commit {p.get('git_commit') or 'unknown'}; "
+        f"{board.get('split', 'test')} seeds; command: `{' '.join(p.get('argv', [])) or '(Python)'}`.",
+        "Score = completion time + 10·∫d⊥dt + 100·failed (s; lower is better; a failed episode counts its time "
+        "limit); arrival / bound = arrival time over the time-optimal traversal from the episode's start; "
+        "saturation = fraction of control periods with a clipped action. Per-episode rows: `TASK/results.json` "
+        "(`pf-gym rerun TASK/results.json`).",
+        "",
+        "## Overall (mean rank over the tasks)",
+        "",
+        overall_table(board),
+        "",
+        "## Per task",
+        "",
+        task_table(board),
+        "",
+        "## Time-optimal bounds and the arrival check",
+        "",
+        checks_markdown(board),
+        "",
+    ]
+    return "\n".join(head)

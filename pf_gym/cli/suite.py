@@ -1,0 +1,110 @@
+"""``pf-gym suite``: the named tasks for a list of controllers, a leaderboard, Pareto plots and a rank heat map."""
+
+from __future__ import annotations
+
+import sys
+
+from pf_gym.cli.common import (
+    UsageError,
+    add_common,
+    add_compare_options,
+    int_at_least,
+    out_dir,
+    report_errors,
+    say,
+)
+
+
+def add_parser(sub) -> None:
+    s = sub.add_parser(
+        "suite",
+        help="run the task suite and write a leaderboard",
+        description="Run the test seeds of every task (pf_gym/bench/tasks/*.toml) for every controller with common "
+        "random numbers; write leaderboard.md, leaderboard.json, a Pareto plot per task and a rank heat map into --out, "
+        "and each task's results as a harness run in --out/TASK (pf-gym rerun --out/TASK). Exit status 1 if an episode "
+        "raised (after everything is saved; --keep-going: 0), 2 on bad arguments, 130 on Ctrl-C.",
+    )
+    s.add_argument("--list", action="store_true", help="print the tasks, one a line, and exit")
+    s.add_argument("--tasks", default=None, help="comma-separated task names or task files (default: all)")
+    s.add_argument(
+        "--controllers",
+        default=None,
+        help="comma-separated task variant names (pose-following, pose-tracking, decoupled-pd: as each task configures "
+        "them), controller specs or NAME=SPEC (default: the tasks' variants)",
+    )
+    s.add_argument("--seeds", type=int_at_least("--seeds", 1), default=None, help="seeds per start (default: the task's, 32)")
+    s.add_argument("--split", choices=("test", "train"), default="test", help="which fixed seeds to run (default test)")
+    s.add_argument("--tuned", default=None, help="a tuned.json (pf-gym tune): run its controllers with its parameters")
+    s.add_argument("--no-figures", action="store_true", help="skip the figures")
+    add_compare_options(s)
+    add_common(s)
+
+
+def list_tasks() -> str:
+    from pf_gym.bench.task import task_summaries
+
+    rows = task_summaries()
+    w = max(len(n) for n, _ in rows)
+    return "\n".join(f"{n:<{w}}  {summary}" for n, summary in rows)
+
+
+def run_command(args) -> int:
+    if args.list:
+        print(list_tasks(), flush=True)
+        return 0
+    if args.seed is not None:
+        raise UsageError("--seed: a task's seeds are fixed (its train and test seeds); use --split and --seeds")
+    from pf_gym.bench.leaderboard import checks_markdown, overall_table, task_table
+    from pf_gym.bench.selection import parse_params
+    from pf_gym.bench.suite import prepare, run_prepared
+
+    try:
+        params = parse_params(args.param)
+        prepared = prepare(
+            args.tasks,
+            args.controllers,
+            params=params,
+            tuned=args.tuned,
+            seeds=args.seeds,
+            split=args.split,
+            max_time=args.max_time,
+        )
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    out = out_dir(args)
+
+    def done(tr):
+        res = tr.run
+        say(
+            args,
+            f"{tr.task.name}: {len(res.rows)} episodes in {res.wall_time:.1f} s" + (" (interrupted)" if res.interrupted else ""),
+        )
+
+    try:
+        result = run_prepared(
+            prepared,
+            workers=args.workers,
+            backend=args.backend,
+            address=args.address,
+            progress=not args.quiet,
+            out=out,
+            figures=not args.no_figures,
+            argv=sys.argv,
+            on_task=done,
+        )
+    except ValueError as e:  # e.g. --backend ray without Ray
+        raise UsageError(str(e)) from None
+    board = result.leaderboard
+    say(args, f"\n## Leaderboard ({len(result.tasks)} tasks, {result.wall_time:.1f} s)\n")
+    say(args, overall_table(board) + "\n")
+    say(args, task_table(board) + "\n")
+    say(args, "Time-optimal bounds and the arrival check:\n")
+    say(args, checks_markdown(board))
+    say(args, f"\nresults in {out}")
+    if result.interrupted:
+        print(f"interrupted: the finished tasks and episodes are saved in {out}", file=sys.stderr)
+        return 130
+    status = 0
+    for tr in result.tasks:
+        status = max(status, report_errors(tr.run, args, tr.out))
+    return status
