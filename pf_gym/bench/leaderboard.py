@@ -233,6 +233,15 @@ def leaderboard_markdown(board: dict) -> str:
         "saturation = fraction of control periods with a clipped action. Per-episode rows: `TASK/results.json` "
         "(`pf-gym rerun TASK/results.json`).",
         "",
+    ]
+    run = board.get("run", {})
+    if run.get("interrupted") or run.get("tasks_run", []) != run.get("tasks_planned", run.get("tasks_run", [])):
+        head += [
+            f"**Incomplete**{' (interrupted)' if run.get('interrupted') else ''}: tasks run {run.get('tasks_run')} of "
+            f"{run.get('tasks_planned')} (the last one may hold only the episodes that finished).",
+            "",
+        ]
+    head += [
         "## Overall (mean rank over the tasks)",
         "",
         overall_table(board),

@@ -169,7 +169,8 @@ def prepare(
             variants, tuned_from = suite_variants(t, controllers, params, tuned)
             sc = t.make_scenario(split, seeds, variants=variants, max_time=max_time)
         except ValueError as e:
-            raise ValueError(f"task {t.name!r}: {e}") from None
+            msg = str(e)
+            raise ValueError(msg if msg.startswith(f"task {t.name!r}") else f"task {t.name!r}: {msg}") from None
         modified = {"max_time": max_time} if max_time is not None else {}
         out.append(Prepared(t, sc, split, tuned_from, modified))
     known = {v.name for p in out for v in p.scenario.variants}
