@@ -22,6 +22,9 @@
 * :mod:`~pf_gym.bench.tune` -- ``pf-gym tune``: equal tuning effort (optuna studies, ``prepare``, ``evaluate``,
   ``tune``), :mod:`~pf_gym.bench.tune_space` the search spaces, :mod:`~pf_gym.bench.tune_report` its files,
   :mod:`~pf_gym.bench.tuned` reading ``tuned.json`` (``load_tuned``) for ``bench --tuned``;
+* :mod:`~pf_gym.bench.suite` -- ``pf-gym suite``: the named tasks (:mod:`~pf_gym.bench.task`, ``tasks/*.toml``)
+  for a list of controllers, the time-optimal bound per episode and its check (:mod:`~pf_gym.bench.bounds`),
+  the leaderboard (:mod:`~pf_gym.bench.leaderboard`) and its figures (:mod:`~pf_gym.bench.suite_figures`);
 * :mod:`~pf_gym.bench.speed` (+ :mod:`~pf_gym.bench.speed_harness`) -- ``pf-gym speed``;
 * :mod:`~pf_gym.model.score` -- the composite score.
 

@@ -22,7 +22,7 @@ import argparse
 import os
 import sys
 
-from pf_gym.cli import bench, montecarlo, reproduce, rerun, speed, tune
+from pf_gym.cli import bench, montecarlo, reproduce, rerun, speed, suite, tune
 from pf_gym.cli.common import UsageError
 
 #: the subcommands, in the order of ``pf-gym --help``: each module has ``add_parser(sub)`` and ``run_command(args)``
@@ -32,6 +32,7 @@ COMMANDS = {
     "montecarlo": montecarlo,
     "tune": tune,
     "rerun": rerun,
+    "suite": suite,
     "speed": speed,
 }
 
