@@ -10,6 +10,7 @@ from pf_gym._validate import float_array, shown
 from pf_gym.envs import kernel as K
 from pf_gym.envs.config import PlantShortcuts, TaskConfig, action_high_f32, observation_bounds
 from pf_gym.envs.info import InfoExtras, info_from_aux
+from pf_gym.envs.rendering import Trail
 from pf_gym.envs.simulator import Batch
 from pf_gym.model.dynamics import NU, P
 
@@ -314,10 +315,7 @@ class PoseFollowingEnv(PlantShortcuts, gym.Env):
         self._started = False
         self._live = False  # reset and not ended since: step() is allowed
         self._renderer = None
-        self._trail = np.zeros((1024, 3))
-        self._trail_n = 0
-        # human mode draws every `_human_every` steps: about real time at render_fps
-        self._human_every = max(1, round(1.0 / (self.metadata["render_fps"] * cfg.dt)))
+        self._trail = Trail(every=max(1, round(1.0 / (self.metadata["render_fps"] * cfg.dt))))
 
     def _bind_views(self) -> None:
         """Row-0 views of the batch arrays (cached: they are used on every step)."""
@@ -354,7 +352,7 @@ class PoseFollowingEnv(PlantShortcuts, gym.Env):
             raise
         self._started = True
         self._live = True
-        self._trail_n = 0
+        self._trail.clear()
         self._push_trail()
         if self.render_mode == "human":
             self.render()
@@ -383,7 +381,7 @@ class PoseFollowingEnv(PlantShortcuts, gym.Env):
         self._live = not (terminated or truncated)
         if self.render_mode is not None:
             self._push_trail()
-            if self.render_mode == "human" and (self._trail_n - 1) % self._human_every == 0:
+            if self.render_mode == "human" and self._trail.due():  # about real time at render_fps
                 self.render()
         return self._obs0.copy(), float(b.reward[0]), terminated, truncated, info
 
@@ -392,12 +390,8 @@ class PoseFollowingEnv(PlantShortcuts, gym.Env):
         return self._extras.add(info, self._batch, 0) if self._extras.any else info
 
     def _push_trail(self) -> None:
-        if self.render_mode is None:
-            return
-        if self._trail_n == len(self._trail):
-            self._trail = np.concatenate([self._trail, np.zeros_like(self._trail)])
-        self._trail[self._trail_n] = self._x0[P]
-        self._trail_n += 1
+        if self.render_mode is not None:
+            self._trail.push(self._x0[P])
 
     def render(self):
         """The current frame: ``(H, W, 3)`` uint8 for ``"rgb_array"``; ``None`` for ``"human"``."""
@@ -411,7 +405,7 @@ class PoseFollowingEnv(PlantShortcuts, gym.Env):
 
             self._renderer = Renderer(self.reference, human=self.render_mode == "human", fps=self.metadata["render_fps"])
         b = self._batch
-        frame = self._renderer.draw(self._x0, self._trail[: self._trail_n], self._aux0[K.AUX_DIST], b.t[0])
+        frame = self._renderer.draw(self._x0, self._trail.points, self._aux0[K.AUX_DIST], b.t[0])
         return frame if self.render_mode == "rgb_array" else None
 
     def close(self):

@@ -234,3 +234,29 @@ class Renderer:
         if self.fig is not None:
             self.fig.clear()
             self.fig = None
+
+
+class Trail:
+    """The positions drawn as the body's trail: a growing buffer; :meth:`due` says when human mode redraws."""
+
+    def __init__(self, every: int = 1):
+        self.every = int(every)
+        self._buf = np.zeros((1024, 3))
+        self._n = 0
+
+    def clear(self) -> None:
+        self._n = 0
+
+    def push(self, p) -> None:
+        if self._n == len(self._buf):
+            self._buf = np.concatenate([self._buf, np.zeros_like(self._buf)])
+        self._buf[self._n] = p
+        self._n += 1
+
+    def due(self) -> bool:
+        """Every ``every``-th point (the first included)."""
+        return (self._n - 1) % self.every == 0
+
+    @property
+    def points(self) -> np.ndarray:
+        return self._buf[: self._n]
