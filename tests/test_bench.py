@@ -214,14 +214,13 @@ def test_a_failing_episode_is_recorded_and_the_others_survive():
     d = small()
     d["variants"] += [
         {"name": "fragile", "controller": "pose-following", "params": {"profile": "fast"}, "env": {"max_angular_speed": 0.5}},
-        {"name": "strict", "controller": "pose-following", "params": {"profile": "fast"}, "env": {"max_position_error": 0.3}},
     ]
     d["starts"].append({"name": "off", "theta": 0.1, "p": [0.6, 1.0, 0.0], "attitude_ypr_deg": [120.0, 0.0, 0.0]})
     sc = from_dict(d)
     env = sc.make_env(sc.variant("pf"))
     res = run_scenario(sc, progress=False, controllers={"pf": FlakyController(env)})
     rows = {(r["variant"], r["start"], r["seed"]): r for r in res.rows}
-    assert len(rows) == 4 * 3 * 2
+    assert len(rows) == 3 * 3 * 2
     for seed in (0, 1):
         assert rows[("pf", "s1", seed)]["status"] == "error"
         assert "flaky controller gave up" in rows[("pf", "s1", seed)]["failure"]
@@ -230,11 +229,20 @@ def test_a_failing_episode_is_recorded_and_the_others_survive():
         assert fr["status"] == "diverged" and fr["failure"] == "angular speed bound exceeded" and fr["failed"]
         assert fr["duration"] < 0.6 and fr["seed"] == seed
         assert rows[("fragile", "s0", seed)]["status"] == "timeout"
-        st = rows[("strict", "off", seed)]
-        assert st["status"] == "error" and "invalid start" in st["failure"] and "divergence limit" in st["failure"]
-        assert rows[("strict", "s1", seed)]["status"] == "timeout"
     assert all(r["status"] == "timeout" for r in res.rows if r["variant"] == "pd")
-    assert {r["variant"] for r in res.errors()} == {"pf", "strict"}
+    assert {r["variant"] for r in res.errors()} == {"pf"}
+
+
+def test_a_start_the_env_rejects_is_refused_before_any_episode():
+    """A start beyond a variant's divergence limit is not left to its episodes: the run does not begin."""
+    d = small()
+    d["variants"].append(
+        {"name": "strict", "controller": "pose-following", "params": {"profile": "fast"}, "env": {"max_position_error": 0.3}}
+    )
+    d["starts"].append({"name": "off", "theta": 0.1, "p": [0.6, 1.0, 0.0]})
+    sc = from_dict(d)
+    with pytest.raises(ValueError, match=r"variant 'strict', start 'off', seed 0: reset option 'p': .* divergence limit 0.3"):
+        run_scenario(sc, progress=False)
 
 
 def test_a_missing_model_is_rejected_before_any_episode():

@@ -11,13 +11,16 @@
   (:mod:`~pf_gym.bench.contour`: contour and lag errors); :mod:`~pf_gym.bench.metric_info` their units and
   frame invariance;
 * :mod:`~pf_gym.bench.runner` -- ``run_scenario``: in-process, ``--workers K`` processes, or Ray;
+  :mod:`~pf_gym.bench.preflight` every start checked and the kernels compiled before the first episode;
+  :mod:`~pf_gym.bench.signals` Ctrl-C / SIGTERM / SIGHUP, results written whole, workers that die with their parent;
 * :mod:`~pf_gym.stats`, :mod:`~pf_gym.bench.report` -- aggregation and the metrics table;
 * :mod:`~pf_gym.bench.claims`, :mod:`~pf_gym.bench.figures` -- the six claims, Fig. 1 / Fig. 2 analogs;
 * :mod:`~pf_gym.bench.checks`, :mod:`~pf_gym.bench.invariance` -- the design checks that catch a wrong
   controller (error dynamics, designed convergence, origin sensitivity, frame invariance);
   :mod:`~pf_gym.bench.moved` -- a reference and starts moved by a rigid motion;
 * :mod:`~pf_gym.bench.results` -- the files of a run (``save_run``; :mod:`~pf_gym.bench.record` what
-  results.json records), :mod:`~pf_gym.bench.rerun` -- re-running it and comparing bit for bit;
+  results.json records; :mod:`~pf_gym.bench.io` atomic writes and output folders of one run each),
+  :mod:`~pf_gym.bench.rerun` -- re-running it and comparing bit for bit;
 * :mod:`~pf_gym.bench.montecarlo` -- random starts with a Wilson interval;
 * :mod:`~pf_gym.bench.speed` (+ :mod:`~pf_gym.bench.speed_harness`) -- ``pf-gym speed``;
 * :mod:`~pf_gym.model.score` -- the composite score.

@@ -18,7 +18,7 @@ import dataclasses
 import warnings
 from pathlib import Path
 
-from pf_gym.bench import io
+from pf_gym.bench import io, signals
 from pf_gym.bench import record as R
 from pf_gym.bench.claims import claims_markdown
 from pf_gym.bench.metric_info import metrics_list
@@ -68,7 +68,16 @@ def error_summary(rows: list) -> list[dict]:
 
 
 def save_run(result, out_dir, *, claims=None, figures: bool = True, argv=None, extra: dict | None = None) -> dict:
-    """Write the run's files into ``out_dir``; returns ``{name: path}``."""
+    """Write the run's files into ``out_dir``; returns ``{name: path}``.
+
+    A stop signal (Ctrl-C, SIGTERM, SIGHUP) that arrives meanwhile is held
+    until every file is written (:func:`pf_gym.bench.signals.deferred`).
+    """
+    with signals.deferred():
+        return _save_run(result, out_dir, claims=claims, figures=figures, argv=argv, extra=extra)
+
+
+def _save_run(result, out_dir, *, claims, figures, argv, extra) -> dict:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     sc = result.scenario

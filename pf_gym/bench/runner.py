@@ -7,6 +7,14 @@ with ``backend="ray"`` as Ray tasks (``pip install 'pf_gym[ray]'``; a local
 instance, or a cluster at ``address``). Tasks are plain data (the scenario's
 resolved dict), so each runs the same everywhere. A task that raises records
 all its episodes as errors (with their seeds); the other tasks complete.
+
+Before the first episode every controller and every episode's start are
+checked (:mod:`pf_gym.bench.preflight`) and the kernels compiled in this
+process, so that forked workers inherit them. Pool workers die with this
+process; on a stop (Ctrl-C, or SIGTERM / SIGHUP under
+:func:`pf_gym.bench.signals.handle_stops`) the queued tasks are cancelled, the
+running ones return their episodes (the unfinished ones as ``"interrupted"``)
+within :data:`STOP_GRACE` seconds, and the workers are killed.
 """
 
 from __future__ import annotations
@@ -16,12 +24,16 @@ import math
 import multiprocessing as mp
 import os
 import queue as _queue
+import signal
+import sys
 import time
 from dataclasses import dataclass, field
 
 from pf_gym._validate import integer
 from pf_gym.bench import controllers as CT
+from pf_gym.bench import signals
 from pf_gym.bench.episodes import Interrupted, error_rows, format_exception, run_batch
+from pf_gym.bench.preflight import check_starts, kernels_cached, warm_up
 from pf_gym.bench.scenarios import Scenario, from_dict
 
 BACKENDS = ("process", "ray")
@@ -133,22 +145,32 @@ def _label(sc, task, res):
 
 # --------------------------------------------------------------------------- process pool
 _QUEUE = None
+#: seconds the workers get to return their interrupted batches after a stop, before they are killed
+STOP_GRACE = 5.0
 
 
-def _init_worker(q):
+def _init_worker(q, parent):
     global _QUEUE
     _QUEUE = q
+    signals.worker_init(parent)
 
 
 def _pool_task(scenario_dict, task, success):
     def report(s):
         _QUEUE.put(s)
 
-    return run_task(scenario_dict, task, success=success, report=report)
+    with signals.worker_task():
+        return run_task(scenario_dict, task, success=success, report=report)
 
 
 def _ray_task(scenario_dict, task, success):
     return run_task(scenario_dict, task, success=success)
+
+
+def capped_workers(scenario: Scenario, workers: int) -> int:
+    """``workers`` capped at the number of episodes of ``scenario`` (more processes would have nothing to do)."""
+    n = sum(len(scenario.episodes(v)) for v in scenario.variants)
+    return max(1, min(int(workers), n))
 
 
 def run_scenario(
@@ -167,16 +189,25 @@ def run_scenario(
     ``controllers`` maps variant names to controllers given from Python -- a
     controller object (used as it is), or a class or factory (called with the
     variant's params); those variants run in this process, and results.json
-    records them (an object as not re-runnable). Every controller is checked
-    (:func:`pf_gym.bench.controllers.check`) before any episode runs.
-    ``success`` is passed to :func:`run_batch`. On Ctrl-C the finished
-    episodes are returned with ``interrupted=True``.
+    records them (an object as not re-runnable). Before any episode runs,
+    every controller is checked (:func:`pf_gym.bench.controllers.check`) and
+    every episode's start (:func:`pf_gym.bench.preflight.check_starts`): a
+    ``ValueError`` names what is wrong. ``workers`` is capped at the number of
+    episodes (:func:`capped_workers`; ``RunResult.workers`` is the number
+    used). ``success`` is passed to :func:`run_batch`. On Ctrl-C (or SIGTERM /
+    SIGHUP under :func:`pf_gym.bench.signals.handle_stops`) the finished
+    episodes are returned with ``interrupted=True``, and once such a signal
+    was received every later call returns at once with no episodes; worker
+    processes are stopped and never outlive the call (nor this process).
     """
     from tqdm.auto import tqdm
 
     integer(workers, "workers", lo=1)
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
+    workers = capped_workers(scenario, workers)
+    if signals.received() is not None:  # a command already told to stop (e.g. between the runs of a loop) runs nothing
+        return RunResult(scenario, [], interrupted=True, workers=workers, backend=backend)
     controllers = {**{v.name: v.controller for v in scenario.variants if not CT.is_spec(v.controller)}, **dict(controllers or {})}
     provenance = {}
     for v in scenario.variants:
@@ -188,6 +219,7 @@ def run_scenario(
             provenance[v.name] = CT.describe(v.controller, v.params)
     for name in controllers:
         scenario.variant(name)
+    check_starts(scenario)
     t0 = time.perf_counter()
     parallel = backend == "ray" or workers > 1
     tasks = plan(scenario, workers if parallel else 1)
@@ -200,20 +232,24 @@ def run_scenario(
     total = sum(t["sim_seconds"] for t in tasks)
     results: dict = {}
     interrupted = False
-    tqdm.monitor_interval = 0  # no monitor thread (it would be forked into the workers)
-    bar = tqdm(
-        total=total,
-        unit="sim-s",
-        desc=desc or scenario.name,
-        disable=not progress,
-        leave=False,
-        bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} sim-s [{elapsed}<{remaining}]",
-    )
+    bar = None
     try:
+        if progress and not kernels_cached():
+            print("compiling kernels (first run only)…", file=sys.stderr, flush=True)
+        warm_up(scenario, success)
+        tqdm.monitor_interval = 0  # no monitor thread (it would be forked into the workers)
+        bar = tqdm(
+            total=total,
+            unit="sim-s",
+            desc=desc or scenario.name,
+            disable=not progress,
+            leave=False,
+            bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} sim-s [{elapsed}<{remaining}]",
+        )
         if remote and backend == "ray":
             _run_ray(sd, remote, success, address, bar, results)
         elif remote:
-            _run_pool(sd, remote, success, workers, bar, results)
+            _run_pool(sd, remote, success, min(workers, len(remote)), bar, results)
         for t in local:
             for i, r in run_task(scenario, t, controller=controllers.get(t["variant"]), success=success, report=bar.update):
                 results[i] = r
@@ -223,7 +259,8 @@ def run_scenario(
     except KeyboardInterrupt:
         interrupted = True
     finally:
-        bar.close()
+        if bar is not None:
+            bar.close()
     rows = [results[i] for i in sorted(results)]
     trajs = {r["index"]: r.pop("trajectory", None) for r in rows}
     return RunResult(
@@ -249,51 +286,76 @@ def _picklable(obj) -> bool:
 
 
 def _run_pool(sd, tasks, success, workers, bar, results) -> None:
+    """Run ``tasks`` in ``workers`` processes; on a stop, collect what they return, then kill them (always)."""
     ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
     q = ctx.Queue()
-    ex = cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(q,))
-    futs = {ex.submit(_pool_task, sd, t, success): t for t in tasks}
+    ex = cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(q, os.getpid()))
+    futs: dict = {}
+    procs: list = []
     try:
+        for t in tasks:
+            futs[ex.submit(_pool_task, sd, t, success)] = t
+        procs = list((getattr(ex, "_processes", None) or {}).values())
         pending = set(futs)
         while pending:
             done, pending = cf.wait(pending, timeout=0.2, return_when=cf.FIRST_COMPLETED)
             _drain(q, bar)
             for f in done:
-                try:
-                    for i, r in f.result():
-                        results[i] = r
-                except Exception as e:  # the worker process died: record the task's episodes
-                    t = futs[f]
-                    msg, tb = format_exception(e)
-                    for (i, start, seed), r in zip(t["episodes"], error_rows(len(t["episodes"]), msg, tb)):
-                        results[i] = {
-                            "index": i,
-                            "scenario": sd["name"],
-                            "variant": t["variant"],
-                            "start": start,
-                            "seed": seed,
-                            **r,
-                        }
+                _collect(f, futs[f], sd, results)
         _drain(q, bar)
         ex.shutdown(wait=True)
     except KeyboardInterrupt:
-        # Ctrl-C reaches the workers too: each running batch returns its episodes as "interrupted"
-        for f in futs:
-            if not f.done():
-                f.cancel()
-        done, _ = cf.wait([f for f in futs if not f.cancelled()], timeout=3.0)
-        for f in done:
+        procs = procs or list((getattr(ex, "_processes", None) or {}).values())
+        _stop(futs, procs, sd, results)
+        raise
+    finally:
+        procs = procs or list((getattr(ex, "_processes", None) or {}).values())
+        for p in procs:
+            if p.is_alive():
+                p.kill()
+        ex.shutdown(wait=False, cancel_futures=True)
+        for p in procs:
+            p.join(timeout=2.0)
+        q.close()
+        q.cancel_join_thread()
+
+
+def _collect(f, t, sd, results) -> None:
+    """The rows of a finished future (a worker that died: its task's episodes as errors)."""
+    try:
+        for i, r in f.result():
+            results[i] = r
+    except Interrupted as e:  # a worker stopped by a signal of its own: the run stops
+        results.update(dict(e.results))
+        raise
+    except Exception as e:  # the worker process died: record the task's episodes
+        msg, tb = format_exception(e)
+        for (i, start, seed), r in zip(t["episodes"], error_rows(len(t["episodes"]), msg, tb)):
+            results[i] = {"index": i, "scenario": sd["name"], "variant": t["variant"], "start": start, "seed": seed, **r}
+
+
+def _stop(futs, procs, sd, results) -> None:
+    """Stop the pool's tasks: queued ones are cancelled, running ones interrupted and their episodes collected."""
+    for f in futs:
+        f.cancel()
+    for p in procs:  # a busy worker ends its batch ("interrupted" rows) and skips what is queued; an idle one ignores it
+        try:
+            os.kill(p.pid, signal.SIGINT)
+        except (OSError, TypeError):
+            pass
+    live = {f for f in futs if not f.done()}
+    deadline = time.monotonic() + STOP_GRACE
+    while live and time.monotonic() < deadline:
+        _, live = cf.wait(live, timeout=0.25)
+    for f in futs:
+        if f.done() and not f.cancelled():
             try:
                 for i, r in f.result():
                     results[i] = r
             except Interrupted as e:
                 results.update(dict(e.results))
-            except BaseException:
+            except BaseException:  # noqa: BLE001 - a skipped task, a worker killed: nothing to collect
                 pass
-        for p in list(getattr(ex, "_processes", {}).values()):
-            p.terminate()  # the pool's own worker processes (none survive a Ctrl-C)
-        ex.shutdown(wait=False, cancel_futures=True)
-        raise
 
 
 def _drain(q, bar) -> None:

@@ -6,12 +6,16 @@
     pf-gym rerun PATH/results.json [--index K]
     pf-gym speed ...
 
-Common options: ``--out DIR`` (default ``runs/<UTC timestamp>``), ``--workers K``,
-``--seed S``, ``--quiet``. Exit status: 0 on success, 1 if a paper claim or a design check
-fails (reproduce), an episode raised (bench, montecarlo; after everything is saved;
-``--keep-going`` makes it 0) or a re-run does not match (rerun), 2 on bad
-arguments (every controller spec and parameter is checked before any episode
-runs), 130 on Ctrl-C. Diverged and timed-out episodes are results, not errors.
+Common options: ``--out DIR`` (a new or empty folder; default: a new
+``runs/<UTC time>``), ``--force`` (reuse a previous run's folder, deleting its
+contents), ``--workers K``, ``--seed S``, ``--quiet``. Exit status: 0 on
+success, 1 if a paper claim or a design check fails (reproduce), an episode
+raised (bench, montecarlo; after everything is saved; ``--keep-going`` makes it
+0 unless every episode raised) or a re-run does not match (rerun), 2 on bad
+arguments (every controller spec and parameter, every start and the output
+folder are checked before any episode runs), 130 on Ctrl-C, 143 on SIGTERM,
+129 on SIGHUP (the finished episodes are saved, and the command says where).
+Diverged and timed-out episodes are results, not errors.
 """
 
 from __future__ import annotations
@@ -20,7 +24,9 @@ import argparse
 import os
 import sys
 
-from pf_gym.cli import bench, montecarlo, reproduce, rerun, speed
+from pf_gym import __version__
+from pf_gym.bench import signals
+from pf_gym.cli import bench, common, montecarlo, reproduce, rerun, speed
 from pf_gym.cli.common import UsageError
 
 #: the subcommands, in the order of ``pf-gym --help``: each module has ``add_parser(sub)`` and ``run_command(args)``
@@ -37,6 +43,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="pf-gym", description="Pose-following with dual quaternions: reproduce, benchmark, Monte-Carlo."
     )
+    p.add_argument("--version", action="version", version=f"pf-gym {__version__}")
     sub = p.add_subparsers(dest="command", metavar="{" + ",".join(COMMANDS) + "}")
     for module in COMMANDS.values():
         module.add_parser(sub)
@@ -58,11 +65,26 @@ def main(argv=None) -> int:
     if ns.command is None:
         parser.print_help()
         return 2
+    with signals.handle_stops():
+        return _run(ns)
+
+
+def _run(ns) -> int:
+    """Run a command under :func:`signals.handle_stops`; the output folders' end state recorded whatever happens."""
+    rc, state = 1, "failed"
     try:
-        return COMMANDS[ns.command].run_command(ns)
+        rc = COMMANDS[ns.command].run_command(ns)
+        state = "finished"
     except UsageError as e:
         print(f"pf-gym {ns.command}: error: {e}", file=sys.stderr)
-        return 2
+        rc = 2
     except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
+        rc = signals.exit_status()
+        saved = common.saved_in()
+        where = f"what was saved is in {', '.join(map(str, saved))}" if saved else "nothing was saved"
+        print(f"pf-gym {ns.command}: {signals.reason()}; {where}", file=sys.stderr)
+    finally:
+        if signals.received() is not None:
+            rc = signals.exit_status()
+        common.finish(rc, "interrupted" if rc > 128 else state)
+    return rc

@@ -9,6 +9,7 @@ from pf_gym.cli.common import (
     add_common,
     add_compare_options,
     int_at_least,
+    interrupted,
     out_dir,
     overrides,
     report_errors,
@@ -66,6 +67,5 @@ def run_command(args) -> int:
             say(args, f"failed: {r['variant']} start {r['start']} seed {r['seed']}: {r['status']} ({r['failure']})")
     say(args, f"results in {out}")
     if res.interrupted:
-        print(f"interrupted: the finished episodes are saved in {out}", file=sys.stderr)
-        return 130
+        return interrupted(out)
     return report_errors(res, args, out)

@@ -1,10 +1,24 @@
-"""What every ``pf-gym`` command shares: argument types, the common options, usage errors, running a scenario."""
+"""What every ``pf-gym`` command shares: argument types, the common options, usage errors, the output folder,
+running a scenario, the messages of an interrupted run.
+
+A command gets, without code of its own: ``--out`` checked, created and
+claimed by :func:`out_dir` before any episode (a bad one is a usage error
+naming ``--out``; a non-empty one is refused unless ``--force``; the default
+``runs/<UTC time>`` is unique); the folder's end state recorded, or the folder
+removed if nothing was written in it (:func:`finish`, called by ``main``);
+SIGINT / SIGTERM / SIGHUP handled like Ctrl-C with the exit status
+``128 + signal`` (``main``, :mod:`pf_gym.bench.signals`); ``--workers``
+capped at the number of episodes, saying so (:func:`run`).
+"""
 
 from __future__ import annotations
 
 import argparse
 import sys
 from pathlib import Path
+
+#: ``(folder, args)`` claimed by :func:`out_dir` during this command (finished by ``main``)
+CLAIMED: list = []
 
 
 def int_at_least(name, lo):
@@ -38,7 +52,8 @@ def positive_float(name):
 
 def add_common(p):
     g = p.add_argument_group("common options")
-    g.add_argument("--out", type=Path, default=None, help="output directory (default: runs/<UTC timestamp>)")
+    g.add_argument("--out", type=Path, default=None, help="output folder, new or empty (default: a new runs/<UTC time>)")
+    g.add_argument("--force", action="store_true", help="let --out be a previous run's folder: its contents are deleted first")
     g.add_argument("--workers", type=int_at_least("--workers", 1), default=1, help="worker processes (default 1: in-process)")
     g.add_argument(
         "--backend", choices=("process", "ray"), default="process", help="parallel backend (ray: pip install 'pf_gym[ray]')"
@@ -59,7 +74,11 @@ def add_compare_options(p):
         help='a controller parameter of variant NAME (repeatable); value as in TOML ([3, 6], true, 0.5, "fast") '
         "or a bare string (fast)",
     )
-    g.add_argument("--keep-going", action="store_true", help="exit 0 even if episodes raised (they are saved as errors)")
+    g.add_argument(
+        "--keep-going",
+        action="store_true",
+        help="exit 0 even if some episodes raised (saved as errors; not when every episode did)",
+    )
 
 
 class UsageError(Exception):
@@ -67,9 +86,61 @@ class UsageError(Exception):
 
 
 def out_dir(args) -> Path:
-    from pf_gym.bench.io import default_out_dir
+    """The run's output folder, checked, created and claimed now (before any episode): ``--out`` or a new default.
 
-    return args.out if args.out is not None else default_out_dir()
+    A usage error names ``--out`` if the folder cannot be used (a file, below a
+    file, not creatable or writable, not empty without ``--force``, in use by
+    another run); see :func:`pf_gym.bench.io.claim_out_dir`. Calling it again
+    with the same ``args`` returns the same folder.
+    """
+    from pf_gym.bench import io
+
+    given = getattr(args, "out", None)
+    for path, owner in CLAIMED:
+        if owner is args:
+            return path
+    try:
+        if given is None:
+            path = io.default_out_dir(argv=sys.argv)
+        else:
+            path = io.claim_out_dir(given, force=bool(getattr(args, "force", False)), argv=sys.argv)
+    except io.OutDirError as e:
+        raise UsageError(f"--out: {e}" if given is not None else f"the default output folder: {e} (give --out)") from None
+    CLAIMED.append((path, args))
+    return path
+
+
+def finish(exit_status: int, state: str) -> None:
+    """Record the end of the command in every folder it claimed (``main`` calls it; see :func:`pf_gym.bench.io.finish_out_dir`)."""
+    from pf_gym.bench import io
+    from pf_gym.bench.signals import deferred
+
+    with deferred():
+        while CLAIMED:
+            path, _ = CLAIMED.pop()
+            io.finish_out_dir(path, state, exit_status)
+
+
+def saved_in() -> list:
+    """The folders claimed by this command that hold results (for messages)."""
+    from pf_gym.bench.io import MARKER
+
+    out = []
+    for path, _ in CLAIMED:
+        try:
+            if any(p.name != MARKER for p in Path(path).iterdir()):
+                out.append(path)
+        except OSError:
+            pass
+    return out
+
+
+def interrupted(out, what: str = "the finished episodes are saved") -> int:
+    """Say that the run was stopped and where its results are; returns the exit status (130, 143 or 129)."""
+    from pf_gym.bench import signals
+
+    print(f"{signals.reason()}: {what} in {out}", file=sys.stderr, flush=True)
+    return signals.exit_status()
 
 
 def say(args, *msg):
@@ -77,8 +148,12 @@ def say(args, *msg):
 
 
 def run(sc, args, desc=None, success=None):
-    from pf_gym.bench.runner import run_scenario
+    """Run scenario ``sc`` with the common options (``--workers`` capped at the number of episodes, saying so)."""
+    from pf_gym.bench.runner import capped_workers, run_scenario
 
+    n = capped_workers(sc, args.workers)
+    if n < args.workers:
+        print(f"--workers {args.workers}: using {n}, the number of episodes", file=sys.stderr, flush=True)
     try:
         return run_scenario(
             sc,
@@ -101,7 +176,7 @@ def overrides(sc, args, seeds=None):
 
 
 def report_errors(res, args, out) -> int:
-    """The exit status of a finished bench/montecarlo run: 1 if episodes raised (0 with --keep-going)."""
+    """The exit status of a finished bench/montecarlo run: 1 if episodes raised (0 with --keep-going), 1 if all did."""
     from pf_gym.bench.results import error_summary
 
     groups = error_summary(res.rows)
@@ -113,4 +188,7 @@ def report_errors(res, args, out) -> int:
         idx = g["episodes"]
         shown = ", ".join(map(str, idx[:8])) + (", …" if len(idx) > 8 else "")
         print(f"  {g['variant']}: {len(idx)} episode(s) [{shown}]: {g['failure']}", file=sys.stderr)
+    if n == len(res.rows):
+        print("every episode raised: nothing was measured (exit status 1 even with --keep-going)", file=sys.stderr)
+        return 1
     return 0 if args.keep_going else 1

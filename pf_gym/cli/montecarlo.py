@@ -9,6 +9,7 @@ from pf_gym.cli.common import (
     add_common,
     add_compare_options,
     int_at_least,
+    interrupted,
     out_dir,
     positive_float,
     report_errors,
@@ -23,7 +24,7 @@ def add_parser(sub) -> None:
         help="success rate from random starts",
         description="Random starts from the env's sampler; "
         "success = pose error below --tolerance and θ̇ at the profile before θf. Prints the success rate with a "
-        "95%% Wilson interval and saves the failures' seeds (failures.json).",
+        "95% Wilson interval and saves the failures' seeds (failures.json).",
     )
     m.add_argument("--starts", type=int_at_least("--starts", 1), required=True, help="number of random starts")
     m.add_argument("--reference", default="spatial", help="reference name (default spatial)")
@@ -48,6 +49,7 @@ def run_command(args) -> int:
     from pf_gym.bench import montecarlo as MC
     from pf_gym.bench.io import write_json
     from pf_gym.bench.results import save_run
+    from pf_gym.bench.signals import deferred
 
     try:
         sc = MC.montecarlo_scenario(
@@ -66,11 +68,12 @@ def run_command(args) -> int:
     out = out_dir(args)
     res = run(sc, args, desc="montecarlo", success=(args.tolerance, args.tolerance, args.theta_dot_tolerance))
     summary = MC.summarize(res, args.tolerance, args.theta_dot_tolerance)
-    save_run(res, out, figures=False, argv=sys.argv, extra={"montecarlo": {k: v for k, v in summary.items() if k != "failures"}})
-    write_json(out / "failures.json", summary["failures"])
+    with deferred():
+        extra = {"montecarlo": {k: v for k, v in summary.items() if k != "failures"}}
+        save_run(res, out, figures=False, argv=sys.argv, extra=extra)
+        write_json(out / "failures.json", summary["failures"])
     if not summary["starts"]:
-        print(f"interrupted before any start finished; nothing to report in {out}", file=sys.stderr)
-        return 130
+        return interrupted(out, "no start finished; nothing to report; the run's files are")
     lo, hi = summary["wilson95"]
     say(
         args,
@@ -86,8 +89,7 @@ def run_command(args) -> int:
     )
     say(args, f"{len(summary['failures'])} failures' seeds in {out / 'failures.json'}")
     if res.interrupted:
-        print(f"interrupted: the finished episodes are saved in {out}", file=sys.stderr)
-        return 130
+        return interrupted(out)
     return report_errors(res, args, out)
 
 
