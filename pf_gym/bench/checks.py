@@ -327,6 +327,8 @@ def check_tracking_convergence(factory=None, *, variant: str = "tracking", setti
 # --------------------------------------------------------------------------- all of them
 #: the roles the design checks exercise, and the built-in each defaults to
 ROLES = ("pose-following", "pose-following-local", "pose-tracking", "decoupled-pd")
+#: the ids of the design checks, in the order :func:`design_checks` runs them
+CHECK_IDS = ("D1", "D2", "D3", "D4", "D5", "D6")
 
 
 def design_checks(controllers: dict | None = None, settings: dict | None = None, only=None) -> list[dict]:

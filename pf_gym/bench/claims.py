@@ -385,8 +385,23 @@ def ordered(claims: list[dict]) -> list[dict]:
     return sorted(claims, key=_order)
 
 
+#: the result of a claim whose run was interrupted (or never started because of it): neither PASS nor FAIL
+NOT_EVALUATED = "not evaluated (interrupted)"
+
+
+def not_evaluated(kind: str, ids=()) -> list[dict]:
+    """Rows marked ``"interrupted": True`` (``passed`` ``None``) for the claims of a study ``kind``, or design checks ``ids``."""
+    table = {"stability": STUDY2, "tracking-vs-following": STUDY1}.get(kind)
+    why = "the run was interrupted before these numbers were complete"
+    if table is not None:
+        rows = [claim_row(cid, t, text, why, None, tests, NOT_EVALUATED) for cid, (t, text, tests) in table.items()]
+    else:
+        rows = [claim_row(cid, "design check", f"design check {cid}", why, None, CONTROLLER, NOT_EVALUATED) for cid in ids]
+    return [{**r, "interrupted": True} for r in rows]
+
+
 def result_text(c) -> str:
-    return {True: "PASS", False: "FAIL", None: "N/A"}[c.get("passed")]
+    return NOT_EVALUATED if c.get("interrupted") else {True: "PASS", False: "FAIL", None: "N/A"}[c.get("passed")]
 
 
 def claims_markdown(claims: list[dict]) -> str:

@@ -7,6 +7,7 @@ import time
 
 from pf_gym.cli.common import (
     add_common,
+    interrupted,
     out_dir,
     overrides,
     run,
@@ -36,53 +37,61 @@ def add_parser(sub) -> None:
 
 def run_command(args) -> int:
     from pf_gym.bench import claims as C
-    from pf_gym.bench.checks import design_checks
+    from pf_gym.bench.checks import CHECK_IDS, design_checks
     from pf_gym.bench.io import atomic_write_text, write_json
     from pf_gym.bench.report import metrics_table
     from pf_gym.bench.results import save_run
     from pf_gym.bench.scenarios import load_scenario
+    from pf_gym.bench.signals import deferred
 
     out = out_dir(args)
     studies = {"all": STUDIES, "checks": ()}.get(args.study, (args.study,))
-    all_claims, interrupted = [], False
+    all_claims, stopped = [], False
     for name in studies:
         sc = overrides(load_scenario(name), args)
-        res = run(sc, args, desc=name)
-        cl = C.check(res)
-        d = out / name if args.study == "all" else out
-        save_run(res, d, claims=cl, figures=not args.no_figures, argv=sys.argv)
-        labels = {v.name: v.display for v in sc.variants}
-        say(args, f"\n## {name}  ({len(res.rows)} episodes, {res.wall_time:.1f} s)\n")
-        say(args, metrics_table(res.rows, sc.kind, labels))
-        all_claims += cl
-        interrupted |= res.interrupted
-        if res.interrupted:
-            break
-    if args.study in ("all", "checks") and not interrupted:
-        t0 = time.perf_counter()
+        if stopped:  # not started: its claims are not evaluated
+            all_claims += C.not_evaluated(sc.kind)
+            continue
         try:
-            checks = design_checks()
-        except KeyboardInterrupt:
-            checks, interrupted = [], True
-        all_claims += checks
-        say(args, f"\n## Design checks  ({len(checks)} checks, {time.perf_counter() - t0:.1f} s)")
+            res = run(sc, args, desc=name)
+            stopped = res.interrupted
+            cl = C.not_evaluated(sc.kind) if res.interrupted else C.check(res)
+            all_claims += cl
+            save_run(res, out / name if args.study == "all" else out, claims=cl, figures=not args.no_figures, argv=sys.argv)
+            labels = {v.name: v.display for v in sc.variants}
+            say(args, f"\n## {name}  ({len(res.rows)} episodes, {res.wall_time:.1f} s)\n")
+            say(args, metrics_table(res.rows, sc.kind, labels))
+        except KeyboardInterrupt:  # a stop signal held while the files were written: they are complete
+            stopped = True
     if args.study in ("all", "checks"):
-        out.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(out / "claims.md", "# Claims check\n\n" + C.claims_markdown(all_claims) + "\n")
-        write_json(out / "claims.json", C.ordered(all_claims))
+        t0, checks = time.perf_counter(), []
+        for cid in CHECK_IDS:
+            try:
+                checks += C.not_evaluated("design", [cid]) if stopped else design_checks(only=[cid])
+            except KeyboardInterrupt:
+                stopped = True
+                checks += C.not_evaluated("design", [cid])
+        all_claims += checks
+        if not stopped or any(not c.get("interrupted") for c in checks):
+            say(args, f"\n## Design checks  ({len(checks)} checks, {time.perf_counter() - t0:.1f} s)")
+        with deferred():
+            atomic_write_text(out / "claims.md", "# Claims check\n\n" + C.claims_markdown(all_claims) + "\n")
+            write_json(out / "claims.json", C.ordered(all_claims))
     say(args, "\n## Claims (what each row tests; the evidence of every row is in claims.md)\n")
     say(args, C.claims_table(all_claims))
-    failed = [c["id"] for c in C.ordered(all_claims) if c["passed"] is False]
-    na = [c["id"] for c in C.ordered(all_claims) if c["passed"] is None]
-    n_ok = len(all_claims) - len(failed) - len(na)
+    rows = C.ordered(all_claims)
+    failed = [c["id"] for c in rows if c["passed"] is False]
+    skipped = [c["id"] for c in rows if c.get("interrupted")]
+    na = [c["id"] for c in rows if c["passed"] is None and not c.get("interrupted")]
+    n_ok = len(all_claims) - len(failed) - len(na) - len(skipped)
     say(
         args,
         f"\n{n_ok}/{len(all_claims)} checks pass"
         + (f"; not judged (metric not available): {na}" if na else "")
+        + (f"; {C.NOT_EVALUATED}: {skipped}" if skipped else "")
         + (f"; FAILED: {failed}" if failed else ""),
     )
     say(args, f"results in {out}")
-    if interrupted:
-        print(f"interrupted: the finished episodes are saved in {out}", file=sys.stderr)
-        return 130
+    if stopped:
+        return interrupted(out, "the finished episodes and checks are saved")
     return 1 if failed else 0
