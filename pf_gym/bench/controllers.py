@@ -264,9 +264,10 @@ def describe(controller, params: dict | None = None) -> dict:
 def check(controller, env, params: dict | None = None) -> dict:
     """Validate a controller before any episode: load it, construct it once for ``env``, check ``predict``.
 
-    Returns :func:`describe`'s provenance. For the learned kinds the model
-    file and Stable-Baselines3 must be present (the model itself is loaded
-    when the episodes run). Raises ``ValueError`` naming the spec.
+    Returns :func:`describe`'s provenance. For the learned kinds the model is
+    loaded and its controller built (Stable-Baselines3 must be present; a
+    damaged file, missing metadata or a model of the other kind fail here).
+    Raises ``ValueError`` naming the spec.
     """
     params = dict(params or {})
     if isinstance(controller, str):
@@ -281,6 +282,14 @@ def check(controller, env, params: dict | None = None) -> dict:
                 _sb3()
             except ImportError as e:
                 raise ValueError(f"controller {controller!r} needs stable-baselines3 (pip install 'pf_gym[rl]'): {e}") from None
+            try:  # loaded and built once, so that a damaged or wrong model fails here, not in every episode
+                rl.load_controller(kind, path, env)
+            except (ValueError, FileNotFoundError) as e:
+                raise ValueError(f"controller {controller!r}: {e}") from None
+            except Exception as e:  # noqa: BLE001
+                raise ValueError(
+                    f"controller {controller!r}: the model at {path!r} cannot be used: {type(e).__name__}: {e}"
+                ) from None
             return describe(controller, params)
     try:
         resolve(controller, env, **params)

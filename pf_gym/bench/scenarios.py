@@ -357,8 +357,15 @@ def load_scenario(name_or_path) -> Scenario:
         path = Path(s)
         if not path.is_file():
             raise ValueError(f"scenario file {s!r} does not exist")
-        text = path.read_text(encoding="utf-8")
         source = str(path)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except UnicodeDecodeError as e:
+            raise ValueError(
+                f"scenario file {s!r} is not UTF-8 text (byte {e.object[e.start]:#04x} at offset {e.start})"
+            ) from None
+        except OSError as e:
+            raise ValueError(f"cannot read the scenario file {s!r}: {e.strerror or e}") from None
     else:
         raise ValueError(f"unknown scenario {s!r}; valid names: {builtin_names()} (or a path to a .toml file)")
     try:

@@ -28,7 +28,6 @@ Compilation and the first resets happen before timing.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import sys
@@ -116,8 +115,11 @@ def parse_args(argv=None) -> Args:
         seconds, repeats = min(seconds, 0.25), min(repeats, 2)
     if not sizes or any(s < 1 for s in sizes):
         ap.error("--sizes must be integers >= 1")
-    if not seconds > 0 or repeats < 1 or (ns.steps is not None and ns.steps < 1) or ns.threads < 1:
-        ap.error("--seconds must be > 0, --repeats, --steps and --threads >= 1")
+    if not 0 < seconds <= MAX_SECONDS:
+        ap.error(f"--seconds must be a number in (0, {MAX_SECONDS:g}] (timed seconds per block), got {ns.seconds!r}")
+    if repeats < 1 or (ns.steps is not None and ns.steps < 1) or ns.threads < 1:
+        ap.error(f"--repeats, --steps and --threads must be >= 1, got {repeats}, {ns.steps} and {ns.threads}")
+    _check_names(ap, ns)
     return Args(
         sizes=sizes,
         seconds=seconds,
@@ -130,6 +132,32 @@ def parse_args(argv=None) -> Args:
         check=ns.check,
         quick=ns.quick,
     )
+
+
+#: the longest timed block (``--seconds``): an hour
+MAX_SECONDS = 3600.0
+
+
+def _check_names(ap, ns) -> None:
+    """``--reference`` and ``--profile`` among the built-in names, ``--json`` writable: before any row is timed."""
+    from baselines.profiles import PRESETS
+    from pf_gym.model.references import REFERENCES
+
+    if ns.reference not in REFERENCES:
+        ap.error(f"--reference: unknown reference {ns.reference!r}; valid names: {sorted(REFERENCES)}")
+    if ns.profile not in PRESETS:
+        ap.error(f"--profile: unknown profile {ns.profile!r}; valid names: {sorted(PRESETS)}")
+    if ns.json is not None:
+        path = os.path.abspath(ns.json)
+        if os.path.isdir(path):
+            ap.error(f"--json: {ns.json!r} is a folder; give a file name")
+        probe = f"{path}.{os.getpid()}.probe"
+        try:
+            with open(probe, "w"):
+                pass
+            os.unlink(probe)
+        except OSError as e:
+            ap.error(f"--json: cannot write {ns.json!r}: {e.strerror or e}")
 
 
 def machine() -> dict:
@@ -231,8 +259,9 @@ def _controller(env, args: Args):
     return lambda obs: ctrl.predict(obs)[0]
 
 
-def run(args: Args, out=sys.stdout) -> tuple[dict, list[Row]]:
+def run(args: Args, out=None) -> tuple[dict, list[Row]]:
     """Time every row; print each as it completes. Returns ``(machine(), rows)`` (the harness rows in ``machine()["harness"]``)."""
+    out = sys.stdout if out is None else out
     import gymnasium as gym
 
     import pf_gym  # noqa: F401  (registers the env ids)
@@ -305,8 +334,9 @@ def main(argv=None) -> int:
     info, rows = run(args)
     missed = [r for r in rows if r.ok is False] + [Row(h["case"], h["n"], 0.0) for h in info["harness"] if h["ok"] is False]
     if args.json:
-        with open(args.json, "w") as f:
-            json.dump({"machine": info, "args": asdict(args), "rows": [asdict(r) for r in rows]}, f, indent=2)
+        from pf_gym.bench.io import write_json
+
+        write_json(args.json, {"machine": info, "args": asdict(args), "rows": [asdict(r) for r in rows]})
     if missed:
         print(f"{len(missed)} target(s) missed: " + "; ".join(f"{r.case} N={r.n}" for r in missed))
     return 1 if (args.check and missed) else 0

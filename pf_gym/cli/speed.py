@@ -17,5 +17,8 @@ def run_command(args) -> int:
     except ModuleNotFoundError:
         print("pf-gym speed: pf_gym.bench.speed is not available in this installation", file=sys.stderr)
         return 2
-    rc = speed.main(args.args)
+    try:
+        rc = speed.main(args.args)
+    except SystemExit as e:  # its argument parser: --help (0) or a usage error (2)
+        return e.code if isinstance(e.code, int) else (0 if e.code is None else 2)
     return int(rc or 0)

@@ -68,11 +68,34 @@ def save_model(model, path: str, meta: dict) -> str:
     return str(path) if str(path).endswith(".zip") else f"{path}.zip"
 
 
+#: the metadata every model needs, and what each kind adds
+META_KEYS = {None: ("kind", "algo"), "learned-theta": ("policy_config",), "sb3": ("obs_scale", "action_low", "action_high")}
+
+
+def check_meta(meta: dict, path) -> None:
+    """``ValueError`` naming ``path`` and the key if ``meta`` lacks what loading needs (:data:`META_KEYS`)."""
+    need = META_KEYS[None] + META_KEYS.get(meta.get("kind"), ())
+    missing = [k for k in need if k not in meta]
+    if missing:
+        raise ValueError(
+            f"{os.fspath(path)!r}: its pf_gym metadata lacks {missing} (has {sorted(meta)}); save it with pf_gym.rl.save_model"
+        )
+    if str(meta["algo"]).lower() not in ALGOS:
+        raise ValueError(f"{os.fspath(path)!r}: its metadata names the algorithm {meta['algo']!r}; expected one of {list(ALGOS)}")
+
+
 def load_model(path: str):
-    """``(model, meta)`` of a model saved with :func:`save_model` (on the CPU)."""
+    """``(model, meta)`` of a model saved with :func:`save_model` (on the CPU); a model that cannot be loaded is a ``ValueError`` naming it."""
     meta = read_meta(path)
-    cls = algo_class(meta.get("algo", ""))
-    model = cls.load(path, device="cpu")
+    check_meta(meta, path)
+    cls = algo_class(meta["algo"])
+    try:
+        model = cls.load(path, device="cpu")
+    except Exception as e:  # noqa: BLE001 - torch and SB3 raise many kinds for a damaged file
+        first = str(e).strip().split(". ")[0].splitlines()[0] if str(e).strip() else ""
+        raise ValueError(
+            f"{os.fspath(path)!r}: cannot load its weights ({type(e).__name__}: {first}); is the file damaged?"
+        ) from None
     return model, meta
 
 
