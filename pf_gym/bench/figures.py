@@ -69,17 +69,29 @@ def theta_windows(scenario) -> list[tuple[float, float]]:
     return out
 
 
-def _frames3d(ax, tr, n=8, length=0.35, t_max=None):
-    """Body-axis triads (x red, y green, z blue) at ``n`` instants of the recorded trajectory."""
-    t = tr["t"]
-    sel = t <= (t_max if t_max is not None else t[-1])
-    idx = np.unique(np.linspace(0, max(int(sel.sum()) - 1, 0), n).astype(int))
+#: body-axis triads of Fig. 1a per motion, drawn during the approach only (before this fraction of t_conv)
+TRIADS, TRIAD_SPAN, TRIAD_LENGTH = 3, 0.6, 0.2
+
+
+def triad_times(t, t_conv, n: int = TRIADS, span: float = TRIAD_SPAN) -> np.ndarray:
+    """Indices into ``t`` of the ``n`` body-axis triads of a motion: evenly spread over ``[0, span · t_conv]``.
+
+    Kept out of the convergence region, where every motion ends on the same
+    stretch of the path and the triads would pile up.
+    """
+    t = np.asarray(t)
+    k = max(int(np.searchsorted(t, span * t_conv, side="right")) - 1, 0)
+    return np.unique(np.linspace(0, k, n).round().astype(int))
+
+
+def _frames3d(ax, tr, idx, length=TRIAD_LENGTH):
+    """Body-axis triads (x red, y green, z blue) at the recorded instants ``idx``."""
     p, q = tr["state"][idx, P], tr["state"][idx, Q]
     for k, c in enumerate(("r", "g", "b")):
         e = np.zeros(3)
         e[k] = length
         d = quat.rotate(q, e)
-        ax.quiver(p[:, 0], p[:, 1], p[:, 2], d[:, 0], d[:, 1], d[:, 2], color=c, linewidth=1.0, arrow_length_ratio=0.0)
+        ax.quiver(p[:, 0], p[:, 1], p[:, 2], d[:, 0], d[:, 1], d[:, 2], color=c, linewidth=0.8, arrow_length_ratio=0.0)
 
 
 def _ref3d(ax, ref):
@@ -89,6 +101,35 @@ def _ref3d(ax, ref):
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
+
+
+def motions_plot(result, profiles):
+    """Fig. 1a: the motions from every start per profile, until θ_conv + 1 s, with a few body-axis triads."""
+    sc = result.scenario
+    ref = _reference(result)
+    labels = {v.name: v.display for v in sc.variants}
+    starts = [st.name for st in sc.starts]
+    fig = _figure(6.0 * len(profiles), 6.2)
+    for j, p in enumerate(profiles):
+        ax = fig.add_subplot(1, len(profiles), j + 1, projection="3d")
+        _ref3d(ax, ref)
+        for r, tr in _episodes(result, p):
+            c = COLORS[starts.index(r["start"]) % len(COLORS)]
+            t_end = (r["time_converged"] or tr["t"][-1]) + 1.0
+            sel = tr["t"] <= t_end
+            xyz = tr["state"][sel, :3]
+            ax.plot(xyz[:, 0], xyz[:, 1], xyz[:, 2], color=c, lw=1.6, label=f"start {r['start']}")
+            ax.scatter(*xyz[0], color=c, s=25)
+            _frames3d(ax, tr, triad_times(tr["t"], r["time_converged"] or 8.0))
+        ax.set_title(labels.get(p, p), fontsize=10)
+        ax.view_init(elev=22, azim=-60)
+        if j == 0:
+            ax.legend(loc="upper left", fontsize=8)
+    fig.suptitle(
+        "Motions from each start until they reach the path (θ_conv + 1 s); body axes x/y/z in red/green/blue on the approach",
+        fontsize=11,
+    )
+    return fig
 
 
 def stability_figures(result, out_dir) -> list[Path]:
@@ -103,26 +144,7 @@ def stability_figures(result, out_dir) -> list[Path]:
     profiles = [p for p in s["profiles"] if _episodes(result, p)]
     # (a) motions from every start, per profile
     if profiles:
-        fig = _figure(6.0 * len(profiles), 6.2)
-        for j, p in enumerate(profiles):
-            ax = fig.add_subplot(1, len(profiles), j + 1, projection="3d")
-            _ref3d(ax, ref)
-            for r, tr in _episodes(result, p):
-                c = COLORS[starts.index(r["start"]) % len(COLORS)]
-                t_end = (r["time_converged"] or tr["t"][-1]) + 1.0
-                sel = tr["t"] <= t_end
-                xyz = tr["state"][sel, :3]
-                ax.plot(xyz[:, 0], xyz[:, 1], xyz[:, 2], color=c, lw=1.6, label=f"start {r['start']}")
-                ax.scatter(*xyz[0], color=c, s=25)
-                _frames3d(ax, tr, n=6, t_max=r["time_converged"] or 8.0)
-            ax.set_title(labels.get(p, p), fontsize=10)
-            ax.view_init(elev=22, azim=-60)
-            if j == 0:
-                ax.legend(loc="upper left", fontsize=8)
-        fig.suptitle(
-            "Motions from each start until they reach the path (θ_conv + 1 s); body axes x/y/z in red/green/blue", fontsize=11
-        )
-        paths.append(_save(fig, out_dir / "fig1a_motions.png"))
+        paths.append(_save(motions_plot(result, profiles), out_dir / "fig1a_motions.png"))
         # (b) θ̇ against the profile
         fig = _figure(5.0 * len(profiles), 4.0)
         axes = fig.subplots(1, len(profiles), sharey=True, squeeze=False)[0]
@@ -159,7 +181,7 @@ def stability_figures(result, out_dir) -> list[Path]:
         ):
             xyz = tr["state"][:, P]
             ax.plot(xyz[:, 0], xyz[:, 1], xyz[:, 2], color=c, lw=1.5, label=lab)
-            _frames3d(ax, tr, n=9, t_max=8.0)
+            _frames3d(ax, tr, triad_times(tr["t"], 8.0, n=9, span=1.0), length=0.35)
         ax.scatter(*ta["state"][0, :3], color="k", s=30)
         ax.set_title(f"start {ra['start']}: q_e,w(0) = {rr['start_qe_scalar']:+.2f}", fontsize=10)
         ax.legend(loc="upper left", fontsize=8)
@@ -184,14 +206,22 @@ def stability_figures(result, out_dir) -> list[Path]:
 
 
 def comparison_figure(result, out_dir, name: str = "fig2_tracking_vs_following.png", quaternions: bool = True) -> list[Path]:
-    """Fig. 2 analog (or a generic comparison): top view, θ̇(t), d⊥ and q (or ‖p_e‖) against arc length."""
+    """Fig. 2 analog (or a generic comparison) saved as ``out_dir/name`` (:func:`comparison_plot`)."""
+    fig = comparison_plot(result, quaternions)
+    return [] if fig is None else [_save(fig, Path(out_dir) / name)]
+
+
+def comparison_plot(result, quaternions: bool = True):
+    """Fig. 2 analog: top view, θ̇(t), d⊥ and q (or ‖p_e‖) against arc length; every mark in a legend. ``None`` without data."""
+    from matplotlib.patches import Patch
+
     sc = result.scenario
     ref = _reference(result)
     labels = {v.name: v.display for v in sc.variants}
     wins = theta_windows(sc)
     variants = [v.name for v in sc.variants if _episodes(result, v.name)]
     if not variants:
-        return []
+        return None
     fig = _figure(13, 10.5)
     gs = fig.add_gridspec(3, 2, height_ratios=(1.1, 1, 1))
     top = fig.add_subplot(gs[0, :])
@@ -248,8 +278,8 @@ def comparison_figure(result, out_dir, name: str = "fig2_tracking_vs_following.p
     sw = [(float(ref.arc_length(lo)), float(ref.arc_length(hi))) for lo, hi in wins]
     panels = (a_d, a_q1, a_q2) if quaternions else (a_d,)
     for a in panels:
-        for lo, hi in sw:
-            a.axvspan(lo, hi, color="gold", alpha=0.3)
+        for k, (lo, hi) in enumerate(sw):
+            a.axvspan(lo, hi, color="gold", alpha=0.3, label="disturbance window" if k == 0 else None)
     if quaternions:
         sr = ref.arc_length(np.linspace(ref.theta0, ref.thetaf, 600))
         qr = ref.attitude(np.linspace(ref.theta0, ref.thetaf, 600))
@@ -268,11 +298,18 @@ def comparison_figure(result, out_dir, name: str = "fig2_tracking_vs_following.p
             a.set_xlabel("t [s]")
     for a in (a_th, a_d, a_q1, a_q2):
         a.grid(alpha=0.3)
-    a_th.legend(fontsize=7, loc="center right")
+    handles, _ = a_th.get_legend_handles_labels()
+    if wins:
+        handles.append(Patch(color="0.5", alpha=0.25, label="inside the disturbance window"))
+    a_th.legend(handles=handles, fontsize=7, loc="center right")
+    for a in panels:  # the variants' colours are in the θ̇ panel's legend
+        keep = [(h, lab) for h, lab in zip(*a.get_legend_handles_labels()) if lab in ("reference", "disturbance window")]
+        if keep:
+            a.legend(*zip(*keep), fontsize=7)
     fig.suptitle(
         f"{sc.name}: " + ("pose-tracking vs pose-following under the disturbance" if quaternions else "comparison"), fontsize=11
     )
-    return [_save(fig, Path(out_dir) / name)]
+    return fig
 
 
 def make_figures(result, out_dir) -> list[Path]:
