@@ -62,11 +62,12 @@ def main(argv=None) -> str:
 
     import pf_gym  # noqa: F401  (registers the env ids)
     from pf_gym import rl
+    from pf_gym.rl import training
 
-    args = rl.parse_dataclass(Args, argv)
+    args = training.parse_dataclass(Args, argv)
     env_id = rl.FULL_ENV_ID
-    hyper = rl.load_hyperparams(args.hyperparams, args.algo, env_id)
-    env_kwargs = {**hyper.get("env_kwargs", {}), **rl.parse_env_kwargs(args.env_kwargs)}
+    hyper = training.load_hyperparams(args.hyperparams, args.algo, env_id)
+    env_kwargs = {**hyper.get("env_kwargs", {}), **training.parse_env_kwargs(args.env_kwargs)}
     eval_kwargs = {**env_kwargs, **hyper.get("eval_env_kwargs", {})}
     total = args.timesteps or int(hyper["n_timesteps"])
     n_envs = args.n_envs or int(hyper.get("n_envs", 1))
@@ -86,8 +87,8 @@ def main(argv=None) -> str:
         "action_high": space.high.tolist(),
     }
     probe.close()
-    venv = rl.make_vec_env(env_id, n_envs, args.seed, env_kwargs, vec=args.vec, wrapper=wrap)
-    model = rl.build_model(args.algo, venv, hyper, args.seed, os.path.join(out, "tb") if args.tensorboard else None)
+    venv = training.make_vec_env(env_id, n_envs, args.seed, env_kwargs, vec=args.vec, wrapper=wrap)
+    model = training.build_model(args.algo, venv, hyper, args.seed, os.path.join(out, "tb") if args.tensorboard else None)
     seeds = range(args.eval_seed, args.eval_seed + args.eval_episodes)
     eval_env = gym.make(env_id, **eval_kwargs)
 
@@ -98,9 +99,9 @@ def main(argv=None) -> str:
         return {"mean_score": mean, "ci95": half, "scores": scores}
 
     history: list = []
-    callbacks = [rl.seeded_eval_callback(evaluate, args.eval_freq, os.path.join(out, "best_model.zip"), meta, history)]
+    callbacks = [training.seeded_eval_callback(evaluate, args.eval_freq, os.path.join(out, "best_model.zip"), meta, history)]
     if args.progress:
-        callbacks.append(rl.progress_callback(total))
+        callbacks.append(training.progress_callback(total))
     print(f"training {args.algo} on {env_id} (full action) for {total} steps ({n_envs} {args.vec} envs) -> {out}", flush=True)
     t0 = time.time()
     model.learn(total_timesteps=total, callback=callbacks)
@@ -122,7 +123,7 @@ def main(argv=None) -> str:
         "timesteps": int(model.num_timesteps),
         "n_envs": n_envs,
         "wall_time_s": round(wall, 1),
-        "versions": rl.versions(),
+        "versions": training.versions(),
     }
     with open(os.path.join(out, "config.json"), "w") as fh:
         json.dump(config, fh, indent=2, default=str)

@@ -48,11 +48,12 @@ def main(argv=None) -> str:
 
     import pf_gym  # noqa: F401  (registers the env ids)
     from pf_gym import rl
+    from pf_gym.rl import training
 
-    args = rl.parse_dataclass(Args, argv)
+    args = training.parse_dataclass(Args, argv)
     env_id = rl.THETA_ENV_ID
-    hyper = rl.load_hyperparams(args.hyperparams, args.algo, env_id)
-    env_kwargs = {**hyper.get("env_kwargs", {}), **rl.parse_env_kwargs(args.env_kwargs)}
+    hyper = training.load_hyperparams(args.hyperparams, args.algo, env_id)
+    env_kwargs = {**hyper.get("env_kwargs", {}), **training.parse_env_kwargs(args.env_kwargs)}
     eval_kwargs = {**env_kwargs, **hyper.get("eval_env_kwargs", {})}
     total = args.timesteps or int(hyper["n_timesteps"])
     n_envs = args.n_envs or int(hyper.get("n_envs", 1))
@@ -69,12 +70,12 @@ def main(argv=None) -> str:
         "policy_config": probe.unwrapped.policy_config(),
     }
     probe.close()
-    venv = rl.make_vec_env(env_id, n_envs, args.seed, env_kwargs, vec=args.vec)
-    model = rl.build_model(args.algo, venv, hyper, args.seed, os.path.join(out, "tb") if args.tensorboard else None)
+    venv = training.make_vec_env(env_id, n_envs, args.seed, env_kwargs, vec=args.vec)
+    model = training.build_model(args.algo, venv, hyper, args.seed, os.path.join(out, "tb") if args.tensorboard else None)
     seeds = range(args.eval_seed, args.eval_seed + args.eval_episodes)
     history: list = []
     callbacks = [
-        rl.seeded_eval_callback(
+        training.seeded_eval_callback(
             lambda m: rl.evaluate_theta_model(m, eval_kwargs, seeds),
             args.eval_freq,
             os.path.join(out, "best_model.zip"),
@@ -83,7 +84,7 @@ def main(argv=None) -> str:
         )
     ]
     if args.progress:
-        callbacks.append(rl.progress_callback(total))
+        callbacks.append(training.progress_callback(total))
     print(f"training {args.algo} on {env_id} for {total} steps ({n_envs} {args.vec} envs) -> {out}", flush=True)
     t0 = time.time()
     model.learn(total_timesteps=total, callback=callbacks)
@@ -104,7 +105,7 @@ def main(argv=None) -> str:
         "timesteps": int(model.num_timesteps),
         "n_envs": n_envs,
         "wall_time_s": round(wall, 1),
-        "versions": rl.versions(),
+        "versions": training.versions(),
     }
     with open(os.path.join(out, "config.json"), "w") as fh:
         json.dump(config, fh, indent=2, default=str)

@@ -131,7 +131,9 @@ def parse_dataclass(cls, argv=None, description: str | None = None):
         tp = hints[f.name]
         opt = "--" + f.name.replace("_", "-")
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
-        help_ = f.metadata.get("help", "") + f" (default: {default!r})"
+        help_ = f.metadata.get("help", "")
+        if default is not None and "default" not in help_:  # "default from the YAML" says it already
+            help_ += f" (default: {default!r})"
         args = typing.get_args(tp)
         base = next((a for a in args if a is not type(None)), tp) if args and typing.get_origin(tp) is not list else tp
         if base is bool:
