@@ -346,6 +346,22 @@ def test_an_interrupted_reproduce_reports_claims_not_evaluated(tmp_path, capsys,
     assert "FAIL" not in (out / "claims.md").read_text()
 
 
+def test_sigterm_during_the_design_checks_keeps_those_done(tmp_path, proc):
+    out = tmp_path / "checks"
+    p = proc(["reproduce", "checks", "--out", out, "--quiet"])
+    t0 = time.monotonic()
+    while not (out / ".pf-gym-run.json").exists():  # the command has started (the checks take about 10 s)
+        assert p.p.poll() is None and time.monotonic() - t0 < 240, p.err()
+        time.sleep(0.05)
+    time.sleep(1.0)
+    os.kill(p.p.pid, signal.SIGTERM)
+    assert p.finish() == 143, p.err()[-2000:]
+    claims = json.loads((out / "claims.json").read_text())
+    assert [c["id"] for c in claims] == ["D1", "D2", "D3", "D4", "D5", "D6"]
+    assert claims[-1].get("interrupted") and all(c.get("interrupted") or c["passed"] is True for c in claims)
+    assert "FAIL" not in p.out() and f"stopped by SIGTERM: the finished episodes and checks are saved in {out}" in p.err()
+
+
 # --------------------------------------------------------------------------- 9: nothing left to one episode
 def test_every_episode_raising_is_an_error_even_with_keep_going(tmp_path, capsys):
     f = tmp_path / "bad_ctrl.py"
