@@ -9,6 +9,7 @@ from pf_gym.cli.common import (
     add_common,
     add_compare_options,
     int_at_least,
+    interrupted,
     out_dir,
     overrides,
     report_errors,
@@ -89,8 +90,7 @@ def run_command(args) -> int:
         say(args, "\n" + extra["tuned"]["text"])
     say(args, f"results in {out}")
     if res.interrupted:
-        print(f"interrupted: the finished episodes are saved in {out}", file=sys.stderr)
-        return 130
+        return interrupted(out)
     status = report_errors(res, args, out)
     differ = [n for n, c in (extra or {}).get("tuned", {}).get("controllers", {}).items() if c["reproduced"] is False]
     if differ:
