@@ -385,7 +385,7 @@ def test_a_start_the_env_rejects_fails_before_any_episode(tmp_path, capsys, no_e
     assert rc == 2 and "start 'fast-start'" in err and "'v'" in err and "divergence limit" in err
     assert not list((tmp_path / "runs").iterdir())  # the default folder, made before the check, is not left behind
     rc, _, err = run(["montecarlo", "--starts", "4", "--radius", "5000", "--out", tmp_path / "m", "--quiet"], capsys)
-    assert rc == 2 and "start 'random', seed 0" in err and "exceeds the divergence limit" in err
+    assert rc == 2 and "start 'random', seed 0" in err and "random_start['radius']" in err and "use a radius <=" in err
 
 
 def test_a_scenario_file_that_is_not_utf8_is_named(tmp_path, capsys):

@@ -327,6 +327,14 @@ def board_of(result: SuiteResult, prepared: list, argv=None, wall_time: float | 
 
 
 def write_leaderboard(board: dict, out) -> dict:
+    """``leaderboard.json`` and ``leaderboard.md`` into ``out``; a stop signal waits until both are written."""
+    from pf_gym.bench.signals import deferred
+
+    with deferred():
+        return _write_leaderboard(board, out)
+
+
+def _write_leaderboard(board: dict, out) -> dict:
     out = Path(out)
     return {
         "leaderboard.json": io.write_json(out / "leaderboard.json", board),

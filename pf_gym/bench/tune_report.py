@@ -184,6 +184,14 @@ def history_figure(result: TuneResult, path) -> Path:
 
 
 def write_outputs(result: TuneResult, out_dir, argv=None) -> tuple[dict, dict]:
+    """tuned.json (or tuned.partial.json), summary.md and history.png; a stop signal waits until all are written."""
+    from pf_gym.bench.signals import deferred
+
+    with deferred():
+        return _write_outputs(result, out_dir, argv)
+
+
+def _write_outputs(result: TuneResult, out_dir, argv=None) -> tuple[dict, dict]:
     """Write ``tuned.json`` (``tuned.partial.json`` for an interrupted run), ``summary.md`` and ``history.png``;
     returns ``({name: path}, the tuned.json document)``."""
     out = Path(out_dir)

@@ -9,6 +9,7 @@ from pf_gym.cli.common import (
     add_common,
     add_compare_options,
     int_at_least,
+    interrupted,
     out_dir,
     report_errors,
     say,
@@ -22,7 +23,7 @@ def add_parser(sub) -> None:
         description="Run the test seeds of every task (pf_gym/bench/tasks/*.toml) for every controller with common "
         "random numbers; write leaderboard.md, leaderboard.json, a Pareto plot per task and a rank heat map into --out, "
         "and each task's results as a harness run in --out/TASK (pf-gym rerun --out/TASK). Exit status 1 if an episode "
-        "raised (after everything is saved; --keep-going: 0), 2 on bad arguments, 130 on Ctrl-C.",
+        "raised (after everything is saved; --keep-going: 0), 2 on bad arguments, 130 on Ctrl-C, 143 on SIGTERM, 129 on SIGHUP (the finished tasks are saved).",
     )
     s.add_argument("--list", action="store_true", help="print the tasks, one a line, and exit")
     s.add_argument("--tasks", default=None, help="comma-separated task names or task files (default: all)")
@@ -102,8 +103,7 @@ def run_command(args) -> int:
     say(args, checks_markdown(board))
     say(args, f"\nresults in {out}")
     if result.interrupted:
-        print(f"interrupted: the finished tasks and episodes are saved in {out}", file=sys.stderr)
-        return 130
+        return interrupted(out, "the finished tasks and episodes are saved")
     status = 0
     for tr in result.tasks:
         status = max(status, report_errors(tr.run, args, tr.out))

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from pf_gym.cli.common import UsageError, add_common, add_compare_options, int_at_least, out_dir, say
+from pf_gym.cli.common import UsageError, add_common, add_compare_options, int_at_least, interrupted, out_dir, say
 
 
 def add_parser(sub) -> None:
@@ -101,8 +101,7 @@ def run_command(args) -> int:
     say(args, table(doc))
     say(args, f"\nresults in {out} ({', '.join(paths)})")
     if res.interrupted:
-        print(f"interrupted: the finished trials are saved in {out / doc_name}", file=sys.stderr)
-        return 130
+        return interrupted(out / doc_name, "the finished trials are saved")
     status = 0
     for r in res.results:
         fails = [h for h in r.history if h["state"] == "FAIL"]
