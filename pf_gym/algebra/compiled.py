@@ -22,6 +22,10 @@ from pf_gym._cache import purge_stale
 
 purge_stale()  # numba's cache does not see changes in other modules: start afresh when any source changed
 NJIT = dict(cache=True, nogil=True, error_model="numpy")
+#: for kernels that allocate nothing: no reference counting of the arrays they take and index (numba
+#: counts every array argument and view with an atomic operation; in a per-body kernel that is about
+#: half the time). Callers allocate; such a kernel takes its scratch arrays as arguments.
+NJIT_NORC = dict(NJIT, _nrt=False)
 
 
 @nb.njit(inline="always")

@@ -102,20 +102,31 @@ def infos_from_aux(aux: np.ndarray, rows: np.ndarray | None = None) -> dict:
     """Batched ``info`` (Gymnasium's vector convention: arrays over bodies plus ``_key`` masks).
 
     With ``rows`` (bool mask) only those bodies carry values; the others hold
-    zeros (``None`` for object arrays) and their mask entry is ``False``.
+    zeros (``None`` for object arrays) and their mask entry is ``False``. The
+    float columns are copied in one pass (rows of one transposed copy) and the
+    masks are rows of one array, so the cost does not grow with the key count.
     """
     n = aux.shape[0]
     info = {}
-
-    def put(key, value):
-        if rows is not None:
-            value[~rows] = None if value.dtype == object else 0
-        info[key] = value
-        info["_" + key] = np.ones(n, dtype=bool) if rows is None else rows.copy()
-
+    cols = np.ascontiguousarray(aux[:, : K.A_DIST].T)  # (len(INFO_SCALARS), n): one copy for every float key
+    if rows is None:
+        masks = np.ones((len(INFO_KEYS), n), dtype=bool)
+    else:
+        cols[:, ~rows] = 0.0
+        masks = np.repeat(rows[None], len(INFO_KEYS), axis=0)
     for col, key in enumerate(INFO_SCALARS):
-        put(key, aux[:, col].copy())
-    put("disturbance", aux[:, K.AUX_DIST].copy())
-    put("action_clipped", aux[:, K.A_CLIP] > 0.0)
-    put("failure", _FAILURE_NAMES[aux[:, K.A_FAIL].astype(np.intp)])
+        info[key] = cols[col]
+        info["_" + key] = masks[col]
+    j = len(INFO_SCALARS)
+    dist_ = aux[:, K.AUX_DIST].copy()
+    clip = aux[:, K.A_CLIP] > 0.0
+    codes = aux[:, K.A_FAIL]
+    failure = _FAILURE_NAMES[codes.astype(np.intp)] if codes.any() else np.full(n, "", dtype=object)
+    if rows is not None:
+        dist_[~rows] = 0.0
+        clip[~rows] = False
+        failure[~rows] = None
+    for k, (key, value) in enumerate((("disturbance", dist_), ("action_clipped", clip), ("failure", failure))):
+        info[key] = value
+        info["_" + key] = masks[j + k]
     return info

@@ -42,7 +42,8 @@ import math
 import numba as nb
 import numpy as np
 
-from pf_gym.algebra.compiled import NJIT, qmul, qrot, qrot_inv, vadd, vnorm, vsub
+from pf_gym.algebra.compiled import NJIT, NJIT_NORC, qmul, qrot_inv, vadd, vnorm, vsub
+from pf_gym.envs.inputs import applied_wrench, to_world
 from pf_gym.envs.layout import (  # noqa: F401 - re-exported: the layouts of the step
     A_AD,
     A_AE,
@@ -87,6 +88,7 @@ from pf_gym.envs.layout import (  # noqa: F401 - re-exported: the layouts of the
     TIMING_T,
     TIMING_THETA_START,
     Bodies,
+    BodyArrays,
     step_config,
 )
 from pf_gym.model import disturbances as D
@@ -94,7 +96,7 @@ from pf_gym.model.dynamics import NU, NX, THETA, THETA_DOT, X_P, X_Q, X_V, X_W, 
 from pf_gym.model.errors import body_error, error_scalars, transverse_sq
 from pf_gym.model.random_specs import wind_force
 from pf_gym.model.references import table as T
-from pf_gym.model.references.table import NCH, closest_point, eval_into
+from pf_gym.model.references.table import NCH, closest_point, eval_consistent, eval_into
 
 #: the closest-point search at reset: half window as a fraction of the domain, and its coarse samples
 TUBE_RESET_WINDOW, TUBE_RESET_COARSE = 0.25, 256
@@ -104,20 +106,38 @@ TUBE_STEP_WINDOW, TUBE_STEP_COARSE = 0.02, 8
 
 # --- compiled ------------------------------------------------------------------------------------
 @nb.njit(inline="always")
-def _to_world(frame, vec, q, qd):
-    if frame == D.FRAME_BODY:
-        return qrot(q, vec)
-    if frame == D.FRAME_PATH:
-        return qrot(qd, vec)
-    return vec
+def body_arrays(b):
+    """The arrays of a :class:`Bodies` as a :data:`BodyArrays` named tuple (no copies)."""
+    return BodyArrays(
+        b.x,
+        b.t,
+        b.mass,
+        b.J,
+        b.Jinv,
+        b.timing,
+        b.pulses,
+        b.wind,
+        b.noise,
+        b.obs_noise,
+        b.delay,
+        b.delay_head,
+        b.obs,
+        b.aux,
+        b.reward,
+        b.terminated,
+        b.truncated,
+    )
 
 
-@nb.njit(**NJIT)
+@nb.njit(inline="always")
 def observe_row(x, t, r, obs, aux, obs_noise):
-    """Fill one observation row and the error columns of ``aux`` from state ``x``.
+    """Fill one observation row and the error columns of ``aux`` from state ``x``; return the observed error.
 
     ``obs_noise`` (12,) perturbs the *observed* state (p, ṗ, attitude as a small
-    rotation vector applied on the left, ω); the true state is untouched.
+    rotation vector applied on the left, ω); the true state is untouched. The
+    return value is :func:`pf_gym.model.errors.body_error` of the observed state
+    (before :func:`clip_obs`), which a fused controller reuses
+    (:mod:`pf_gym.envs.loop`). ``r`` needs only the channels ``P, DP, Q, W``.
     """
     xo = obs[:NX]
     for k in range(NX):
@@ -130,14 +150,15 @@ def observe_row(x, t, r, obs, aux, obs_noise):
     for k in range(D.OBS_NOISE_WIDTH):
         noisy = noisy or obs_noise[k] != 0.0
     na = D.OBS_NOISE_ATT
-    a = 0.5 * math.sqrt(obs_noise[na] ** 2 + obs_noise[na + 1] ** 2 + obs_noise[na + 2] ** 2)
+    a = 0.5 * math.sqrt(obs_noise[na] ** 2 + obs_noise[na + 1] ** 2 + obs_noise[na + 2] ** 2) if noisy else 0.0
     if a > 0.0:
         s = math.sin(a) / (2.0 * a)
         dq = (math.cos(a), s * obs_noise[na], s * obs_noise[na + 1], s * obs_noise[na + 2])
         qn = qmul(dq, (xo[X_Q], xo[X_Q + 1], xo[X_Q + 2], xo[X_Q + 3]))
         for k in range(4):
             xo[X_Q + k] = qn[k]
-    er, ed, wea, web, _, _ = body_error(xo, r)
+    seen = body_error(xo, r)
+    er, ed, wea, web, _, _ = seen
     for k in range(4):
         obs[OBS_QE + k] = er[k]
         obs[OBS_QE_D + k] = ed[k]
@@ -157,6 +178,7 @@ def observe_row(x, t, r, obs, aux, obs_noise):
     aux[A_AE] = ang
     aux[A_AD] = adist
     aux[A_DPERP] = math.sqrt(transverse_sq((x[X_P], x[X_P + 1], x[X_P + 2]), r))
+    return seen
 
 
 @nb.njit(**NJIT)
@@ -169,7 +191,7 @@ def reset_batch(b, rows, data, cfg):
         for k in range(NAUX):
             b.aux[i, k] = 0.0
         observe_row(b.x[i], b.t[i], r, b.obs[i], b.aux[i], b.obs_noise[i])
-        _clip_obs(b.obs[i], c)
+        clip_obs(b.obs[i], c)
         if c.has_tube:
             xi = b.x[i]
             span = c.thetaf - c.theta0
@@ -188,69 +210,157 @@ def reset_batch(b, rows, data, cfg):
 
 
 @nb.njit(inline="always")
-def _clip_obs(o, c):
+def clip_obs(o, c):
     """Clip ``o`` to ``[obs_low, obs_high]``; ``±inf`` go to the nearer bound and a NaN entry to ``obs_high``.
 
     (A NaN compares false with both bounds; it arises only from ``inf − inf`` in the
-    errors of a diverging state, which saturates, so it saturates too.)
+    errors of a diverging state, which saturates, so it saturates too.) Returns
+    whether an entry of the state part ``o[:NX]`` was changed.
     """
     lo = c.obs_low
     hi = c.obs_high
+    moved = False
     for k in range(OBS_DIM):
         v = o[k]
         if v < lo[k]:
             o[k] = lo[k]
+            moved = moved or k < NX
         elif not v <= hi[k]:
             o[k] = hi[k]
+            moved = moved or k < NX
+    return moved
 
 
 @nb.njit(inline="always")
-def _scale_to_norm(ua, j, lim):
-    """Scale ``ua[j:j+3]`` down to norm ``lim`` if it is longer; whether it was."""
-    nrm = math.sqrt(ua[j] ** 2 + ua[j + 1] ** 2 + ua[j + 2] ** 2)
-    if nrm <= lim:
-        return False
-    s = lim / nrm
-    for k in range(3):
-        ua[j + k] *= s
-    return True
+def step_row(b, i, u, data, c, r, xold, ua, consistent):
+    """Advance body ``i`` of ``b`` by one control period under the action row ``u[i]`` (see :func:`step_batch`).
 
-
-@nb.njit(inline="always")
-def _applied_wrench(delay, head, i, u, ua, lo, hi, flim, tlim):
-    """Write the wrench the plant applies this period to ``ua[:6]`` (delayed, then clipped); return the clip flag.
-
-    With ``action_delay = k > 0`` the body's ring buffer ``b.delay[i]`` holds the
-    last ``k`` chosen wrenches, ``b.delay_head[i]`` the oldest: it is applied and
-    replaced by the new one. Then the box ``|u_j| ≤ high_j`` and the norm limits
-    ``‖f‖ ≤ F``, ``‖τ‖ ≤ T`` (scaling the vector, so its direction is kept and the
-    box still holds).
+    ``r`` (NCH,), ``xold`` (NX,), ``ua`` (NU,) are scratch arrays. The reference
+    is evaluated once after the period, into ``r``: with ``consistent`` by
+    :func:`~pf_gym.model.references.table.eval_consistent` (for a controller
+    that runs in the same loop; the observation's channels are the same as
+    :func:`~pf_gym.model.references.table.eval_into`'s). Returns
+    ``(moved, error)``: whether clipping changed the observed state and the
+    observed error (:func:`observe_row`).
     """
-    kd = delay.shape[1]
-    if kd > 0:
-        hd = head[i]
-        for k in range(NDELAY):
-            ua[k] = delay[i, hd, k]
-            delay[i, hd, k] = u[i, k]
-        head[i] = hd + 1 if hd + 1 < kd else 0
+    th0 = c.theta0
+    h = c.h
+    x = b.x
+    aux = b.aux
+    xi = x[i]
+    ai = aux[i]
+    ti = b.t[i]
+    clipped = applied_wrench(
+        b.delay, b.delay_head, i, u, ua, c.action_low, c.action_high, c.force_norm_limit, c.torque_norm_limit
+    )
+    # --- disturbance at the start of the period
+    q = (xi[X_Q], xi[X_Q + 1], xi[X_Q + 2], xi[X_Q + 3])
+    qd = q
+    pulses = b.pulses
+    npulse = pulses.shape[1]
+    if npulse > 0:  # q_d(θ) is needed only for path-frame pulses
+        eval_into(data, th0, h, xi[THETA], r)
+        qd = (r[T.Q], r[T.Q + 1], r[T.Q + 2], r[T.Q + 3])
+    noise = b.noise
+    fw = (noise[i, 0], noise[i, 1], noise[i, 2])
+    tb = (noise[i, 3], noise[i, 4], noise[i, 5])
+    for k in range(npulse):
+        pk = pulses[i, k]
+        if D.pulse_on(pk, xi[THETA], ti):
+            fp = D.PULSE_FORCE
+            tp = D.PULSE_TORQUE
+            fw = vadd(fw, to_world(int(pk[D.PULSE_FORCE_FRAME]), (pk[fp], pk[fp + 1], pk[fp + 2]), q, qd))
+            tw = to_world(int(pk[D.PULSE_TORQUE_FRAME]), (pk[tp], pk[tp + 1], pk[tp + 2]), q, qd)
+            tb = vadd(tb, qrot_inv(q, tw))
+    if b.wind.shape[1] > 0:
+        fw = vadd(fw, wind_force(b.wind[i], ti))
+    for k in range(3):
+        ai[A_DIST + k] = fw[k]
+        ai[A_DIST + 3 + k] = tb[k]
+    f = (ua[0] + fw[0], ua[1] + fw[1], ua[2] + fw[2])
+    mi = b.mass[i]
+    if c.has_gravity:  # m p̈ = f + m g + f_dist, with the episode's (true) mass
+        g = c.gravity
+        f = (f[0] + mi * g[0], f[1] + mi * g[1], f[2] + mi * g[2])
+    tau = (ua[3] + tb[0], ua[4] + tb[1], ua[5] + tb[2])
+    T_law = b.timing[i, TIMING_T]
+    thdd = 0.0 if T_law > 0.0 else ua[6]
+    for k in range(NX):
+        xold[k] = xi[k]
+    dt = c.dt
+    rk4_body(xi, f, tau, thdd, mi, b.J[i], b.Jinv[i], dt, c.substeps)
+    t_new = ti + dt
+    b.t[i] = t_new
+    if T_law > 0.0:
+        xi[THETA] = b.timing[i, TIMING_THETA_START] + t_new / T_law
+        xi[THETA_DOT] = 1.0 / T_law
+    # --- divergence checks (state restored if it is not finite)
+    fail = FAIL_NONE
+    for k in range(NX):
+        if not math.isfinite(xi[k]):
+            fail = FAIL_NONFINITE
+    if fail == FAIL_NONFINITE:
+        for k in range(NX):
+            xi[k] = xold[k]
+    if consistent:
+        eval_consistent(data, th0, h, xi[THETA], r)
     else:
-        for k in range(NDELAY):
-            ua[k] = u[i, k]
-    ua[NDELAY] = u[i, NDELAY]
-    clipped = 0.0
+        eval_into(data, th0, h, xi[THETA], r)
+    pw = (xi[X_P], xi[X_P + 1], xi[X_P + 2])
+    cart = vnorm(vsub(pw, (r[T.P], r[T.P + 1], r[T.P + 2])))
+    if fail == FAIL_NONE:
+        if cart > c.max_position_error:
+            fail = FAIL_POSITION
+        elif vnorm((xi[X_V], xi[X_V + 1], xi[X_V + 2])) > c.max_speed:
+            fail = FAIL_SPEED
+        elif vnorm((xi[X_W], xi[X_W + 1], xi[X_W + 2])) > c.max_angular_speed:
+            fail = FAIL_ANGULAR_SPEED
+    if c.has_tube:
+        ts, dcont = closest_point(data, th0, h, c.thetaf, pw, ai[A_THETA_STAR], c.tube_half_window, c.tube_coarse)
+        ai[A_THETA_STAR] = ts
+        ai[A_CONTOUR] = dcont
+        if fail == FAIL_NONE and dcont > c.tube_radius:
+            fail = FAIL_TUBE
+    at_end = xi[THETA] >= c.thetaf - c.theta_tolerance
+    if at_end and fail == FAIL_NONE and cart > c.arrival_radius:
+        fail = FAIL_OFF_PATH
+    pe_old = ai[A_PE]
+    ad_old = ai[A_AD]
+    oi = b.obs[i]
+    seen = observe_row(xi, t_new, r, oi, ai, b.obs_noise[i])
+    moved = clip_obs(oi, c)
+    ai[A_IPE] += 0.5 * dt * (pe_old + ai[A_PE])
+    ai[A_IAE] += 0.5 * dt * (ad_old + ai[A_AD])
+    ai[A_CLIP] = clipped
+    ai[A_FAIL] = fail
     for k in range(NU):
-        v = ua[k]
-        if v < lo[k]:
-            ua[k] = lo[k]
-            clipped = 1.0
-        elif v > hi[k]:
-            ua[k] = hi[k]
-            clipped = 1.0
-    if flim < math.inf and _scale_to_norm(ua, 0, flim):
-        clipped = 1.0
-    if tlim < math.inf and _scale_to_norm(ua, 3, tlim):
-        clipped = 1.0
-    return clipped
+        ai[A_U + k] = ua[k]
+    if T_law > 0.0:
+        ai[A_U + 6] = 0.0
+    term = fail > 0 or at_end
+    ai[A_TERM] = 1.0 if term else 0.0
+    b.terminated[i] = term
+    b.truncated[i] = t_new >= c.t_truncate
+    # --- reward: bounded terms (see the env docstring)
+    prog = (xi[THETA] - xold[THETA]) / (c.progress_scale * dt)
+    prog = min(1.0, max(-1.0, prog))
+    pos = min(1.0, ai[A_PE] / c.position_scale)
+    att = ai[A_AE] / math.pi
+    eff2 = (ua[0] ** 2 + ua[1] ** 2 + ua[2] ** 2 + ua[3] ** 2 + ua[4] ** 2 + ua[5] ** 2) / (c.effort_scale * c.effort_scale)
+    eff = min(1.0, eff2)
+    b.reward[i] = c.w_progress * prog - c.w_position * pos - c.w_attitude * att - c.w_effort * eff
+    return moved, seen
+
+
+@nb.njit(inline="always")
+def first_non_finite_action(u, active):
+    """The first row of ``u`` (N, 7) with a non-finite entry (among ``active`` rows, if given), or −1."""
+    for i in range(u.shape[0]):
+        if active is None or active[i]:
+            for k in range(NU):
+                if not math.isfinite(u[i, k]):
+                    return i
+    return -1
 
 
 @nb.njit(**NJIT)
@@ -262,123 +372,17 @@ def step_batch(b, u, data, cfg):
     failure (divergence, leaving the tube, or reaching θf farther than
     ``arrival_radius`` from p_d(θ)); ``truncated`` is ``t ≥ t_truncate``.
     Returns the index of the first body whose action is not finite (nothing is
-    stepped then), or −1.
+    stepped then), or −1. One body's period is :func:`step_row`.
     """
+    return _step_rows(body_arrays(b), u, data, cfg, np.empty(NCH), np.empty(NX), np.empty(NU))
+
+
+@nb.njit(**NJIT_NORC)
+def _step_rows(b, u, data, cfg, r, xold, ua):
     c = cfg[0]
-    n = b.x.shape[0]
-    dt = c.dt
-    substeps = c.substeps
-    th0 = c.theta0
-    h = c.h
-    g = (c.gravity[0], c.gravity[1], c.gravity[2])
-    has_g = c.has_gravity
-    has_tube = c.has_tube
-    arrival = c.arrival_radius
-    ulo = c.action_low
-    uhi = c.action_high
-    flim = c.force_norm_limit
-    tlim = c.torque_norm_limit
-    delay = b.delay
-    head = b.delay_head
-    r = np.empty(NCH)
-    xold = np.empty(NX)
-    ua = np.empty(NU)
-    for i in range(n):
-        for k in range(NU):
-            if not math.isfinite(u[i, k]):
-                return i
-    npulse = b.pulses.shape[1]
-    nwind = b.wind.shape[1]
-    for i in range(n):
-        xi = b.x[i]
-        ai = b.aux[i]
-        ti = b.t[i]
-        clipped = _applied_wrench(delay, head, i, u, ua, ulo, uhi, flim, tlim)
-        # --- disturbance at the start of the period
-        q = (xi[X_Q], xi[X_Q + 1], xi[X_Q + 2], xi[X_Q + 3])
-        qd = q
-        if npulse > 0:  # q_d(θ) is needed only for path-frame pulses
-            eval_into(data, th0, h, xi[THETA], r)
-            qd = (r[T.Q], r[T.Q + 1], r[T.Q + 2], r[T.Q + 3])
-        ni = b.noise[i]
-        fw = (ni[0], ni[1], ni[2])
-        tb = (ni[3], ni[4], ni[5])
-        for k in range(npulse):
-            pk = b.pulses[i, k]
-            if D.pulse_on(pk, xi[THETA], ti):
-                fp = D.PULSE_FORCE
-                tp = D.PULSE_TORQUE
-                fw = vadd(fw, _to_world(int(pk[D.PULSE_FORCE_FRAME]), (pk[fp], pk[fp + 1], pk[fp + 2]), q, qd))
-                tw = _to_world(int(pk[D.PULSE_TORQUE_FRAME]), (pk[tp], pk[tp + 1], pk[tp + 2]), q, qd)
-                tb = vadd(tb, qrot_inv(q, tw))
-        if nwind > 0:
-            fw = vadd(fw, wind_force(b.wind[i], ti))
-        for k in range(3):
-            ai[A_DIST + k] = fw[k]
-            ai[A_DIST + 3 + k] = tb[k]
-        f = (ua[0] + fw[0], ua[1] + fw[1], ua[2] + fw[2])
-        if has_g:  # m p̈ = f + m g + f_dist, with the episode's (true) mass
-            mi = b.mass[i]
-            f = (f[0] + mi * g[0], f[1] + mi * g[1], f[2] + mi * g[2])
-        tau = (ua[3] + tb[0], ua[4] + tb[1], ua[5] + tb[2])
-        T_law = b.timing[i, TIMING_T]
-        thdd = 0.0 if T_law > 0.0 else ua[6]
-        for k in range(NX):
-            xold[k] = xi[k]
-        rk4_body(xi, f, tau, thdd, b.mass[i], b.J[i], b.Jinv[i], dt, substeps)
-        b.t[i] += dt
-        if T_law > 0.0:
-            xi[THETA] = b.timing[i, TIMING_THETA_START] + b.t[i] / T_law
-            xi[THETA_DOT] = 1.0 / T_law
-        # --- divergence checks (state restored if it is not finite)
-        fail = FAIL_NONE
-        for k in range(NX):
-            if not math.isfinite(xi[k]):
-                fail = FAIL_NONFINITE
-        if fail == FAIL_NONFINITE:
-            for k in range(NX):
-                xi[k] = xold[k]
-        eval_into(data, th0, h, xi[THETA], r)
-        pw = (xi[X_P], xi[X_P + 1], xi[X_P + 2])
-        cart = vnorm(vsub(pw, (r[T.P], r[T.P + 1], r[T.P + 2])))
-        if fail == FAIL_NONE:
-            if cart > c.max_position_error:
-                fail = FAIL_POSITION
-            elif vnorm((xi[X_V], xi[X_V + 1], xi[X_V + 2])) > c.max_speed:
-                fail = FAIL_SPEED
-            elif vnorm((xi[X_W], xi[X_W + 1], xi[X_W + 2])) > c.max_angular_speed:
-                fail = FAIL_ANGULAR_SPEED
-        if has_tube:
-            ts, dcont = closest_point(data, th0, h, c.thetaf, pw, ai[A_THETA_STAR], c.tube_half_window, c.tube_coarse)
-            ai[A_THETA_STAR] = ts
-            ai[A_CONTOUR] = dcont
-            if fail == FAIL_NONE and dcont > c.tube_radius:
-                fail = FAIL_TUBE
-        at_end = xi[THETA] >= c.thetaf - c.theta_tolerance
-        if at_end and fail == FAIL_NONE and cart > arrival:
-            fail = FAIL_OFF_PATH
-        pe_old = ai[A_PE]
-        ad_old = ai[A_AD]
-        observe_row(xi, b.t[i], r, b.obs[i], ai, b.obs_noise[i])
-        _clip_obs(b.obs[i], c)
-        ai[A_IPE] += 0.5 * dt * (pe_old + ai[A_PE])
-        ai[A_IAE] += 0.5 * dt * (ad_old + ai[A_AD])
-        ai[A_CLIP] = clipped
-        ai[A_FAIL] = fail
-        for k in range(NU):
-            ai[A_U + k] = ua[k]
-        if T_law > 0.0:
-            ai[A_U + 6] = 0.0
-        term = fail > 0 or at_end
-        ai[A_TERM] = 1.0 if term else 0.0
-        b.terminated[i] = term
-        b.truncated[i] = b.t[i] >= c.t_truncate
-        # --- reward: bounded terms (see the env docstring)
-        prog = (xi[THETA] - xold[THETA]) / (c.progress_scale * dt)
-        prog = min(1.0, max(-1.0, prog))
-        pos = min(1.0, ai[A_PE] / c.position_scale)
-        att = ai[A_AE] / math.pi
-        eff2 = (ua[0] ** 2 + ua[1] ** 2 + ua[2] ** 2 + ua[3] ** 2 + ua[4] ** 2 + ua[5] ** 2) / (c.effort_scale * c.effort_scale)
-        eff = min(1.0, eff2)
-        b.reward[i] = c.w_progress * prog - c.w_position * pos - c.w_attitude * att - c.w_effort * eff
+    bad = first_non_finite_action(u, None)
+    if bad >= 0:
+        return bad
+    for i in range(b.x.shape[0]):
+        step_row(b, i, u, data, c, r, xold, ua, False)
     return -1

@@ -8,10 +8,13 @@
   contour error and its closest-point parameter, and the applied input;
 * ``FAIL_*`` / :data:`FAILURES` -- failure codes and their names (``info["failure"]``);
 * :data:`STEP_CONFIG` -- the kernel's configuration record (:func:`step_config`);
-* :data:`BODY_FIELDS` / :class:`Bodies` -- the per-body arrays as one numba structure.
+* :data:`BODY_FIELDS` / :class:`Bodies` -- the per-body arrays as one numba structure, and
+  :class:`BodyArrays`, the same arrays as a named tuple for the kernels' inner loops.
 """
 
 from __future__ import annotations
+
+from collections import namedtuple
 
 import numpy as np
 from numba.core import types
@@ -189,3 +192,10 @@ class Bodies(structref.StructRefProxy):
 
 
 structref.define_proxy(Bodies, _BodiesType, list(BODY_FIELDS))
+
+
+#: the fields of :class:`Bodies` as a named tuple: what the inner loops of the kernels take. They are
+#: compiled without numba's reference counting (``_nrt=False``: no atomic count per array view and
+#: call, about half the cost of a body-step), so they allocate nothing; :func:`body_arrays` makes one
+#: inside a compiled function from a :class:`Bodies`, whose type is cheap to dispatch on from Python.
+BodyArrays = namedtuple("BodyArrays", BODY_FIELDS)

@@ -28,7 +28,7 @@ import numba as nb
 import numpy as np
 
 from pf_gym._validate import finite_number, integer, positive_number, real_array, shown, vector
-from pf_gym.algebra.compiled import NJIT, matvec, qmul, qrot, vadd, vcross, vscale, vsub
+from pf_gym.algebra.compiled import NJIT, NJIT_NORC, matvec, qmul, qrot, vadd, vcross, vscale, vsub
 
 # --- state and input layout (the one definition; kernels index with the X_*/U_* offsets) ----
 NX = 15  #: length of the state vector
@@ -160,7 +160,7 @@ def _q_axpy(q, s, d):
     return (q[0] + s * d[0], q[1] + s * d[1], q[2] + s * d[2], q[3] + s * d[3])
 
 
-@nb.njit(**NJIT)
+@nb.njit(**NJIT_NORC)
 def rk4_body(x, f, tau, thdd, mass, J, Jinv, dt, substeps):
     """Advance one state row ``x`` (15,) in place by ``dt`` with ``substeps`` RK4 steps."""
     p, v, q, w, th, thd = state_parts(x)

@@ -25,6 +25,7 @@ import numpy as np
 from pf_gym.algebra import dq, quat
 from pf_gym.algebra.compiled import (
     NJIT,
+    NJIT_NORC,
     dq_from_pose,
     dq_mul,
     dq_translation,
@@ -128,7 +129,7 @@ def ref_twists(pd, dpd, ddpd, wd, dwd):
     return twd, dtwd
 
 
-@nb.njit(**NJIT)
+@nb.njit(**NJIT_NORC)
 def body_error(x, r):
     """Compiled :func:`state_to_error` for one state row ``x`` and table evaluation ``r``.
 

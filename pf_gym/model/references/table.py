@@ -46,7 +46,7 @@ import numba as nb
 import numpy as np
 
 from pf_gym._validate import integer
-from pf_gym.algebra.compiled import NJIT
+from pf_gym.algebra.compiled import NJIT, NJIT_NORC
 
 NCH = 20
 P, DP, DDP, Q, W, DW, S = 0, 3, 6, 9, 13, 16, 19
@@ -60,7 +60,7 @@ POSITION_TOLERANCE = 1e-6
 ATTITUDE_TOLERANCE = 1e-5
 
 
-@nb.njit(**NJIT)
+@nb.njit(**NJIT_NORC)
 def eval_into(data, theta0, h, theta, out):
     """Interpolate all channels at ``theta`` (clamped to the domain) into ``out[:NCH]``."""
     m = data.shape[0]
@@ -88,7 +88,7 @@ def eval_into(data, theta0, h, theta, out):
         out[Q + c] /= n
 
 
-@nb.njit(**NJIT)
+@nb.njit(**NJIT_NORC)
 def eval_consistent(data, theta0, h, theta, out):
     """Table evaluation whose ``p_d″`` and ``ω_d′`` are the θ-derivatives of its ``p_d′`` and ``ω_d`` interpolants.
 
@@ -162,7 +162,7 @@ def _dist2(p, q):
     return (p[0] - q[0]) ** 2 + (p[1] - q[1]) ** 2 + (p[2] - q[2]) ** 2
 
 
-@nb.njit(**NJIT)
+@nb.njit(**NJIT_NORC)
 def closest_point(data, theta0, h, thetaf, p, theta_c, half_window, n_coarse):
     """``(θ*, ‖p − p_d(θ*)‖)``: the point of the path closest to ``p`` within ``θ_c ± half_window``.
 
