@@ -12,35 +12,16 @@ deterministic=True)`` and ``reset()``, and accepts one observation or a batch.
 
 from __future__ import annotations
 
+from baselines.closed_loop import ClosedLoopVectorEnv
 from baselines.decoupled_pd import DecoupledPD
 from baselines.pose_following import PoseFollowing, PoseTracking
 from baselines.pose_following_local import PoseFollowingLocal
 from baselines.profiles import PRESETS, CallableProfile, Constant, DistanceProfile, Profile, Sinusoidal, make_profile
-
-REGISTRY = {
-    "pose-following": PoseFollowing,
-    "pose-tracking": PoseTracking,
-    "decoupled-pd": DecoupledPD,
-    "pose-following-local": PoseFollowingLocal,
-}
-
-
-def make(name: str, env, **params):
-    """Create the controller ``name`` (one of :data:`REGISTRY`) for ``env`` with ``params``.
-
-    Unknown names raise ``ValueError`` listing the valid ones; unknown parameters
-    raise ``TypeError`` naming them.
-    """
-    if name not in REGISTRY:
-        raise ValueError(f"unknown controller {name!r}; expected one of {sorted(REGISTRY)}")
-    try:
-        return REGISTRY[name](env, **params)
-    except TypeError as e:
-        raise TypeError(f"baselines.make({name!r}): {e}") from None
-
+from baselines.registry import REGISTRY, make
 
 __all__ = [
     "make",
+    "ClosedLoopVectorEnv",
     "REGISTRY",
     "PoseFollowing",
     "PoseTracking",

@@ -30,11 +30,47 @@ from baselines.base import Controller, dual_gain, law_params
 from baselines.pose_following import first_non_finite, write_action
 from baselines.profiles import theta_law
 from pf_gym._validate import boolean
-from pf_gym.algebra.compiled import NJIT, matvec, qconj, qmul, qrot, qrot_inv, vadd, vcross, vscale, vsub
+from pf_gym.algebra.compiled import NJIT, NJIT_NORC, matvec, qconj, qmul, qrot, qrot_inv, vadd, vcross, vscale, vsub
 from pf_gym.envs import plant_of
 from pf_gym.model.dynamics import THETA, state_parts
 from pf_gym.model.errors import lambda_log, ref_parts
 from pf_gym.model.references.table import NCH, eval_consistent
+
+
+@nb.njit(inline="always")
+def pd_law_row(x, r, c, uext, out, data, seen, r2, xm):
+    """The decoupled law (module docstring) for one state row ``x`` and the table evaluation ``r`` at its θ.
+
+    The row law of :mod:`pf_gym.envs.loop` (``data``, ``seen``, ``r2``, ``xm`` unused).
+    """
+    kp = c.kp
+    kv = c.kv
+    J = c.J
+    p, v, q, wb, _, thd = state_parts(x)
+    pd, dpd, ddpd, qd, wd, dwd = ref_parts(r)
+    u_th = theta_law(x, r, c.law, c.k_theta, uext)
+    ep = vsub(p, pd)
+    ev = vsub(v, vscale(thd, dpd))
+    acc = vsub(vadd(vscale(u_th, dpd), vscale(thd * thd, ddpd)), (c.gravity[0], c.gravity[1], c.gravity[2]))
+    f = (
+        c.mass * (acc[0] - kp[5] * ep[0] - kv[5] * ev[0]),
+        c.mass * (acc[1] - kp[6] * ep[1] - kv[6] * ev[1]),
+        c.mass * (acc[2] - kp[7] * ep[2] - kv[7] * ev[2]),
+    )
+    qe = qmul(q, qconj(qd))
+    _, lr = lambda_log(qe, c.lambda_switch)
+    eR = vscale(2.0, lr)
+    X = qrot(qe, wd)
+    ww = qrot(q, wb)
+    ew = vsub(ww, vscale(thd, X))
+    ff = vadd(vadd(vscale(u_th, X), vscale(thd, vcross(ww, X))), vscale(thd * thd, qrot(qe, dwd)))
+    alpha = (
+        ff[0] - kp[1] * eR[0] - kv[1] * ew[0],
+        ff[1] - kp[2] * eR[1] - kv[2] * ew[1],
+        ff[2] - kp[3] * eR[2] - kv[3] * ew[2],
+    )
+    tau = vadd(matvec(J, qrot_inv(q, alpha)), vcross(wb, matvec(J, wb)))
+    write_action(out, f, tau, u_th)
 
 
 @nb.njit(**NJIT)
@@ -44,42 +80,19 @@ def pd_law_batch(x, uext, out, data, prm):
     ``prm`` is a :data:`~baselines.base.LAW_PARAMS` record (``Jinv`` and ``lookahead_dt`` unused).
     Gravity feedforward: ``−m g`` with the record's (nominal) mass and gravity.
     """
+    return _pd_rows(x, uext, out, data, prm, np.empty(NCH))
+
+
+@nb.njit(**NJIT_NORC)
+def _pd_rows(x, uext, out, data, prm, r):
     bad = first_non_finite(x)
     if bad >= 0:
         return bad
     c = prm[0]
-    kp = c.kp
-    kv = c.kv
-    J = c.J
-    r = np.empty(NCH)
     for i in range(x.shape[0]):
         xi = x[i]
         eval_consistent(data, c.theta0, c.h, xi[THETA], r)
-        p, v, q, wb, _, thd = state_parts(xi)
-        pd, dpd, ddpd, qd, wd, dwd = ref_parts(r)
-        u_th = theta_law(xi, r, c.law, c.k_theta, uext[i])
-        ep = vsub(p, pd)
-        ev = vsub(v, vscale(thd, dpd))
-        acc = vsub(vadd(vscale(u_th, dpd), vscale(thd * thd, ddpd)), (c.gravity[0], c.gravity[1], c.gravity[2]))
-        f = (
-            c.mass * (acc[0] - kp[5] * ep[0] - kv[5] * ev[0]),
-            c.mass * (acc[1] - kp[6] * ep[1] - kv[6] * ev[1]),
-            c.mass * (acc[2] - kp[7] * ep[2] - kv[7] * ev[2]),
-        )
-        qe = qmul(q, qconj(qd))
-        _, lr = lambda_log(qe, c.lambda_switch)
-        eR = vscale(2.0, lr)
-        X = qrot(qe, wd)
-        ww = qrot(q, wb)
-        ew = vsub(ww, vscale(thd, X))
-        ff = vadd(vadd(vscale(u_th, X), vscale(thd, vcross(ww, X))), vscale(thd * thd, qrot(qe, dwd)))
-        alpha = (
-            ff[0] - kp[1] * eR[0] - kv[1] * ew[0],
-            ff[1] - kp[2] * eR[1] - kv[2] * ew[1],
-            ff[2] - kp[3] * eR[2] - kv[3] * ew[2],
-        )
-        tau = vadd(matvec(J, qrot_inv(q, alpha)), vcross(wb, matvec(J, wb)))
-        write_action(out[i], f, tau, u_th)
+        pd_law_row(xi, r, c, uext[i], out[i], data, (), r, r)
     return -1
 
 

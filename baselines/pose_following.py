@@ -74,7 +74,7 @@ import numpy as np
 from baselines.base import Controller, dual_gain, law_params
 from baselines.profiles import LAW_MODE, MODE_CLOCK, theta_law
 from pf_gym._validate import boolean, finite_number, shown
-from pf_gym.algebra.compiled import NJIT, dq_translation, dv_Ad, dv_cross, matvec, qrot_inv, vcross, vscale, vsub
+from pf_gym.algebra.compiled import NJIT, NJIT_NORC, dq_translation, dv_Ad, dv_cross, matvec, qrot_inv, vcross, vscale, vsub
 from pf_gym.envs import plant_of
 from pf_gym.model.dynamics import NX, THETA, THETA_DOT, X_P, X_Q, X_V, X_W, _rhs, dual_drift, input_parts, state_parts
 from pf_gym.model.errors import body_error, lambda_log, ref_parts, ref_twists
@@ -87,15 +87,11 @@ def plant_terms(p, v, q, wb, c):
     return dual_drift(p, v, q, wb, c.J, c.Jinv, (c.gravity[0], c.gravity[1], c.gravity[2]))
 
 
-@nb.njit(**NJIT)
-def dq_law_body(x, r, c, uext, out):
-    """The pose-following law (module docstring) for one state row; writes ``[f, τ, θ̈]`` to ``out``.
-
-    ``r`` is the knot-consistent table evaluation at the row's θ, ``c`` a
-    :data:`~baselines.base.LAW_PARAMS` record.
-    """
+@nb.njit(inline="always")
+def dq_law_core(x, r, c, uext, out, seen):
+    """:func:`dq_law_body` given ``seen = body_error(x, r)`` (the error the env computed for the observation)."""
     p, v, q, wb, _, thd = state_parts(x)
-    er, ed, wea, web, xa, xb = body_error(x, r)
+    er, ed, wea, web, xa, xb = seen
     pd, dpd, ddpd, qd, wd, dwd = ref_parts(r)
     twd, dtwd = ref_twists(pd, dpd, ddpd, wd, dwd)
     u_th = theta_law(x, r, c.law, c.k_theta, uext)
@@ -108,16 +104,40 @@ def dq_law_body(x, r, c, uext, out):
     ca, cb = dv_cross(wea, web, xa, xb)
     aa, ab = dv_Ad(er, ed, dtwd[0], dtwd[1])
     th2 = thd * thd
-    ua0 = [0.0, 0.0, 0.0]
-    ub0 = [0.0, 0.0, 0.0]
-    for k in range(3):
-        ua0[k] = -fa[k] + u_th * xa[k] + thd * ca[k] + th2 * aa[k] - 2.0 * kp[1 + k] * lr[k] - kv[1 + k] * wea[k]
-        ub0[k] = -fb[k] + u_th * xb[k] + thd * cb[k] + th2 * ab[k] - 2.0 * kp[5 + k] * 0.5 * pe[k] - kv[5 + k] * web[k]
-    ua = (ua0[0], ua0[1], ua0[2])
-    ub = (ub0[0], ub0[1], ub0[2])
+
+    def ua_k(k):
+        return -fa[k] + u_th * xa[k] + thd * ca[k] + th2 * aa[k] - 2.0 * kp[1 + k] * lr[k] - kv[1 + k] * wea[k]
+
+    def ub_k(k):
+        return -fb[k] + u_th * xb[k] + thd * cb[k] + th2 * ab[k] - 2.0 * kp[5 + k] * 0.5 * pe[k] - kv[5 + k] * web[k]
+
+    ua = (ua_k(0), ua_k(1), ua_k(2))  # tuples, not lists: nothing is allocated
+    ub = (ub_k(0), ub_k(1), ub_k(2))
     tau = matvec(J, qrot_inv(q, ua))
     f = vscale(c.mass, vsub(ub, vcross(p, ua)))
     write_action(out, f, tau, u_th)
+
+
+@nb.njit(**NJIT_NORC)
+def dq_law_body(x, r, c, uext, out):
+    """The pose-following law (module docstring) for one state row; writes ``[f, τ, θ̈]`` to ``out``.
+
+    ``r`` is the knot-consistent table evaluation at the row's θ, ``c`` a
+    :data:`~baselines.base.LAW_PARAMS` record.
+    """
+    dq_law_core(x, r, c, uext, out, body_error(x, r))
+
+
+@nb.njit(inline="always")
+def dq_law_row(x, r, c, uext, out, data, seen, r2, xm):
+    """The row law (:mod:`pf_gym.envs.loop`) of pose-following and pose-tracking: the law, then the optional lookahead."""
+    dq_law_core(x, r, c, uext, out, seen)
+    if c.lookahead_dt > 0.0:
+        predict_half_step(x, out, c, c.lookahead_dt, xm)
+        if c.law[LAW_MODE] == MODE_CLOCK:
+            xm[THETA_DOT] = x[THETA_DOT]
+        eval_consistent(data, c.theta0, c.h, xm[THETA], r2)
+        dq_law_body(xm, r2, c, uext, out)
 
 
 @nb.njit(inline="always")
@@ -129,7 +149,7 @@ def write_action(out, f, tau, theta_ddot):
     out[6] = theta_ddot
 
 
-@nb.njit(**NJIT)
+@nb.njit(**NJIT_NORC)
 def predict_half_step(x, u, c, dt, xm):
     """``xm = x + dt · ẋ(x, u)`` (explicit Euler, ``q`` renormalised) -- the lookahead predictor."""
     _, v, q, w, _, thd = state_parts(x)
@@ -162,27 +182,25 @@ def first_non_finite(x):
 
 @nb.njit(**NJIT)
 def dq_law_batch(x, uext, out, data, prm):
-    """:func:`dq_law_body` over the rows of ``x`` (N, ≥15), optionally with the lookahead.
+    """:func:`dq_law_body` over the rows of ``x`` (N, ≥15), optionally with the lookahead (:func:`dq_law_row`).
 
     ``data`` is the reference table, ``prm`` a :data:`~baselines.base.LAW_PARAMS`
     record. Returns the index of the first row with a non-finite state (nothing
     is computed then), or −1.
     """
+    return _dq_rows(x, uext, out, data, prm, np.empty(NCH), np.empty(NCH), np.empty(NX))
+
+
+@nb.njit(**NJIT_NORC)
+def _dq_rows(x, uext, out, data, prm, r, r2, xm):
     bad = first_non_finite(x)
     if bad >= 0:
         return bad
     c = prm[0]
-    r = np.empty(NCH)
-    xm = np.empty(NX)
     for i in range(x.shape[0]):
-        eval_consistent(data, c.theta0, c.h, x[i, THETA], r)
-        dq_law_body(x[i], r, c, uext[i], out[i])
-        if c.lookahead_dt > 0.0:
-            predict_half_step(x[i], out[i], c, c.lookahead_dt, xm)
-            if c.law[LAW_MODE] == MODE_CLOCK:
-                xm[THETA_DOT] = x[i, THETA_DOT]
-            eval_consistent(data, c.theta0, c.h, xm[THETA], r)
-            dq_law_body(xm, r, c, uext[i], out[i])
+        xi = x[i]
+        eval_consistent(data, c.theta0, c.h, xi[THETA], r)
+        dq_law_row(xi, r, c, uext[i], out[i], data, body_error(xi, r), r2, xm)
     return -1
 
 

@@ -93,13 +93,13 @@ import numpy as np
 
 from baselines.pose_following import PoseFollowing, first_non_finite, predict_half_step, write_action
 from baselines.profiles import LAW_MODE, MODE_CLOCK, theta_law
-from pf_gym.algebra.compiled import NJIT, dv_cross, matvec, qconj, qmul, qrot, qrot_inv, vadd, vcross, vscale, vsub
+from pf_gym.algebra.compiled import NJIT, NJIT_NORC, dv_cross, matvec, qconj, qmul, qrot, qrot_inv, vadd, vcross, vscale, vsub
 from pf_gym.model.dynamics import NX, THETA, THETA_DOT, state_parts
 from pf_gym.model.errors import lambda_log, ref_parts
 from pf_gym.model.references.table import NCH, eval_consistent
 
 
-@nb.njit(**NJIT)
+@nb.njit(**NJIT_NORC)
 def local_law_body(x, r, c, uext, out):
     """The reference-frame law (module docstring) for one state row; writes ``[f, τ, θ̈]`` to ``out``.
 
@@ -122,16 +122,30 @@ def local_law_body(x, r, c, uext, out):
     wlb = vsub(vadd(qrot_inv(qd, v), vcross(pl, wr)), vscale(thd, tdb))
     ca, cb = dv_cross(tda, tdb, wla, wlb)
     th2 = thd * thd
-    za0 = [0.0, 0.0, 0.0]
-    zb0 = [0.0, 0.0, 0.0]
-    for k in range(3):
-        za0[k] = u_th * tda[k] + thd * ca[k] + th2 * dta[k] - 2.0 * kp[1 + k] * lr[k] - kv[1 + k] * wla[k]
-        zb0[k] = u_th * tdb[k] + thd * cb[k] + th2 * dtb[k] - 2.0 * kp[5 + k] * 0.5 * pl[k] - kv[5 + k] * wlb[k]
-    alpha = qrot(qd, (za0[0], za0[1], za0[2]))  # ω̇_w
-    acc = vsub(vsub(qrot(qd, (zb0[0], zb0[1], zb0[2])), vcross(v, ww)), vcross(rel, alpha))
+
+    def za(k):
+        return u_th * tda[k] + thd * ca[k] + th2 * dta[k] - 2.0 * kp[1 + k] * lr[k] - kv[1 + k] * wla[k]
+
+    def zb(k):
+        return u_th * tdb[k] + thd * cb[k] + th2 * dtb[k] - 2.0 * kp[5 + k] * 0.5 * pl[k] - kv[5 + k] * wlb[k]
+
+    alpha = qrot(qd, (za(0), za(1), za(2)))  # ω̇_w
+    acc = vsub(vsub(qrot(qd, (zb(0), zb(1), zb(2))), vcross(v, ww)), vcross(rel, alpha))
     tau = vadd(matvec(c.J, qrot_inv(q, alpha)), vcross(wb, matvec(c.J, wb)))
     g = (c.gravity[0], c.gravity[1], c.gravity[2])
     write_action(out, vscale(c.mass, vsub(acc, g)), tau, u_th)  # p̈ = f/m + g: cancel the known gravity
+
+
+@nb.njit(inline="always")
+def local_law_row(x, r, c, uext, out, data, seen, r2, xm):
+    """The row law (:mod:`pf_gym.envs.loop`) of this controller: the law, then the optional lookahead (``seen`` unused)."""
+    local_law_body(x, r, c, uext, out)
+    if c.lookahead_dt > 0.0:
+        predict_half_step(x, out, c, c.lookahead_dt, xm)
+        if c.law[LAW_MODE] == MODE_CLOCK:
+            xm[THETA_DOT] = x[THETA_DOT]
+        eval_consistent(data, c.theta0, c.h, xm[THETA], r2)
+        local_law_body(xm, r2, c, uext, out)
 
 
 @nb.njit(**NJIT)
@@ -141,21 +155,19 @@ def local_law_batch(x, uext, out, data, prm):
     The same loop as :func:`baselines.pose_following.dq_law_batch`; returns the
     index of the first row with a non-finite state (nothing computed), or −1.
     """
+    return _local_rows(x, uext, out, data, prm, np.empty(NCH), np.empty(NCH), np.empty(NX))
+
+
+@nb.njit(**NJIT_NORC)
+def _local_rows(x, uext, out, data, prm, r, r2, xm):
     bad = first_non_finite(x)
     if bad >= 0:
         return bad
     c = prm[0]
-    r = np.empty(NCH)
-    xm = np.empty(NX)
     for i in range(x.shape[0]):
-        eval_consistent(data, c.theta0, c.h, x[i, THETA], r)
-        local_law_body(x[i], r, c, uext[i], out[i])
-        if c.lookahead_dt > 0.0:
-            predict_half_step(x[i], out[i], c, c.lookahead_dt, xm)
-            if c.law[LAW_MODE] == MODE_CLOCK:
-                xm[THETA_DOT] = x[i, THETA_DOT]
-            eval_consistent(data, c.theta0, c.h, xm[THETA], r)
-            local_law_body(xm, r, c, uext[i], out[i])
+        xi = x[i]
+        eval_consistent(data, c.theta0, c.h, xi[THETA], r)
+        local_law_row(xi, r, c, uext[i], out[i], data, (), r2, xm)
     return -1
 
 

@@ -23,6 +23,7 @@ import traceback
 import numpy as np
 from gymnasium.utils import seeding
 
+from baselines.fused import fused_law
 from pf_gym.bench.accumulator import Accumulator
 from pf_gym.bench.controllers import profile_of
 from pf_gym.bench.metrics import S_DONE, S_TDE
@@ -126,6 +127,14 @@ def run_batch(
     ]
     rec = Recorder(n) if record_every else None
     u_applied = np.zeros((n, NU))
+    # a built-in controller with a compiled law runs inside the step (baselines.fused): the same actions, bit for
+    # bit, in one compiled call per period; anything else -- and this batch once a fused action is not finite --
+    # goes through the Predictor
+    law = fused_law(controller, cfg)
+    if law is not None:
+        ext, u_next, u_spare = np.zeros(n), np.zeros((n, NU)), np.zeros((n, NU))
+        if law.start(b, np.arange(n), u_next, ext) >= 0:
+            law = None
     has_tde = acc.theta_dot_error() is not None
 
     def record(which):
@@ -176,8 +185,11 @@ def run_batch(
         if bad_start:
             finish_errors(bad_start)
         while n_active:
-            acts, errors = pred(b.obs, active, idx)
-            if n_active < b.n and pred.batched:
+            if law is not None:
+                acts, u_next, u_spare, errors = u_next, u_spare, u_next, {}
+            else:
+                acts, errors = pred(b.obs, active, idx)
+            if n_active < b.n and (pred.batched or law is not None):
                 acts[~active] = 0.0
             if errors:
                 finish_errors(errors)
@@ -186,7 +198,11 @@ def run_batch(
                     break
             u_applied = acts
             try:
-                b.step(acts)
+                if law is not None:
+                    if b.step_closed_loop(law, acts, u_next, active, ext) >= 0:
+                        law = None  # the next actions come from predict (its errors name the rows)
+                else:
+                    b.step(acts)
             except ValueError:  # a non-finite action: nothing was stepped, this period's noise is drawn
                 if not non_finite_rows(acts, active, bad):
                     raise
@@ -226,6 +242,8 @@ def run_batch(
                     acc.keep(keep)
                     ids = ids[keep]
                     u_applied = u_applied[keep]
+                    if law is not None:
+                        ext, u_next, u_spare = ext[keep], np.ascontiguousarray(u_next[keep]), np.zeros((b.n, NU))
                     active = np.ones(b.n, dtype=bool)
                     bad = np.zeros(b.n, dtype=bool)
                     idx = list(range(b.n))

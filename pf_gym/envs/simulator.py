@@ -184,6 +184,24 @@ class Batch:
             self.add_user_wrench(noise_rngs)
         self.advance(actions)
 
+    def step_closed_loop(self, law, actions, unext, active, ext, noise_rngs=None) -> int:
+        """:meth:`step` of the ``active`` rows with a compiled law run in the same pass (:mod:`pf_gym.envs.loop`).
+
+        ``law`` has ``step(batch, u, unext, active, ext) -> (bad, bad_next)`` (e.g.
+        ``baselines.fused.FusedLaw``); ``unext`` receives the law's actions for the
+        next period from the new observations. A non-finite action is a
+        ``ValueError`` (nothing is stepped); returns the first row whose next
+        action is not finite, or −1. Inactive rows are not stepped.
+        """
+        if self.any_wrench_noise or self.any_obs_noise:
+            self.draw_noise(noise_rngs)
+        if self.user_disturbances:
+            self.add_user_wrench(noise_rngs)
+        bad, bad_next = law.step(self, actions, unext, active, ext)
+        if bad >= 0:
+            raise ValueError(f"action must be finite; got {np.asarray(actions)[bad].tolist()} (entry {bad} of the batch)")
+        return bad_next
+
     def add_user_wrench(self, rngs=None) -> None:
         """Add this period's wrench of the user-defined disturbances to ``noise`` (one Python call per body and callable).
 

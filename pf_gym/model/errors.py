@@ -24,7 +24,6 @@ import numpy as np
 
 from pf_gym.algebra import dq, quat
 from pf_gym.algebra.compiled import (
-    NJIT,
     NJIT_NORC,
     dq_from_pose,
     dq_mul,
