@@ -37,7 +37,7 @@ from pf_gym.model.errors import lambda_log, ref_parts
 from pf_gym.model.references.table import NCH, eval_consistent
 
 
-@nb.njit(inline="always")
+@nb.njit(**NJIT_NORC)
 def pd_law_row(x, r, c, uext, out, data, seen, r2, xm):
     """The decoupled law (module docstring) for one state row ``x`` and the table evaluation ``r`` at its θ.
 

@@ -34,7 +34,7 @@ from pf_gym.model.dynamics import NU, NX, THETA_DOT
 from pf_gym.model.references.table import NCH
 
 
-@nb.njit(inline="always")
+@nb.njit(**NJIT_NORC)
 def command_law_row(x, r, c, v, out, data, seen, r2, xm):
     """Pose-following with ``U_θ = −kθ (θ̇ − v)`` for the θ̇ command ``v`` (the law row in external mode)."""
     dq_law_row(x, r, c, -c.k_theta * (x[THETA_DOT] - v), out, data, seen, r2, xm)

@@ -128,7 +128,7 @@ def dq_law_body(x, r, c, uext, out):
     dq_law_core(x, r, c, uext, out, body_error(x, r))
 
 
-@nb.njit(inline="always")
+@nb.njit(**NJIT_NORC)
 def dq_law_row(x, r, c, uext, out, data, seen, r2, xm):
     """The row law (:mod:`pf_gym.envs.loop`) of pose-following and pose-tracking: the law, then the optional lookahead."""
     dq_law_core(x, r, c, uext, out, seen)

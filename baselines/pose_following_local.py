@@ -136,7 +136,7 @@ def local_law_body(x, r, c, uext, out):
     write_action(out, vscale(c.mass, vsub(acc, g)), tau, u_th)  # p̈ = f/m + g: cancel the known gravity
 
 
-@nb.njit(inline="always")
+@nb.njit(**NJIT_NORC)
 def local_law_row(x, r, c, uext, out, data, seen, r2, xm):
     """The row law (:mod:`pf_gym.envs.loop`) of this controller: the law, then the optional lookahead (``seen`` unused)."""
     local_law_body(x, r, c, uext, out)

@@ -9,14 +9,19 @@ counts them):
 * the same single env in closed loop with the ``pose-following`` controller;
 * the vector env (``gym.make_vec(..., vectorization_mode="vector_entry_point")``)
   at each ``N`` of ``--sizes``, with a zero action and in closed loop with the
-  batched ``pose-following`` controller (one ``predict`` on ``(N, 31)`` per step);
+  batched ``pose-following`` controller (one ``predict`` on ``(N, 31)`` per step),
+  and the same closed loop fused into the step (:class:`baselines.ClosedLoopVectorEnv`:
+  one compiled call per step for plant and controller);
 * with ``--threads T``, the vector env stepped by ``T`` threads as well;
 * the harness around a controller (:mod:`pf_gym.bench.speed_harness`): its
   overhead per body-step for a pure-Python per-observation controller beyond
   the controller's own ``predict`` (target ≤ 5 µs), the batched built-in in the
   harness, and the extra cost of a Python disturbance callable;
 
-and each rate divided by Pendulum-v1's, with the targets of the issue. Every
+the cost of one body-step by phase (:mod:`pf_gym.bench.speed_phases`: RK4,
+reference table, error, the rest of the step, vector-env bookkeeping, metrics,
+controller) and its ratio to RK4 alone; and each rate divided by
+Pendulum-v1's, with the targets of the issue. Every
 row is the best of ``--repeats`` timed blocks (other processes on the machine
 only ever slow a block down); episodes that end are reset inside the timed loop.
 Compilation and the first resets happen before timing.
@@ -40,10 +45,10 @@ import numpy as np
 ENV_ID = "pf_gym/PoseFollowing-v0"
 #: the issue's targets: (case, N or None) -> (kind, value); kind "ratio" is × Pendulum-v1, "rate" env-steps/s
 TARGETS = {
-    ("single, zero action", None): ("ratio", 1.0),
-    ("single + pose-following", None): ("rate", 50_000.0),
+    ("single, zero action", None): ("ratio", 2.0),
+    ("single + pose-following", None): ("ratio", 1.5),
     ("vector, zero action", 8192): ("rate", 5_000_000.0),
-    ("vector + pose-following", 8192): ("rate", 1_000_000.0),
+    ("vector + pose-following, fused", 8192): ("rate", 2_500_000.0),
 }
 
 
@@ -205,7 +210,7 @@ def bench_single(env, policy=None, args: Args | None = None) -> float:
 
 
 def bench_vector(venv, policy=None, args: Args | None = None) -> float:
-    """Env-steps/s of a vector env with zero actions, or with ``policy(obs) -> actions``."""
+    """Env-steps/s of a vector env with zero actions, with ``policy(obs) -> actions``, or (``policy="fused"``) ``step()``."""
     n = venv.num_envs
     zero = np.zeros(venv.action_space.shape)
     state = {"obs": venv.reset(seed=0)[0], "prev_done": np.zeros(n, dtype=bool)}
@@ -213,8 +218,10 @@ def bench_vector(venv, policy=None, args: Args | None = None) -> float:
     def block(k: int) -> int:
         obs, prev, steps = state["obs"], state["prev_done"], 0
         for _ in range(k):
-            a = zero if policy is None else policy(obs)
-            obs, _, term, trunc, _ = venv.step(a)
+            if policy == "fused":
+                obs, _, term, trunc, _ = venv.step()
+            else:
+                obs, _, term, trunc, _ = venv.step(zero if policy is None else policy(obs))
             steps += n - int(np.count_nonzero(prev))  # NEXT_STEP: reset bodies did not step
             prev = term | trunc
         state["obs"], state["prev_done"] = obs, prev
@@ -229,6 +236,19 @@ def _controller(env, args: Args):
 
     ctrl = baselines.make("pose-following", env, profile=args.profile)
     return lambda obs: ctrl.predict(obs)[0]
+
+
+def _closed_loop(n: int, threads: int, args: Args):
+    import baselines
+
+    return baselines.ClosedLoopVectorEnv(
+        n,
+        controller="pose-following",
+        controller_params={"profile": args.profile},
+        reference=args.reference,
+        threads=threads,
+        max_episode_steps=120_000,  # as gym.make_vec passes the registered limit to the vector env
+    )
 
 
 def run(args: Args, out=sys.stdout) -> tuple[dict, list[Row]]:
@@ -291,11 +311,20 @@ def run(args: Args, out=sys.stdout) -> tuple[dict, list[Row]]:
         emit(Row("vector, zero action", n, bench_vector(venv, args=args), threads=threads, reset_ms=reset_ms))
         emit(Row("vector + pose-following", n, bench_vector(venv, _controller(venv, args), args=args), threads=threads))
         venv.close()
+        loop = _closed_loop(n, threads, args)
+        emit(Row("vector + pose-following, fused", n, bench_vector(loop, "fused", args=args), threads=threads))
+        loop.close()
     from pf_gym.bench.speed_harness import harness_rows, print_rows
 
     harness = harness_rows(repeats=args.repeats, seconds=2.0 if args.quick else 4.0, profile=args.profile)
     print_rows(harness, out)
     info["harness"] = [asdict(r) for r in harness]
+    from pf_gym.bench.speed_phases import phase_rows, print_phases
+
+    n_phase = max(args.sizes)
+    phases = phase_rows(n_phase, repeats=args.repeats, reference=args.reference)
+    print_phases(phases, out, n_phase)
+    info["phases"] = {"n": n_phase, "rows": [asdict(r) for r in phases]}
     return info, rows
 
 

@@ -108,7 +108,8 @@ def infos_from_aux(aux: np.ndarray, rows: np.ndarray | None = None) -> dict:
     """
     n = aux.shape[0]
     info = {}
-    cols = np.ascontiguousarray(aux[:, : K.A_DIST].T)  # (len(INFO_SCALARS), n): one copy for every float key
+    # one transposed copy for every float key and the disturbance (its (n, 6) is a view of rows of it)
+    cols = np.ascontiguousarray(aux[:, : K.A_CLIP].T)
     if rows is None:
         masks = np.ones((len(INFO_KEYS), n), dtype=bool)
     else:
@@ -118,15 +119,31 @@ def infos_from_aux(aux: np.ndarray, rows: np.ndarray | None = None) -> dict:
         info[key] = cols[col]
         info["_" + key] = masks[col]
     j = len(INFO_SCALARS)
-    dist_ = aux[:, K.AUX_DIST].copy()
     clip = aux[:, K.A_CLIP] > 0.0
     codes = aux[:, K.A_FAIL]
-    failure = _FAILURE_NAMES[codes.astype(np.intp)] if codes.any() else np.full(n, "", dtype=object)
+    failure = _FAILURE_NAMES[codes.astype(np.intp)] if codes.any() else _no_failures(n)
     if rows is not None:
-        dist_[~rows] = 0.0
         clip[~rows] = False
-        failure[~rows] = None
+        if failure.flags.writeable:
+            failure[~rows] = None
+        else:
+            failure = np.where(rows, failure, None)
+    dist_ = cols[K.A_DIST : K.A_CLIP].T
     for k, (key, value) in enumerate((("disturbance", dist_), ("action_clipped", clip), ("failure", failure))):
         info[key] = value
         info["_" + key] = masks[j + k]
     return info
+
+
+_NO_FAILURES: dict = {}
+
+
+def _no_failures(n: int) -> np.ndarray:
+    """A read-only ``(n,)`` object array of ``""`` (no body failed), shared between steps."""
+    a = _NO_FAILURES.get(n)
+    if a is None:
+        if len(_NO_FAILURES) > 8:
+            _NO_FAILURES.clear()
+        a = _NO_FAILURES[n] = np.full(n, "", dtype=object)
+        a.flags.writeable = False
+    return a
