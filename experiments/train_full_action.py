@@ -64,6 +64,8 @@ def main(argv=None) -> str:
     from pf_gym import rl
 
     args = rl.parse_dataclass(Args, argv)
+    if args.vec == "native":
+        raise SystemExit("--vec native is only for ThetaPolicy-v0 (train_theta_policy.py); use dummy or subproc")
     env_id = rl.FULL_ENV_ID
     hyper = rl.load_hyperparams(args.hyperparams, args.algo, env_id)
     env_kwargs = {**hyper.get("env_kwargs", {}), **rl.parse_env_kwargs(args.env_kwargs)}

@@ -5,7 +5,8 @@
 Hyperparameters come from ``experiments/hyperparams.yml`` (``algo → env id``);
 command-line values override them. Training runs on ``n_envs`` vectorized
 copies of the env (randomized disturbances and starts, seeds ``seed + i``);
-every ``eval_freq`` steps the policy is scored (composite score, lower is
+the episodes run in one batch (``--vec native``, :mod:`pf_gym.rl.vec_env`;
+``--vec dummy`` gives the same episodes through SB3's ``DummyVecEnv``); every ``eval_freq`` steps the policy is scored (composite score, lower is
 better) on ``eval_episodes`` held-out seeds ``eval_seed, eval_seed + 1, …``
 and the best one is kept. Everything is written to ``runs/<name>/``:
 ``model.zip`` (final), ``best_model.zip``, ``config.json`` (arguments,
@@ -38,6 +39,7 @@ class Args(TrainArgs):
     eval_freq: int = field(default=25_000, metadata={"help": "steps between held-out evaluations"})
     eval_episodes: int = field(default=20, metadata={"help": "episodes per evaluation"})
     name: str | None = field(default=None, metadata={"help": "run name (default: theta_<algo>_<seed>_<time>)"})
+    vec: str = field(default="native", metadata={"help": "native (the episodes in one batch), dummy or subproc"})
 
 
 def main(argv=None) -> str:

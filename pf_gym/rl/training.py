@@ -27,13 +27,24 @@ def load_hyperparams(path: str, algo: str, env_id: str) -> dict:
 
 
 def make_vec_env(env_id: str, n_envs: int, seed: int, env_kwargs: dict, vec: str = "dummy", wrapper=None):
-    """``n_envs`` copies of ``env_id`` in a ``DummyVecEnv`` or ``SubprocVecEnv``, seeded ``seed + i``, monitored."""
+    """``n_envs`` copies of ``env_id`` in a ``DummyVecEnv`` or ``SubprocVecEnv``, seeded ``seed + i``, monitored.
+
+    ``vec="native"``: ``ThetaPolicy-v0``'s episodes in one batch (:func:`pf_gym.rl.vec_env.sb3_vec_env`,
+    the same episodes as ``"dummy"`` bit for bit, without per-env Python); only for that env, without a wrapper.
+    """
     _sb3()
+    if vec == "native":
+        from pf_gym.rl.models import THETA_ENV_ID
+        from pf_gym.rl.vec_env import sb3_vec_env
+
+        if env_id != THETA_ENV_ID or wrapper is not None:
+            raise ValueError(f"vec='native' is available for {THETA_ENV_ID} without a wrapper, got {env_id!r}")
+        return sb3_vec_env(n_envs, seed, env_kwargs)
     from stable_baselines3.common.env_util import make_vec_env as _make
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     if vec not in ("dummy", "subproc"):
-        raise ValueError(f"vec must be 'dummy' or 'subproc', got {vec!r}")
+        raise ValueError(f"vec must be 'dummy', 'subproc' or 'native', got {vec!r}")
     import functools
 
     import gymnasium as gym
@@ -199,7 +210,10 @@ class TrainArgs:
     timesteps: int | None = field(default=None, metadata={"help": "training steps; default from the YAML"})
     seed: int = field(default=0, metadata={"help": "seed of the model and of the training envs (seed + i)"})
     n_envs: int | None = field(default=None, metadata={"help": "vectorized envs; default from the YAML"})
-    vec: str = field(default="dummy", metadata={"help": "dummy (one process) or subproc (one process per env)"})
+    vec: str = field(
+        default="dummy",
+        metadata={"help": "dummy (one process), subproc (one process per env) or native (ThetaPolicy-v0: one batch)"},
+    )
     hyperparams: str = field(default="experiments/hyperparams.yml", metadata={"help": "rl-zoo style YAML"})
     env_kwargs: list[str] = field(default_factory=list, metadata={"help": "env keywords key=value (YAML values)"})
     eval_freq: int = field(default=25_000, metadata={"help": "steps between held-out evaluations"})
@@ -213,8 +227,8 @@ class TrainArgs:
     def __post_init__(self):
         if self.algo not in ("ppo", "sac"):
             raise ValueError(f"--algo must be ppo or sac, got {self.algo!r}")
-        if self.vec not in ("dummy", "subproc"):
-            raise ValueError(f"--vec must be dummy or subproc, got {self.vec!r}")
+        if self.vec not in ("dummy", "subproc", "native"):
+            raise ValueError(f"--vec must be dummy, subproc or native, got {self.vec!r}")
         for name in ("timesteps", "n_envs"):
             v = getattr(self, name)
             if v is not None and v < 1:
