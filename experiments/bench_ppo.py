@@ -1,0 +1,52 @@
+"""PPO decisions per second on ``pf_gym/ThetaPolicy-v0``: SB3's ``DummyVecEnv`` of single envs vs the native batch.
+
+    NUMBA_NUM_THREADS=1 python experiments/bench_ppo.py [--steps 6144] [--vecs dummy,native,dummy,native]
+
+The hyperparameters of ``experiments/hyperparams.yml`` (PPO, ``n_envs`` 8), one
+torch thread; each row trains ``--steps`` decisions after a warm-up of one
+rollout (compilation, first resets). Rows are interleaved so that the load of
+other processes spreads over both; the best of each kind is printed last.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=6144, help="timed decisions per row (default %(default)s)")
+    ap.add_argument("--vecs", default="dummy,native,dummy,native", help="vector envs to time, in order (default %(default)s)")
+    ns = ap.parse_args(argv)
+    import torch
+
+    torch.set_num_threads(1)
+    import pf_gym  # noqa: F401
+    from pf_gym.rl import THETA_ENV_ID
+    from pf_gym.rl.training import build_model, load_hyperparams, make_vec_env
+
+    hyper = load_hyperparams(os.path.join(HERE, "hyperparams.yml"), "ppo", THETA_ENV_ID)
+    n_envs = int(hyper["n_envs"])
+    best: dict = {}
+    for vec in ns.vecs.split(","):
+        venv = make_vec_env(THETA_ENV_ID, n_envs, 0, {}, vec=vec)
+        model = build_model("ppo", venv, hyper, 0, None)
+        model.learn(total_timesteps=int(hyper["n_steps"]) * n_envs)  # warm-up
+        t0 = time.perf_counter()
+        model.learn(total_timesteps=ns.steps, reset_num_timesteps=False)
+        rate = ns.steps / (time.perf_counter() - t0)
+        best[vec] = max(best.get(vec, 0.0), rate)
+        print(f"{vec:<7} n_envs={n_envs}  {rate:>8,.0f} decisions/s  (load average {os.getloadavg()[0]:.2f})", flush=True)
+        venv.close()
+    print("best: " + ", ".join(f"{k} {v:,.0f}/s" for k, v in best.items()))
+    if "dummy" in best and "native" in best:
+        print(f"native / dummy = {best['native'] / best['dummy']:.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
