@@ -116,8 +116,9 @@ def main(argv=None) -> dict:
 
     torch.set_num_threads(1)
     from pf_gym import rl
+    from pf_gym.rl.training import parse_dataclass
 
-    args = rl.parse_dataclass(Args, argv)
+    args = parse_dataclass(Args, argv)
     t0 = time.time()
     results = evaluate(args)
     print(table(results))

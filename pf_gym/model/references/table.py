@@ -46,7 +46,7 @@ import numba as nb
 import numpy as np
 
 from pf_gym._validate import integer
-from pf_gym.algebra.compiled import NJIT
+from pf_gym.algebra.compiled import NJIT, NJIT_NORC
 
 NCH = 20
 P, DP, DDP, Q, W, DW, S = 0, 3, 6, 9, 13, 16, 19
@@ -60,7 +60,7 @@ POSITION_TOLERANCE = 1e-6
 ATTITUDE_TOLERANCE = 1e-5
 
 
-@nb.njit(**NJIT)
+@nb.njit(**NJIT_NORC)
 def eval_into(data, theta0, h, theta, out):
     """Interpolate all channels at ``theta`` (clamped to the domain) into ``out[:NCH]``."""
     m = data.shape[0]
@@ -88,7 +88,7 @@ def eval_into(data, theta0, h, theta, out):
         out[Q + c] /= n
 
 
-@nb.njit(**NJIT)
+@nb.njit(**NJIT_NORC)
 def eval_consistent(data, theta0, h, theta, out):
     """Table evaluation whose ``p_d″`` and ``ω_d′`` are the θ-derivatives of its ``p_d′`` and ``ω_d`` interpolants.
 
@@ -130,6 +130,33 @@ def eval_many(data, theta0, h, thetas, out):
 
 
 @nb.njit(inline="always")
+def eval_channel(data, theta0, h, theta, c):
+    """Channel ``c`` of :func:`eval_into` at ``theta`` (clamped) alone: the same cubic Hermite interpolation,
+    without the scratch row (for kernels that allocate nothing; not for the attitude channels, which
+    :func:`eval_into` renormalises)."""
+    m = data.shape[0]
+    u = (theta - theta0) / h
+    if u <= 0.0:
+        u = 0.0
+    elif u >= m - 1:
+        u = m - 1.0
+    i = int(u)
+    if i > m - 2:
+        i = m - 2
+    t = u - i
+    t2 = t * t
+    t3 = t2 * t
+    a = data[i]
+    b = data[i + 1]
+    return (
+        (2.0 * t3 - 3.0 * t2 + 1.0) * a[c]
+        + ((t3 - 2.0 * t2 + t) * h) * a[NCH + c]
+        + (-2.0 * t3 + 3.0 * t2) * b[c]
+        + ((t3 - t2) * h) * b[NCH + c]
+    )
+
+
+@nb.njit(inline="always")
 def _hermite_geometry(data, theta0, h, theta):
     """``(p_d, p_d′, p_d″)`` at ``theta`` (clamped): the position channels of :func:`eval_into` only."""
     m = data.shape[0]
@@ -162,7 +189,7 @@ def _dist2(p, q):
     return (p[0] - q[0]) ** 2 + (p[1] - q[1]) ** 2 + (p[2] - q[2]) ** 2
 
 
-@nb.njit(**NJIT)
+@nb.njit(**NJIT_NORC)
 def closest_point(data, theta0, h, thetaf, p, theta_c, half_window, n_coarse):
     """``(θ*, ‖p − p_d(θ*)‖)``: the point of the path closest to ``p`` within ``θ_c ± half_window``.
 
