@@ -16,7 +16,7 @@ wraps around the seam and ``e_l`` is wrapped into ``[−L/2, L/2)`` (``L`` the
 length). Both errors are invariant under a rigid change of the world frame:
 distances and arc lengths are.
 
-The *full* search is :func:`pf_gym.model.references.table.closest_point` on
+The *full* search is :func:`pf_gym.model.references.closest.closest_point` on
 the window (``N_FULL`` coarse samples, then Newton). Between two full searches
 (every ``check_every`` periods) θ* is *tracked*: Newton from the previous θ*
 inside ±``LOCAL`` table intervals, accepted only when the minimum lies strictly
@@ -33,7 +33,8 @@ import math
 import numba as nb
 
 from pf_gym.algebra.compiled import NJIT
-from pf_gym.model.references.table import NCH, S, closest_point
+from pf_gym.model.references.closest import closest_point
+from pf_gym.model.references.table import NCH, S
 
 #: half-width of the search window around θ, as a fraction of the θ domain
 WINDOW = 0.1

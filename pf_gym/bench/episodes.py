@@ -39,7 +39,7 @@ from pf_gym.bench.predictor import Predictor, non_finite_rows
 from pf_gym.bench.recorder import ALL, DONE, RUNNING, TRAJ_COLUMNS, TRAJ_WIDTH, Recorder, trajectory_dict  # noqa: F401 - re-exported
 from pf_gym.envs import kernel as K
 from pf_gym.envs.simulator import Batch
-from pf_gym.model.dynamics import THETA
+from pf_gym.model.dynamics import NU, THETA
 from pf_gym.model.score import episode_score
 
 STATUSES = ("completed", "converged", "failed", "timeout", "diverged", "error", "interrupted")

@@ -28,7 +28,7 @@ period from the state and clock then, and held over the period like the
 action; "path" is the reference's frame ``(e1, e2, e3)`` at the current θ.
 
 Contour error (with a tube or an arrival radius): the distance from ``p`` to the table's path,
-:func:`pf_gym.model.references.table.closest_point_wrapped` searched within
+:func:`pf_gym.model.references.closest.closest_point_wrapped` searched within
 ``θ* ± tube_half_window`` of the previous closest parameter ``θ*`` (at reset:
 within :data:`TUBE_RESET_WINDOW` of the domain around θ), so the closest point
 is followed continuously along the path and a far part of a self-approaching
@@ -115,7 +115,8 @@ from pf_gym.model.dynamics import NU, NX, THETA, THETA_DOT, X_P, X_Q, X_V, X_W, 
 from pf_gym.model.errors import body_error, error_scalars, transverse_sq
 from pf_gym.model.random_specs import wind_force
 from pf_gym.model.references import table as T
-from pf_gym.model.references.table import NCH, closest_point, closest_point_wrapped, eval_channel, eval_consistent, eval_into
+from pf_gym.model.references.closest import closest_point, closest_point_wrapped
+from pf_gym.model.references.table import NCH, eval_channel, eval_consistent, eval_into
 
 #: the closest-point search at reset: half window as a fraction of the domain, and its coarse samples
 TUBE_RESET_WINDOW, TUBE_RESET_COARSE = 0.25, 256

@@ -143,7 +143,7 @@ class PoseFollowingEnv(PlantShortcuts, gym.Env):
       tube"`` once the contour error -- the distance from ``p`` to the path, its
       closest point followed continuously from the start (warm-started search
       around the last one, across the seam of a closed path,
-      ``pf_gym.model.references.table.closest_point_wrapped``) --
+      ``pf_gym.model.references.closest.closest_point_wrapped``) --
       exceeds it. A start outside the tube is a ``ValueError``.
     * With ``arrival_radius`` ``r``: reaching ``θ ≥ θf − theta_tolerance`` with the
       Cartesian error ``‖p − p_d(θ)‖`` above ``r`` is a failure, ``"finished off
