@@ -8,6 +8,7 @@ import numpy as np
 
 from pf_gym.rl.models import _sb3, load_model, shipped_model_path
 from pf_gym.rl.theta_features import FEATURE_DIM, InnerLoop, ThetaFeatures, action_high, decision_steps, theta_command
+from pf_gym.rl.theta_preview import PREVIEW_DIM
 
 
 class LearnedThetaController:
@@ -30,15 +31,17 @@ class LearnedThetaController:
     def __init__(self, model, env, config: dict):
         self.policy = model
         self.config = dict(config)
-        if int(config.get("feature_dim", -1)) != FEATURE_DIM:
+        preview = bool(config.get("preview", False))
+        dim = FEATURE_DIM + (PREVIEW_DIM if preview else 0)
+        if int(config.get("feature_dim", -1)) != dim:
             raise ValueError(
                 f"the model's θ-policy config has feature_dim {config.get('feature_dim')!r}, "
-                f"this pf_gym computes {FEATURE_DIM} features"
+                f"this pf_gym computes {dim} features (preview={preview})"
             )
         obs_shape = getattr(model.observation_space, "shape", None)
-        if obs_shape != (FEATURE_DIM,) or getattr(model.action_space, "shape", None) != (1,):
+        if obs_shape != (dim,) or getattr(model.action_space, "shape", None) != (1,):
             raise ValueError(
-                f"a θ-policy must map ({FEATURE_DIM},) features to a (1,) action, "
+                f"a θ-policy must map ({dim},) features to a (1,) action, "
                 f"got {obs_shape} -> {getattr(model.action_space, 'shape', None)}"
             )
         self.v_range = tuple(float(v) for v in config["v_range"])
@@ -46,7 +49,7 @@ class LearnedThetaController:
             env, kp=config["kp"], kv=config["kv"], k_theta=config["k_theta"], lambda_switch=bool(config["lambda_switch"])
         )
         self.k = decision_steps(float(config["decision_period"]), self.loop.plant.dt)
-        self.features = ThetaFeatures(self.loop.plant, action_high(env), self.v_range[1])
+        self.features = ThetaFeatures(self.loop.plant, action_high(env), self.v_range[1], preview=preview)
         self._count = None
         self._v = None
 

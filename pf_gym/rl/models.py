@@ -40,9 +40,23 @@ def algo_class(name: str):
     return {"ppo": sb3.PPO, "sac": sb3.SAC}[key]
 
 
-def shipped_model_path() -> str:
-    """Path of the pre-trained θ-policy shipped in ``pf_gym/data/``."""
-    return str(importlib.resources.files("pf_gym") / "data" / "theta_policy.zip")
+#: suite tasks with a θ-policy shipped in ``pf_gym/data/`` (``theta_policy_<task>.zip``, ``-`` as ``_``)
+SHIPPED_TASKS = ("saturated-track",)
+
+
+def shipped_model_path(task: str | None = None) -> str:
+    """Path of a pre-trained θ-policy shipped in ``pf_gym/data/``.
+
+    ``task=None``: the model of ``ThetaPolicy-v0``'s default keywords (the sine);
+    a name of :data:`SHIPPED_TASKS`: the model trained on that suite task.
+    """
+    if task is None:
+        name = "theta_policy.zip"
+    elif task in SHIPPED_TASKS:
+        name = f"theta_policy_{task.replace('-', '_')}.zip"
+    else:
+        raise ValueError(f"no θ-policy is shipped for task {task!r}; shipped: {list(SHIPPED_TASKS)} (or give --model PATH)")
+    return str(importlib.resources.files("pf_gym") / "data" / name)
 
 
 def read_meta(path: str) -> dict:

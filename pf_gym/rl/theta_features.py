@@ -33,6 +33,7 @@ from pf_gym.model.errors import lambda_log, transverse_sq
 from pf_gym.model.plant import Plant
 from pf_gym.model.references import table as T
 from pf_gym.model.references.table import NCH, eval_into
+from pf_gym.rl.theta_preview import PREVIEW_DIM, Preview
 
 #: θ fractions (of the domain) ahead of θ at which the path curvature is observed
 LOOKAHEAD = (0.0, 0.02, 0.05, 0.1)
@@ -165,8 +166,8 @@ class InnerLoop:
 
 
 @nb.njit(**NJIT)
-def record_rows(obs, act, high, dt, mass, J, Jinv, dv, dw, elapsed):
-    """Accumulate ``Σ f/m Δt`` and ``Σ J⁻¹(τ − ω × Jω) Δt`` of the clipped actions (see :class:`ThetaFeatures`)."""
+def record_rows(obs, act, high, dt, mass, grav, J, Jinv, dv, dw, elapsed):
+    """Accumulate ``Σ (f/m + g) Δt`` and ``Σ J⁻¹(τ − ω × Jω) Δt`` of the clipped actions (see :class:`ThetaFeatures`)."""
     for i in range(obs.shape[0]):
         f = [0.0, 0.0, 0.0]
         tau = [0.0, 0.0, 0.0]
@@ -177,7 +178,7 @@ def record_rows(obs, act, high, dt, mass, J, Jinv, dv, dw, elapsed):
         g = vcross(w, matvec(J, w))
         wdot = matvec(Jinv, (tau[0] - g[0], tau[1] - g[1], tau[2] - g[2]))
         for k in range(3):
-            dv[i, k] += f[k] * dt / mass
+            dv[i, k] += f[k] * dt / mass + grav[k] * dt
             dw[i, k] += wdot[k] * dt
         elapsed[i] += dt
 
@@ -269,12 +270,18 @@ class ThetaFeatures:
     measured change of ``ṗ`` (``ω``) over the last decision period and the change
     the applied, clipped control predicts with the nominal model::
 
-        f̂_dist = m (Δṗ − Σ f_k/m Δt) / Σ Δt                      (world, then path frame)
+        f̂_dist = m (Δṗ − Σ (f_k/m + g) Δt) / Σ Δt                (world, then path frame)
         τ̂_dist = J (Δω − Σ J⁻¹(τ_k − ω_k × J ω_k) Δt) / Σ Δt       (body, its norm)
 
     It is exact (for ``J ∝ I`` and the nominal mass) for the piecewise-constant
     disturbances of :mod:`pf_gym.model.disturbances`: ``ṗ`` integrates a held force
-    exactly, so ``f̂_dist`` is the mean disturbance force over the period.
+    exactly, so ``f̂_dist`` is the mean disturbance force over the period. The
+    nominal gravity ``g`` of the plant (eq. 1a) is part of the prediction, so it
+    is not mistaken for a disturbance (for the paper's ``g = 0`` nothing changes).
+
+    With ``preview=True`` the :data:`~pf_gym.rl.theta_preview.PREVIEW_NAMES`
+    (:mod:`pf_gym.rl.theta_preview`: the time-optimal speed ahead, the clip state)
+    follow, ``FEATURE_DIM + PREVIEW_DIM`` features in all (:attr:`dim`).
 
     ========  ==============================================================  =========
     index     feature (vectors in the path frame ``(e1, e2, e3)`` at θ)       scale
@@ -303,16 +310,20 @@ class ThetaFeatures:
     ``v_max`` the top θ̇ command.
     """
 
-    def __init__(self, plant: Plant, high, v_max: float):
+    def __init__(self, plant: Plant, high, v_max: float, preview: bool = False):
         tab = plant.table
         self._tab = (tab.data, tab.theta0, tab.h, tab.thetaf)
         self.mass = float(plant.mass)
+        self.gravity = np.ascontiguousarray(plant.gravity, dtype=np.float64)
         self.J = np.ascontiguousarray(plant.inertia)
         self.Jinv = np.ascontiguousarray(plant.inertia_inv)
         self.dt = float(plant.dt)
-        self.high = np.ascontiguousarray(np.asarray(plant.action_high if high is None else high, dtype=np.float64)[:6])
+        hi = np.asarray(plant.action_high if high is None else high, dtype=np.float64)
+        self.high = np.ascontiguousarray(hi[:6])
         self.v_max = float(v_max)
         self._look = np.asarray(LOOKAHEAD, dtype=np.float64)
+        self.preview = Preview(plant, hi, v_max) if preview else None
+        self.dim = FEATURE_DIM + (PREVIEW_DIM if preview else 0)
         self._alloc(0)
 
     def _alloc(self, n: int) -> None:
@@ -323,7 +334,7 @@ class ThetaFeatures:
         self.dw = np.zeros((n, 3))
         self.elapsed = np.zeros(n)
         self.dperp0 = np.zeros(n)
-        self._out = np.zeros((n, FEATURE_DIM))
+        self._out = np.zeros((n, self.dim))
 
     def _run(self, obs, rows) -> None:
         data, th0, h, thf = self._tab
@@ -346,6 +357,8 @@ class ThetaFeatures:
             self.dperp0,
             self._out,
         )
+        if self.preview is not None:
+            self.preview.into(obs, rows, self._out, FEATURE_DIM, FEATURE_CLIP)
 
     @staticmethod
     def _check(obs) -> np.ndarray:
@@ -360,6 +373,8 @@ class ThetaFeatures:
         if rows is None or obs.shape[0] != self.n:
             self._alloc(obs.shape[0])
             rows = np.arange(obs.shape[0])
+        if self.preview is not None:
+            self.preview.reset_rows(self.n, rows)
         self.elapsed[rows] = 0.0
         self._run(obs, np.asarray(rows, dtype=np.int64))
 
@@ -371,15 +386,18 @@ class ThetaFeatures:
             self.high,
             self.dt,
             self.mass,
+            self.gravity,
             self.J,
             self.Jinv,
             self.dv,
             self.dw,
             self.elapsed,
         )
+        if self.preview is not None:
+            self.preview.record(action)
 
     def __call__(self, obs, rows=None) -> np.ndarray:
-        """Features ``(len(rows), FEATURE_DIM)`` of ``obs[rows]`` (default all rows); restarts their accumulation."""
+        """Features ``(len(rows), dim)`` of ``obs[rows]`` (default all rows); restarts their accumulation."""
         obs = self._check(obs)
         if obs.shape[0] != self.n:
             raise ValueError(f"got {obs.shape[0]} observations, but reset() was called with {self.n}")

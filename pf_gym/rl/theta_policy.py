@@ -27,7 +27,6 @@ from pf_gym.envs.pose_following import PoseFollowingEnv
 from pf_gym.model.score import FAILURE_PENALTY, W_DEVIATION, DeviationIntegral, episode_failed, episode_score
 from pf_gym.rl.theta_features import (
     FEATURE_CLIP,
-    FEATURE_DIM,
     InnerLoop,
     ThetaFeatures,
     _v_range,
@@ -36,6 +35,9 @@ from pf_gym.rl.theta_features import (
     default_random_start,
     theta_command,
 )
+
+#: keywords of ThetaPolicy-v0 that go to the inner env (not allowed again in ``plant_options``)
+_OWN_KEYWORDS = ("reference", "dt", "disturbances", "max_time", "mass", "inertia", "timing_law", "render_mode")
 
 
 class ThetaPolicyEnv(gym.Env):
@@ -63,7 +65,10 @@ class ThetaPolicyEnv(gym.Env):
 
     ``Box(-10, 10, (29,), float32)``: the features of :class:`ThetaFeatures`
     (progress, θ̇, pose and twist errors in the path frame, ``d⊥`` and its rate,
-    the estimated disturbance, the path speed and the curvature ahead).
+    the estimated disturbance, the path speed and the curvature ahead). With
+    ``preview=True``, ``(39,)``: then also the time-optimal speed ``θ̇*`` over the
+    next stretch of the path and the actuators' clip state
+    (:mod:`pf_gym.rl.theta_preview`).
 
     ## Rewards
 
@@ -124,12 +129,22 @@ class ThetaPolicyEnv(gym.Env):
       ``()`` for none, or any list of :mod:`pf_gym.model.disturbances` specs.
     * ``kp``, ``kv``, ``k_theta``, ``lambda_switch``: the inner law's gains
       (the paper's 3, 3, 1) and λ switch.
+    * ``preview``: append the preview features (above); default ``False`` (the
+      29 features of earlier models).
+    * ``plant_options``: more ``PoseFollowing-v0`` keywords for the inner env
+      (``force_limit``, ``torque_limit``, ``tube_radius``, ``arrival_radius``,
+      ``gravity``, ``substeps``, ``theta_tolerance``, ...): a suite task's plant,
+      e.g. ``experiments/train_theta_policy.py --task saturated-track``. Leaving
+      the tube or arriving off the path ends the episode as a failure (the
+      inner env's rules), charged as in the score.
 
     Unknown keywords raise ``TypeError``; bad values ``ValueError``.
 
     ## Version History
 
-    * v0: initial version.
+    * v0: initial version; ``preview`` and ``plant_options`` added later (opt-in,
+      their defaults leave the env unchanged; the disturbance estimate now
+      subtracts the nominal gravity, which changes nothing for ``g = 0``).
     """
 
     metadata = {"render_modes": []}
@@ -151,12 +166,24 @@ class ThetaPolicyEnv(gym.Env):
         max_time: float = 60.0,
         mass: float = 1.0,
         inertia=(0.01, 0.01, 0.01),
+        preview: bool = False,
+        plant_options: dict | None = None,
     ):
         if disturbances is None:
             disturbances = default_disturbances()
+        if plant_options is None:
+            plant_options = {}
+        if not isinstance(plant_options, dict):
+            raise ValueError(f"plant_options must be a dict of PoseFollowing-v0 keywords, got {plant_options!r}")
+        clash = sorted(set(plant_options) & set(_OWN_KEYWORDS))
+        if clash:
+            raise ValueError(f"plant_options: give {clash} as ThetaPolicy-v0 keywords, not in plant_options")
         self.inner = PoseFollowingEnv(
-            reference=reference, dt=dt, disturbances=disturbances, max_time=max_time, mass=mass, inertia=inertia
+            reference=reference, dt=dt, disturbances=disturbances, max_time=max_time, mass=mass, inertia=inertia, **plant_options
         )
+        if not isinstance(preview, (bool, np.bool_)):
+            raise ValueError(f"preview must be True or False, got {preview!r}")
+        self.preview = bool(preview)
         self.reference = self.inner.reference
         self.dt = self.inner.dt
         self.max_time = self.inner.config.max_time
@@ -178,9 +205,9 @@ class ThetaPolicyEnv(gym.Env):
         if not isinstance(lambda_switch, (bool, np.bool_)):
             raise ValueError(f"lambda_switch must be True or False, got {lambda_switch!r}")
         self.loop = InnerLoop(self.inner, kp=kp, kv=kv, k_theta=k_theta, lambda_switch=lambda_switch)
-        self.features = ThetaFeatures(self.loop.plant, self.inner.action_space.high, self.v_range[1])
+        self.features = ThetaFeatures(self.loop.plant, self.inner.action_space.high, self.v_range[1], preview=self.preview)
         self.action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
-        self.observation_space = spaces.Box(-FEATURE_CLIP, FEATURE_CLIP, (FEATURE_DIM,), np.float32)
+        self.observation_space = spaces.Box(-FEATURE_CLIP, FEATURE_CLIP, (self.features.dim,), np.float32)
         self._obs = None
         self._done = False
         self._info: dict = {}
@@ -195,7 +222,8 @@ class ThetaPolicyEnv(gym.Env):
             "kp": self.loop.kp.tolist(),
             "kv": self.loop.kv.tolist(),
             "lambda_switch": self.loop.lambda_switch,
-            "feature_dim": FEATURE_DIM,
+            "feature_dim": self.features.dim,
+            "preview": self.preview,
         }
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):

@@ -35,7 +35,7 @@ class ThetaPolicyBatch:
     """``n`` episodes of ``ThetaPolicy-v0`` with the keywords ``kwargs`` (module docstring).
 
     :meth:`reset_rows` starts episodes, :meth:`step` makes one decision for every
-    row: ``(features (n, 29) float32, reward (n,), terminated, truncated, ends)``
+    row: ``(features (n, dim) float32, reward (n,), terminated, truncated, ends)``
     with ``ends`` a dict ``row -> {"completion_time", "failed", "score", "int_transverse_distance"}``
     for the rows whose episode ended (as ``ThetaPolicyEnv``'s ``info`` at the end).
     """
@@ -48,7 +48,7 @@ class ThetaPolicyBatch:
         self.batch = Batch(cfg, n)
         loop = env.loop
         self.law = command_law(loop.plant, kp=loop.kp, kv=loop.kv, k_theta=loop.k_theta, lambda_switch=loop.lambda_switch)
-        self.features = ThetaFeatures(loop.plant, env.inner.action_space.high, env.v_range[1])
+        self.features = ThetaFeatures(loop.plant, env.inner.action_space.high, env.v_range[1], preview=env.preview)
         self.features.reset(self.batch.obs)
         self.rngs: list = [None] * n
         self._spare = np.random.default_rng(0)  # absorbs the noise draws of the rows that already ended

@@ -1,0 +1,158 @@
+"""θ-policies on suite tasks: the preview features against independent computations, the gravity-aware
+disturbance estimate, the curvature-aware hand law, the batched env with preview, the YAML's task keywords."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+from pf_gym.bench.theta_eval import TimeOptimalFraction, paired_summary, task_plant, theta_env_kwargs
+from pf_gym.model.time_optimal import time_optimal
+from pf_gym.rl import theta_features as TF
+from pf_gym.rl import theta_preview as TP
+from pf_gym.rl.theta_policy import ThetaPolicyEnv
+from pf_gym.rl.vec_env import ThetaPolicyBatch
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+SAT = dict(theta_env_kwargs("saturated-track"), preview=True, v_range=(0.01, 0.15), decision_period=0.1)
+
+
+@pytest.fixture(scope="module")
+def sat_env():
+    env = ThetaPolicyEnv(**SAT)
+    yield env
+    env.close()
+
+
+def test_yaml_entry_is_the_saturated_track_task():
+    yaml = pytest.importorskip("yaml")
+    with open(os.path.join(HERE, "..", "experiments", "hyperparams.yml")) as fh:
+        kw = yaml.safe_load(fh)["ppo"]["pf_gym/ThetaPolicy-v0"]["env_kwargs"]
+    own = {k: kw.pop(k) for k in ("preview", "v_range", "decision_period")}
+    assert kw == theta_env_kwargs("saturated-track")
+    assert own == {"preview": True, "v_range": [0.01, 0.15], "decision_period": 0.1}
+
+
+def test_preview_features_match_an_independent_interpolation_of_the_time_optimal_profile(sat_env):
+    prof = time_optimal(task_plant("saturated-track"))
+    env = sat_env
+    v_max = env.v_range[1]
+    obs, _ = env.reset(seed=3)
+    assert obs.shape == (TF.FEATURE_DIM + TP.PREVIEW_DIM,) == env.observation_space.shape
+    rng = np.random.default_rng(0)
+    checked = 0
+    for _ in range(60):
+        obs, _, term, trunc, info = env.step(rng.uniform(-1, 0.3, 1))
+        th = info["theta"]
+        pre = obs[TF.FEATURE_DIM :]
+        ahead = th + np.asarray(TP.PREVIEW)
+        np.testing.assert_allclose(pre[: len(TP.PREVIEW)], np.interp(ahead, prof.theta, prof.theta_dot) / v_max, atol=1e-6)
+        dense = np.linspace(th, th + TP.PREVIEW_WINDOW, 4001)
+        assert pre[TP.P_STAR_MIN] == pytest.approx(np.interp(dense, prof.theta, prof.theta_dot).min() / v_max, abs=2e-5)
+        checked += 1
+        if term or trunc:
+            break
+    assert checked > 20
+
+
+def test_clip_features_count_the_clipped_periods():
+    plant = task_plant("saturated-track")
+    high = plant.action_high
+    f = TF.ThetaFeatures(plant, high, 0.15, preview=True)
+    obs = np.zeros((2, 31))
+    obs[:, 9] = 1.0  # unit attitude quaternion (w first)
+    f.reset(obs)
+    acts = np.zeros((10, 2, 7))
+    acts[:3, 0, 1] = 2.0 * high[1]  # row 0: force clipped in 3 of 10 periods, ratio 2
+    acts[:, 1, 4] = 0.5 * high[4]  # row 1: never clipped, torque ratio 0.5
+    acts[7, 1, 5] = -1.25 * high[5]  # ... except one period, ratio 1.25
+    for a in acts:
+        f.record(obs, a)
+    out = f(obs)[:, TF.FEATURE_DIM + TP.P_CLIP :]
+    np.testing.assert_allclose(out, [[0.3, 0.0, 2.0, 0.0], [0.0, 0.1, 0.0, 1.25]], atol=1e-7)
+    again = f(obs)[:, TF.FEATURE_DIM + TP.P_CLIP :]  # a new decision period starts empty
+    assert np.all(again == 0.0)
+
+
+def test_curvature_features_match_finite_differences_of_the_path(sat_env):
+    """‖κ‖ of the features (e2, e3 components at the current θ) against |d²p/ds²| from positions alone."""
+    ref = sat_env.reference
+    env = sat_env
+    env.reset(seed=1)
+    rng = np.random.default_rng(2)
+    for _ in range(40):
+        obs, _, term, trunc, info = env.step(rng.uniform(-0.5, 0.5, 1))
+        th = info["theta"]
+        k_feat = np.hypot(obs[TF.F_CURVATURE], obs[TF.F_CURVATURE + 1]) * TF.S_CURVATURE
+        # arc-length parametrisation by finite differences of positions only
+        h = 2e-4
+        p = ref.position(np.array([th - h, th, th + h]))
+        d1 = (p[2] - p[0]) / (2 * h)
+        d2 = (p[2] - 2 * p[1] + p[0]) / h**2
+        s2 = d1 @ d1
+        kappa = np.linalg.norm(d2 - (d1 @ d2) / s2 * d1) / s2
+        assert k_feat == pytest.approx(min(kappa, TF.FEATURE_CLIP * TF.S_CURVATURE), rel=2e-3, abs=1e-3)
+        if term or trunc:
+            break
+
+
+def test_disturbance_estimate_does_not_read_gravity_as_a_disturbance():
+    env = ThetaPolicyEnv(**dict(theta_env_kwargs("gravity-climb"), decision_period=0.03))
+    obs, _ = env.reset(seed=0)
+    for _ in range(30):
+        obs, *_ = env.step(np.array([0.0]))
+        assert np.abs(obs[TF.F_FORCE : TF.F_FORCE + 3]).max() * TF.S_FORCE < 1e-6  # N; m g would read 9.81
+    env.close()
+
+
+def test_batch_with_preview_equals_single_envs():
+    n = 3
+    kw = dict(SAT, max_time=3.0)
+    core = ThetaPolicyBatch(n, **kw)
+    singles = [ThetaPolicyEnv(**kw) for _ in range(n)]
+    f = core.reset_rows(np.arange(n), [11 + i for i in range(n)])
+    assert np.array_equal(f, np.stack([e.reset(seed=11 + i)[0] for i, e in enumerate(singles)]))
+    rng = np.random.default_rng(4)
+    for _ in range(25):
+        a = rng.uniform(-1, 1, (n, 1)).astype(np.float32)
+        f, rew, term, trunc, _ = core.step(a)
+        for i, e in enumerate(singles):
+            o, r, t, u, _ = e.step(a[i])
+            assert rew[i] == r and term[i] == t and trunc[i] == u
+            # (a row that ends mid-decision keeps accumulating in the batch: its terminal features differ)
+            assert (t or u) or np.array_equal(f[i], o)
+        if (term | trunc).any():
+            break
+
+
+def test_time_optimal_fraction_is_floored_and_its_derivative_matches_finite_differences():
+    prof = time_optimal(task_plant("saturated-track"), n_grid=400)
+    law = TimeOptimalFraction(prof, 0.8, v_floor=0.02)
+    th = np.linspace(0.0, 0.99, 997) + 1e-4
+    v = law.value(th)
+    assert np.all(v >= 0.02) and v.max() == pytest.approx(0.8 * prof.theta_dot.max(), rel=1e-3)
+    h = 1e-7
+    fd = (law.value(th + h) - law.value(th - h)) / (2 * h)
+    nodes = np.abs((th - prof.theta[0]) / (prof.theta[1] - prof.theta[0]) % 1.0 - 0.5) < 0.49  # away from kinks
+    kink = np.abs(0.8 * np.interp(th, prof.theta, prof.theta_dot) - 0.02) < 1e-4
+    sel = nodes & ~kink
+    np.testing.assert_allclose(law.derivative(th)[sel], fd[sel], rtol=1e-5, atol=1e-6)
+    with pytest.raises(ValueError, match="factor"):
+        TimeOptimalFraction(prof, 0.0)
+
+
+def test_paired_summary_is_the_paired_t_interval():
+    stats = pytest.importorskip("scipy.stats")
+    rng = np.random.default_rng(5)
+    a, b = rng.normal(3, 1, 12), rng.normal(2, 1, 12)
+    d = a - b
+    half = stats.t.ppf(0.975, d.size - 1) * d.std(ddof=1) / np.sqrt(d.size)
+    s = paired_summary(a, b)
+    assert s["mean"] == pytest.approx(d.mean()) and s["n"] == 12
+    assert s["ci95_low"] == pytest.approx(d.mean() - half, rel=1e-4) and s["ci95_high"] == pytest.approx(
+        d.mean() + half, rel=1e-4
+    )
+    with pytest.raises(ValueError, match="paired"):
+        paired_summary(a, b[:-1])
