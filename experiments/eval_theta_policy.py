@@ -1,7 +1,27 @@
-"""Benchmark a θ-policy against the hand-designed velocity profiles on the composite score.
+"""Benchmark a θ-policy against the hand-designed speed laws on the composite score.
 
-    python experiments/eval_theta_policy.py                      # the shipped model
-    python experiments/eval_theta_policy.py --model runs/<run>/best_model.zip --seeds 100
+    python experiments/eval_theta_policy.py --task saturated-track --json out.json   # the shipped task model
+    python experiments/eval_theta_policy.py --task saturated-track --model runs/<run>/best_model.zip --episodes 32
+    python experiments/eval_theta_policy.py                      # the shipped sine model (below)
+
+**On a suite task** (``--task NAME``, :func:`pf_gym.bench.theta_eval.compare`): every
+controller runs in the harness on the task's first ``--episodes`` test seeds
+(default all; common random numbers): the learned θ-policy; the pose-following
+law with every built-in profile (slow, fast, sinusoidal, progressive, medium,
+conservative); the **best constant** θ_vd, the lowest mean score of a sweep of 20
+values over the policy's command range plus 10 around the best, on
+``--train-episodes`` training seeds; the **curvature-aware** hand law
+``θ_vd(θ) = max(v_min, c·θ̇*(θ))`` (θ̇* the task's time-optimal profile), ``c`` the
+best of 15 values in [0.3, 1.5] plus 8 around the best on the same training
+seeds; and the **time-optimal bound** (the least time of an exact traversal;
+its score has ∫d⊥dt = 0, so no controller can score below it). Paired
+differences are ``baseline − learned`` per seed (positive: the policy is better)
+with a paired Student-t 95 % interval. ``--json OUT`` writes
+``{"controllers": {NAME: {"score": {"mean", "ci95_low", "ci95_high"}, ...}},
+"paired_vs_learned": {NAME: {"mean", "ci95_low", "ci95_high"}}}``; the sweeps and
+per-seed scores go to ``OUT``'s sibling ``*.details.json``.
+
+**Without --task** (the shipped sine model of ``ThetaPolicy-v0``'s defaults):
 
 Every controller drives the same ``PoseFollowing-v0`` plant (sine reference,
 dt = 3 ms, 60 s limit) through the harness interface (``predict``/``reset``),
@@ -41,7 +61,10 @@ class Args:
     seeds: int = field(default=100, metadata={"help": "number of held-out randomized-disturbance seeds"})
     seed_base: int = field(default=5_000_000, metadata={"help": "first held-out seed"})
     max_time: float = field(default=60.0, metadata={"help": "episode time limit (s)"})
-    json_out: str | None = field(default=None, metadata={"help": "also write all per-episode results here"})
+    task: str | None = field(default=None, metadata={"help": "a suite task: compare on its test seeds (module docstring)"})
+    episodes: int | None = field(default=None, metadata={"help": "test seeds of the task (default: all of them)"})
+    train_episodes: int = field(default=16, metadata={"help": "training seeds of the task for the sweeps"})
+    json: str | None = field(default=None, metadata={"help": "write the results here (JSON)"})
 
 
 def _controllers(env, model_path):
@@ -111,6 +134,65 @@ def table(results: dict) -> str:
     return "\n".join(lines)
 
 
+def task_table(res: dict) -> str:
+    """The comparison on a task as a Markdown table (the README's)."""
+    from pf_gym.bench.theta_eval import BOUND, LEARNED
+
+    ctrls, paired = res["controllers"], res["paired_vs_learned"]
+
+    def ci(d):
+        return f"{d['mean']:.2f} [{d['ci95_low']:.2f}, {d['ci95_high']:.2f}]"
+
+    lines = [
+        "| controller | parameters | score [95 % CI] | T (s) | ∫d⊥dt (m·s) | failures | Δ = baseline − learned [95 % CI] | learned better |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for name, c in ctrls.items():
+        if name == LEARNED:
+            par = os.path.basename(c["model"])
+        elif name == BOUND:
+            par = "exact traversal, from rest"
+        else:
+            par = ", ".join(f"{k} = {v:.4g}" if isinstance(v, float) else f"{k} = {v}" for k, v in c["params"].items())
+        t = "–" if c.get("completion_time") is None else f"{c['completion_time']:.2f}"
+        i = "0" if name == BOUND else f"{c['int_transverse_distance']:.3f}"
+        fails = "–" if name == BOUND else f"{c['failures']}/{c['episodes']}"
+        diff = "–" if name == LEARNED else ci(paired[name])
+        better = "–" if c.get("learned_better") is None else f"{c['learned_better']:.0%}"
+        score = ci(c["score"]) if name != BOUND else f"{c['score']['mean']:.2f}"
+        if name == BOUND:
+            t = f"{c['score']['mean']:.2f}"
+        lines.append(f"| {name} | {par} | {score} | {t} | {i} | {fails} | {diff} | {better} |")
+    return "\n".join(lines)
+
+
+def main_task(args: Args) -> dict:
+    from pf_gym import rl
+    from pf_gym.bench.theta_eval import compare
+
+    t0 = time.time()
+    model = args.model or rl.shipped_model_path(args.task)
+    res = compare(args.task, model, episodes=args.episodes, train_episodes=args.train_episodes)
+    print(task_table(res))
+    c = next(iter(res["controllers"].values()))
+    sw = res["sweeps"]
+    print(
+        f"\n(task {args.task}, test seeds {c['seeds'][0]}..{c['seeds'][1]} ({c['episodes']}); score = T + 10·∫d⊥dt + "
+        f"100·failed, lower is better; mean and 95 % Student-t CI; Δ: paired t interval over the seeds; best constant "
+        f"{sw['best-constant']['best']:.4g} and factor {sw['curvature-aware']['best']:.4g} chosen on {args.train_episodes} "
+        f"training seeds; model {model}; {time.time() - t0:.0f} s)"
+    )
+    if args.json:
+        path = os.path.abspath(args.json)
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        with open(path, "w") as fh:
+            json.dump({"controllers": res["controllers"], "paired_vs_learned": res["paired_vs_learned"]}, fh, indent=1)
+        root, _ = os.path.splitext(path)
+        with open(root + ".details.json", "w") as fh:
+            json.dump({"sweeps": res["sweeps"], "scores": res["scores"], "task": args.task, "model": model}, fh, indent=1)
+    return res
+
+
 def main(argv=None) -> dict:
     import torch
 
@@ -119,6 +201,8 @@ def main(argv=None) -> dict:
     from pf_gym.rl.training import parse_dataclass
 
     args = parse_dataclass(Args, argv)
+    if args.task is not None:
+        return main_task(args)
     t0 = time.time()
     results = evaluate(args)
     print(table(results))
@@ -126,9 +210,9 @@ def main(argv=None) -> dict:
         f"\n(score = T + 10·∫d⊥dt + 100·failed, lower is better; mean ± 95 % CI; seeds {results['seeds']}; "
         f"model {args.model or rl.shipped_model_path()}; {time.time() - t0:.0f} s)"
     )
-    if args.json_out:
-        os.makedirs(os.path.dirname(os.path.abspath(args.json_out)), exist_ok=True)
-        with open(args.json_out, "w") as fh:
+    if args.json:
+        os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
+        with open(args.json, "w") as fh:
             json.dump(results, fh, indent=1)
     return results
 

@@ -6,29 +6,45 @@
 #   eval_env_kwargs  overrides of env_kwargs for the held-out evaluation
 #   everything else goes to the SB3 algorithm's constructor (policy_kwargs too).
 #
-# ThetaPolicy-v0's defaults (randomized disturbances, random starts, v in [0.01, 0.075])
-# are documented in pf_gym/envs/theta_policy.py; the evaluation starts on the path at
-# rest, as study 1 does.
+# ThetaPolicy-v0's own defaults (the sine, randomized disturbances, random starts, v in
+# [0.01, 0.075]) are documented in pf_gym/rl/theta_policy.py; the entries below put it on
+# the suite task saturated-track. The same file works with rl_zoo3:
+#   python -m rl_zoo3.train --algo ppo --env pf_gym/ThetaPolicy-v0 --gym-packages pf_gym \
+#       --conf-file experiments/hyperparams.yml -n 2048
 
 ppo:
+  # the θ-policy of the README: saturated-track's plant (1.5 N / 0.08 N·m boxes, 0.3 m tube,
+  # 0.1 m arrival radius), the preview features, θ̇ commands up to 0.15 (the time-optimal
+  # profile peaks at 0.145); these env_kwargs equal
+  # pf_gym.bench.theta_eval.theta_env_kwargs("saturated-track") plus the three θ-policy keywords
+  # (tests/test_theta_task.py checks it).
   pf_gym/ThetaPolicy-v0:
-    n_timesteps: 500000
-    n_envs: 8
+    n_timesteps: 1000000
+    n_envs: 16
     policy: MlpPolicy
-    n_steps: 256
-    batch_size: 256
+    n_steps: 128
+    batch_size: 512
     n_epochs: 10
-    learning_rate: 1.0e-3
+    learning_rate: 3.0e-4
     gamma: 0.99
     gae_lambda: 0.95
     clip_range: 0.2
     ent_coef: 0.0
     policy_kwargs:
       net_arch: [64, 64]
-      log_std_init: 0.0
-    env_kwargs: {}
-    eval_env_kwargs:
-      random_start: false
+      log_std_init: -0.5
+    env_kwargs: &saturated_track
+      reference: track
+      dt: 0.002
+      max_time: 90.0
+      disturbances: []
+      random_start: {radius: 0.05, max_angle: 0.1, theta: [0.0, 0.0]}
+      plant_options: {substeps: 1, theta_tolerance: 0.001, force_limit: 1.5, torque_limit: 0.08,
+                      tube_radius: 0.3, arrival_radius: 0.1}
+      preview: true
+      v_range: [0.01, 0.15]
+      decision_period: 0.1
+    eval_env_kwargs: {}
 
   pf_gym/PoseFollowing-v0:
     n_timesteps: 500000
@@ -69,9 +85,8 @@ sac:
     gradient_steps: 1
     policy_kwargs:
       net_arch: [64, 64]
-    env_kwargs: {}
-    eval_env_kwargs:
-      random_start: false
+    env_kwargs: *saturated_track
+    eval_env_kwargs: {}
 
   pf_gym/PoseFollowing-v0:
     n_timesteps: 100000

@@ -40,6 +40,11 @@ class Args(TrainArgs):
     eval_episodes: int = field(default=20, metadata={"help": "episodes per evaluation"})
     name: str | None = field(default=None, metadata={"help": "run name (default: theta_<algo>_<seed>_<time>)"})
     vec: str = field(default="native", metadata={"help": "native (the episodes in one batch), dummy or subproc"})
+    task: str | None = field(
+        default=None,
+        metadata={"help": "a suite task (pf-gym suite --list) whose plant, disturbances and start replace env_kwargs"},
+    )
+    eval_seed: int = field(default=500, metadata={"help": "first training-time evaluation seed (a task's training seeds)"})
 
 
 def main(argv=None) -> str:
@@ -55,7 +60,12 @@ def main(argv=None) -> str:
     args = training.parse_dataclass(Args, argv)
     env_id = rl.THETA_ENV_ID
     hyper = training.load_hyperparams(args.hyperparams, args.algo, env_id)
-    env_kwargs = {**hyper.get("env_kwargs", {}), **training.parse_env_kwargs(args.env_kwargs)}
+    env_kwargs = dict(hyper.get("env_kwargs", {}))
+    if args.task is not None:
+        from pf_gym.bench.theta_eval import theta_env_kwargs
+
+        env_kwargs.update(theta_env_kwargs(args.task))
+    env_kwargs.update(training.parse_env_kwargs(args.env_kwargs))
     eval_kwargs = {**env_kwargs, **hyper.get("eval_env_kwargs", {})}
     total = args.timesteps or int(hyper["n_timesteps"])
     n_envs = args.n_envs or int(hyper.get("n_envs", 1))
