@@ -2,8 +2,9 @@
 
     NUMBA_NUM_THREADS=1 python experiments/bench_ppo.py [--steps 6144] [--vecs dummy,native,dummy,native]
 
-The hyperparameters of ``experiments/hyperparams.yml`` (PPO, ``n_envs`` 8), one
-torch thread; each row trains ``--steps`` decisions after a warm-up of one
+The PPO hyperparameters of ``experiments/hyperparams.yml`` with the rollout the
+README's rates were measured with (``n_envs`` 8, ``n_steps`` = ``batch_size`` = 256)
+on ThetaPolicy-v0's default keywords (the sine), one torch thread; each row trains ``--steps`` decisions after a warm-up of one
 rollout (compilation, first resets). Rows are interleaved so that the load of
 other processes spreads over both; the best of each kind is printed last.
 """
@@ -30,6 +31,7 @@ def main(argv=None) -> int:
     from pf_gym.rl.training import build_model, load_hyperparams, make_vec_env
 
     hyper = load_hyperparams(os.path.join(HERE, "hyperparams.yml"), "ppo", THETA_ENV_ID)
+    hyper = {**hyper, "n_envs": 8, "n_steps": 256, "batch_size": 256}  # the setting of the README's rates
     n_envs = int(hyper["n_envs"])
     best: dict = {}
     for vec in ns.vecs.split(","):

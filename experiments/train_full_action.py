@@ -42,7 +42,9 @@ class Args(TrainArgs):
     """Train a full-action policy on pf_gym/PoseFollowing-v0 with Stable-Baselines3."""
 
     timesteps: int | None = field(default=None, metadata={"help": "training steps (control periods); default from the YAML"})
-    hyperparams: str = field(default=os.path.join(HERE, "hyperparams.yml"), metadata={"help": "rl-zoo style YAML"})
+    hyperparams: str | None = field(
+        default=None, metadata={"help": "rl_zoo3-style YAML (default: hyperparams.yml here, hyperparams_sac.yml for SAC)"}
+    )
     eval_freq: int = field(default=100_000, metadata={"help": "steps between held-out evaluations"})
     eval_episodes: int = field(default=5, metadata={"help": "episodes per evaluation"})
     name: str | None = field(default=None, metadata={"help": "run name (default: full_<algo>_<seed>_<time>)"})
@@ -103,7 +105,7 @@ def main(argv=None) -> str:
     if args.vec == "native":
         raise SystemExit("--vec native is only for ThetaPolicy-v0 (train_theta_policy.py); use dummy or subproc")
     env_id = rl.FULL_ENV_ID
-    hyper = training.load_hyperparams(args.hyperparams, args.algo, env_id)
+    hyper = training.load_hyperparams(args.hyperparams or training.hyperparams_path(HERE, args.algo), args.algo, env_id)
     env_kwargs = dict(hyper.get("env_kwargs", {}))
     if args.task is not None:
         env_kwargs = task_env_kwargs(args.task)

@@ -2,7 +2,7 @@
 
     python experiments/train_theta_policy.py --algo ppo --timesteps 300000 --seed 0
 
-Hyperparameters come from ``experiments/hyperparams.yml`` (``algo → env id``);
+Hyperparameters come from ``experiments/hyperparams.yml`` (``hyperparams_sac.yml`` for SAC; rl_zoo3's layout);
 command-line values override them. Training runs on ``n_envs`` vectorized
 copies of the env (randomized disturbances and starts, seeds ``seed + i``);
 the episodes run in one batch (``--vec native``, :mod:`pf_gym.rl.vec_env`;
@@ -35,7 +35,9 @@ class Args(TrainArgs):
     """Train a θ-policy on pf_gym/ThetaPolicy-v0 with Stable-Baselines3."""
 
     timesteps: int | None = field(default=None, metadata={"help": "training steps (decisions); default from the YAML"})
-    hyperparams: str = field(default=os.path.join(HERE, "hyperparams.yml"), metadata={"help": "rl-zoo style YAML"})
+    hyperparams: str | None = field(
+        default=None, metadata={"help": "rl_zoo3-style YAML (default: hyperparams.yml here, hyperparams_sac.yml for SAC)"}
+    )
     eval_freq: int = field(default=25_000, metadata={"help": "steps between held-out evaluations"})
     eval_episodes: int = field(default=20, metadata={"help": "episodes per evaluation"})
     name: str | None = field(default=None, metadata={"help": "run name (default: theta_<algo>_<seed>_<time>)"})
@@ -59,7 +61,7 @@ def main(argv=None) -> str:
 
     args = training.parse_dataclass(Args, argv)
     env_id = rl.THETA_ENV_ID
-    hyper = training.load_hyperparams(args.hyperparams, args.algo, env_id)
+    hyper = training.load_hyperparams(args.hyperparams or training.hyperparams_path(HERE, args.algo), args.algo, env_id)
     env_kwargs = dict(hyper.get("env_kwargs", {}))
     if args.task is not None:
         from pf_gym.bench.theta_eval import theta_env_kwargs

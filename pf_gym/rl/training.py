@@ -10,20 +10,33 @@ import numpy as np
 
 from pf_gym.rl.models import RL_EXTRA_HINT, _sb3, algo_class, save_model
 
+#: the hyperparameter file of each algorithm in ``experiments/`` (rl_zoo3's layout: one file per algorithm)
+HYPERPARAM_FILES = {"ppo": "hyperparams.yml", "sac": "hyperparams_sac.yml"}
+
+
+def hyperparams_path(directory: str, algo: str) -> str:
+    """The default hyperparameter file of ``algo`` in ``directory`` (:data:`HYPERPARAM_FILES`)."""
+    if algo not in HYPERPARAM_FILES:
+        raise ValueError(f"algo must be one of {sorted(HYPERPARAM_FILES)}, got {algo!r}")
+    import os
+
+    return os.path.join(directory, HYPERPARAM_FILES[algo])
+
 
 def load_hyperparams(path: str, algo: str, env_id: str) -> dict:
-    """The hyperparameters of ``algo`` for ``env_id`` in an rl-zoo style YAML file (``algo: env_id: {...}``)."""
+    """The hyperparameters for ``env_id`` in a YAML file of rl_zoo3's layout (``env_id: {...}``, one algorithm per
+    file), or of the nested layout ``algo: env_id: {...}``."""
     try:
         import yaml
     except ImportError as e:
         raise ImportError(f"reading hyperparameters needs PyYAML: {RL_EXTRA_HINT} ({e})") from None
     with open(path) as fh:
         table = yaml.safe_load(fh) or {}
-    if algo not in table:
-        raise ValueError(f"{path!r} has no section for algo {algo!r} (has {sorted(table)})")
-    if env_id not in table[algo]:
-        raise ValueError(f"{path!r} has no {algo!r} hyperparameters for env {env_id!r} (has {sorted(table[algo])})")
-    return dict(table[algo][env_id])
+    if algo in table and isinstance(table[algo], dict) and env_id not in table:
+        table = table[algo]
+    if env_id not in table:
+        raise ValueError(f"{path!r} has no hyperparameters for env {env_id!r} (has {sorted(table)})")
+    return dict(table[env_id])
 
 
 def make_vec_env(env_id: str, n_envs: int, seed: int, env_kwargs: dict, vec: str = "dummy", wrapper=None):
@@ -216,7 +229,9 @@ class TrainArgs:
         default="dummy",
         metadata={"help": "dummy (one process), subproc (one process per env) or native (ThetaPolicy-v0: one batch)"},
     )
-    hyperparams: str = field(default="experiments/hyperparams.yml", metadata={"help": "rl-zoo style YAML"})
+    hyperparams: str | None = field(
+        default=None, metadata={"help": "rl_zoo3-style YAML (default: experiments/hyperparams.yml, _sac.yml for SAC)"}
+    )
     env_kwargs: list[str] = field(default_factory=list, metadata={"help": "env keywords key=value (YAML values)"})
     eval_freq: int = field(default=25_000, metadata={"help": "steps between held-out evaluations"})
     eval_episodes: int = field(default=20, metadata={"help": "episodes per evaluation"})
