@@ -29,7 +29,7 @@ def sat_env():
 def test_yaml_entry_is_the_saturated_track_task():
     yaml = pytest.importorskip("yaml")
     with open(os.path.join(HERE, "..", "experiments", "hyperparams.yml")) as fh:
-        kw = yaml.safe_load(fh)["ppo"]["pf_gym/ThetaPolicy-v0"]["env_kwargs"]
+        kw = yaml.safe_load(fh)["pf_gym/ThetaPolicy-v0"]["env_kwargs"]
     own = {k: kw.pop(k) for k in ("preview", "v_range", "decision_period")}
     assert kw == theta_env_kwargs("saturated-track")
     assert own == {"preview": True, "v_range": [0.01, 0.15], "decision_period": 0.1}
@@ -156,3 +156,24 @@ def test_paired_summary_is_the_paired_t_interval():
     )
     with pytest.raises(ValueError, match="paired"):
         paired_summary(a, b[:-1])
+
+
+@pytest.mark.filterwarnings("ignore:You have specified a mini-batch size")
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_hyperparameter_files_build_their_models_as_rl_zoo3_would(algo):
+    """rl_zoo3 passes every key but its own (n_timesteps, n_envs, policy, env_kwargs, ...) to the algorithm."""
+    pytest.importorskip("stable_baselines3")
+    import gymnasium as gym
+    import torch
+
+    torch.set_num_threads(1)
+    from pf_gym.rl.training import algo_class, hyperparams_path, load_hyperparams
+
+    path = hyperparams_path(os.path.join(HERE, "..", "experiments"), algo)
+    for env_id in ("pf_gym/ThetaPolicy-v0", "pf_gym/PoseFollowing-v0"):
+        hyper = load_hyperparams(path, algo, env_id)
+        env = gym.make(env_id, **hyper.pop("env_kwargs"))
+        kwargs = {k: v for k, v in hyper.items() if k not in ("n_timesteps", "n_envs", "policy")}
+        model = algo_class(algo)(hyper["policy"], env, device="cpu", **kwargs)
+        assert model.observation_space.shape == env.observation_space.shape
+        env.close()
