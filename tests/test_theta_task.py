@@ -177,3 +177,21 @@ def test_hyperparameter_files_build_their_models_as_rl_zoo3_would(algo):
         model = algo_class(algo)(hyper["policy"], env, device="cpu", **kwargs)
         assert model.observation_space.shape == env.observation_space.shape
         env.close()
+
+
+def test_bad_task_keywords_are_named():
+    with pytest.raises(ValueError, match="plant_options must be a dict"):
+        ThetaPolicyEnv(plant_options=[("force_limit", 1.0)])
+    with pytest.raises(ValueError, match=r"give \['dt'\] as ThetaPolicy-v0 keywords"):
+        ThetaPolicyEnv(plant_options={"dt": 0.01})
+    with pytest.raises(TypeError, match="no_such_keyword"):
+        ThetaPolicyEnv(plant_options={"no_such_keyword": 1})
+    with pytest.raises(ValueError, match="preview must be True or False"):
+        ThetaPolicyEnv(preview="yes")
+    with pytest.raises(ValueError, match="has 5 starts"):
+        theta_env_kwargs("paper-spatial")
+    from pf_gym.rl import shipped_model_path
+
+    with pytest.raises(ValueError, match="no θ-policy is shipped for task 'gusty-figure8'"):
+        shipped_model_path("gusty-figure8")
+    assert os.path.isfile(shipped_model_path("saturated-track"))
