@@ -132,7 +132,8 @@ def test_time_optimal_fraction_is_floored_and_its_derivative_matches_finite_diff
     law = TimeOptimalFraction(prof, 0.8, v_floor=0.02)
     th = np.linspace(0.0, 0.99, 997) + 1e-4
     v = law.value(th)
-    assert np.all(v >= 0.02) and v.max() == pytest.approx(0.8 * prof.theta_dot.max(), rel=1e-3)
+    assert np.all(v >= 0.02)
+    np.testing.assert_array_equal(law.value(prof.theta), np.maximum(0.02, 0.8 * prof.theta_dot))
     h = 1e-7
     fd = (law.value(th + h) - law.value(th - h)) / (2 * h)
     nodes = np.abs((th - prof.theta[0]) / (prof.theta[1] - prof.theta[0]) % 1.0 - 0.5) < 0.49  # away from kinks
