@@ -63,9 +63,17 @@ def _fmt(x):
 
 
 def load(results_json) -> dict:
+    """A results.json document: given as a dict, a path to results.json, or a results folder -- whose journal
+    (:mod:`pf_gym.bench.journal`) stands in for results.json when the run stopped before writing it."""
     if isinstance(results_json, dict):
         return results_json
     path = Path(results_json)
+    if path.is_dir():
+        from pf_gym.bench import journal
+
+        if not (path / "results.json").exists() and journal.find(path) is not None:
+            return journal.read(path)
+        path = path / "results.json"
     try:
         return json.loads(path.read_text(encoding="utf-8"))
     except OSError as e:

@@ -57,6 +57,48 @@ def resolved_controller(variant) -> dict:
     return describe(variant.controller, variant.params)
 
 
+def run_header(sc, provenance: dict, argv=None) -> dict:
+    """What identifies a run and re-creates its episodes: provenance, scenario record, source, resolved variants, seeds."""
+    resolved = {}
+    for v in sc.variants:
+        ctrl = provenance.get(v.name)
+        if ctrl is None:
+            try:
+                ctrl = resolved_controller(v)
+            except ValueError as e:
+                ctrl = {"spec": R.plain(v.controller), "rerunnable": False, "reason": str(e)}
+        resolved[v.name] = {"env": resolved_env(sc, v), "controller": ctrl}
+    return {
+        "provenance": io.provenance(argv),
+        "scenario": R.scenario_record(sc, provenance),
+        "source": sc.source,
+        "resolved": resolved,
+        "seeds": sc.run.seed_list,
+    }
+
+
+def chunk_facts(chunks) -> dict:
+    """``chunks`` (the run's delivered chunks, :meth:`pf_gym.bench.backends.Chunk.record`), their retries and failures,
+    and the throughput: episodes per second of a worker's wall and CPU time (summed over the chunks)."""
+    if not chunks:
+        return {}
+    n = sum(c["episodes"] for c in chunks if not c.get("error"))
+    wall = sum(c["wall_s"] or 0.0 for c in chunks if not c.get("error"))
+    cpu = sum(c["cpu_s"] or 0.0 for c in chunks if not c.get("error"))
+    return {
+        "chunks": chunks,
+        "retried_chunks": sum(c["attempts"] > 1 for c in chunks),
+        "failed_chunks": sum(bool(c.get("error")) for c in chunks),
+        "throughput": {
+            "episodes": n,
+            "worker_wall_s": wall,
+            "worker_cpu_s": cpu,
+            "episodes_per_worker_s": n / wall if wall > 0 else None,
+            "episodes_per_cpu_s": n / cpu if cpu > 0 else None,
+        },
+    }
+
+
 def error_summary(rows: list) -> list[dict]:
     """The episodes that raised, grouped: ``[{"variant", "failure", "episodes": [index, ...]}]``."""
     groups: dict = {}
@@ -85,21 +127,10 @@ def _save_run(result, out_dir, *, claims, figures, argv, extra) -> dict:
     rows = result.rows
     paths["results.csv"] = io.write_csv(out / "results.csv", rows)
     provenance = dict(getattr(result, "controllers", {}) or {})
-    resolved = {}
-    for v in sc.variants:
-        ctrl = provenance.get(v.name)
-        if ctrl is None:
-            try:
-                ctrl = resolved_controller(v)
-            except ValueError as e:
-                ctrl = {"spec": R.plain(v.controller), "rerunnable": False, "reason": str(e)}
-        resolved[v.name] = {"env": resolved_env(sc, v), "controller": ctrl}
+    head = run_header(sc, provenance, argv)
+    resolved = head["resolved"]
     doc = {
-        "provenance": io.provenance(argv),
-        "scenario": R.scenario_record(sc, provenance),
-        "source": sc.source,
-        "resolved": resolved,
-        "seeds": sc.run.seed_list,
+        **head,
         "run": {
             "wall_time_s": result.wall_time,
             "workers": result.workers,
@@ -108,8 +139,9 @@ def _save_run(result, out_dir, *, claims, figures, argv, extra) -> dict:
             "episodes": len(rows),
             "failed": sum(bool(r.get("failed")) for r in rows),
             "errors": sum(r.get("status") == "error" for r in rows),
+            **chunk_facts(getattr(result, "chunks", None)),
         },
-        "not_rerunnable": R.not_rerunnable({"scenario": R.scenario_record(sc, provenance), "resolved": resolved}),
+        "not_rerunnable": R.not_rerunnable({"scenario": head["scenario"], "resolved": resolved}),
         "errors": error_summary(rows),
         "metrics": metrics_list(rows),
         "aggregate": aggregate(rows),
@@ -136,6 +168,9 @@ def _save_run(result, out_dir, *, claims, figures, argv, extra) -> dict:
                 paths[f"figures/{p.name}"] = p
         except Exception as e:  # a figure must not cost the results (e.g. a user's reference the figures cannot draw)
             warnings.warn(f"figures not written: {type(e).__name__}: {e}", stacklevel=2)
+    journal = getattr(result, "journal", None)  # results.json now holds the journal's rows (pf_gym.bench.journal)
+    if journal is not None and Path(journal).parent.resolve() == out.resolve():
+        Path(journal).unlink(missing_ok=True)
     return paths
 
 

@@ -1,42 +1,49 @@
-"""Run a scenario: every variant from every start with every seed, in-process or in parallel.
+"""Run a scenario: every variant from every start with every seed, in-process, in a process pool or on Ray.
 
 The unit of work is a *task*: one variant and a chunk of its episodes, run as
-one batch (:func:`pf_gym.bench.episodes.run_batch`). With ``workers=1`` the
-tasks run in this process; with ``workers=K`` in a pool of ``K`` processes;
-with ``backend="ray"`` as Ray tasks (``pip install 'pf_gym[ray]'``; a local
-instance, or a cluster at ``address``). Tasks are plain data (the scenario's
-resolved dict), so each runs the same everywhere. A task that raises records
-all its episodes as errors (with their seeds); the other tasks complete.
+one batch (:func:`pf_gym.bench.episodes.run_batch`, so the compiled batched
+kernels do the work wherever it runs). :func:`plan` makes the tasks; a
+backend (:mod:`pf_gym.bench.backends`) runs them -- in this process
+(``workers=1``), in ``K`` local processes (``workers=K``), or as Ray tasks
+(``backend="ray"``: ``pip install 'pf_gym[ray]'``; a local instance, or the
+cluster at ``address``). Tasks are plain data (the scenario's resolved dict),
+so each runs the same everywhere, and every episode's numbers depend only on
+its variant, start and seed: the rows are the same bit for bit on every
+backend, for any number of workers, any chunking and any order in which the
+chunks finish. A task that raises records all its episodes as errors (with
+their seeds); a task whose worker died is run again (``retries`` times), then
+recorded as errors naming the reason; the other tasks complete.
+
+Results arrive chunk by chunk; with ``journal=PATH`` each chunk is appended to
+the run's journal as it arrives (:mod:`pf_gym.bench.journal`), so a run killed
+outright keeps what finished.
 
 Before the first episode every controller and every episode's start are
 checked (:mod:`pf_gym.bench.preflight`) and the kernels compiled in this
 process, so that forked workers inherit them. Pool workers die with this
 process; on a stop (Ctrl-C, or SIGTERM / SIGHUP under
-:func:`pf_gym.bench.signals.handle_stops`) the queued tasks are cancelled, the
-running ones return their episodes (the unfinished ones as ``"interrupted"``)
-within :data:`STOP_GRACE` seconds, and the workers are killed.
+:func:`pf_gym.bench.signals.handle_stops`) the queued tasks are never started,
+the running ones return their episodes (the unfinished ones as
+``"interrupted"``; Ray's in-flight tasks are cancelled), and the workers are
+stopped.
 """
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import math
-import multiprocessing as mp
-import os
-import queue as _queue
-import signal
 import sys
 import time
 from dataclasses import dataclass, field
 
 from pf_gym._validate import integer
+from pf_gym.bench import backends as B
 from pf_gym.bench import controllers as CT
 from pf_gym.bench import signals
 from pf_gym.bench.episodes import Interrupted, error_rows, format_exception, run_batch
 from pf_gym.bench.preflight import check_starts, kernels_cached, warm_up
 from pf_gym.bench.scenarios import Scenario, from_dict
 
-BACKENDS = ("process", "ray")
+BACKENDS = B.BACKENDS
 
 
 @dataclass
@@ -52,6 +59,10 @@ class RunResult:
     backend: str = "process"
     #: per variant, the provenance of its controller (:func:`pf_gym.bench.controllers.describe`)
     controllers: dict = field(default_factory=dict)
+    #: the delivered chunks in the order they arrived (:meth:`pf_gym.bench.backends.Chunk.record`)
+    chunks: list = field(default_factory=list)
+    #: the journal the chunks were appended to (:mod:`pf_gym.bench.journal`), if any
+    journal: object = None
 
     def errors(self) -> list:
         """The rows of episodes that raised (status ``"error"``): a controller, a start or a disturbance failed."""
@@ -89,6 +100,8 @@ def plan(scenario: Scenario, workers: int = 1, chunks: int | None = None) -> lis
         size = math.ceil(len(eps) / k)
         for c in range(0, len(eps), size):
             tasks.append({"variant": v.name, "episodes": eps[c : c + size]})
+    for k, t in enumerate(tasks):
+        t["id"] = k
     max_time = {v.name: float(scenario.env_kwargs(v).get("max_time", 120.0)) for v in variants}
     dt = {v.name: float(scenario.env_kwargs(v).get("dt", 1e-3)) for v in variants}
     for t in tasks:
@@ -143,30 +156,6 @@ def _label(sc, task, res):
     ]
 
 
-# --------------------------------------------------------------------------- process pool
-_QUEUE = None
-#: seconds the workers get to return their interrupted batches after a stop, before they are killed
-STOP_GRACE = 5.0
-
-
-def _init_worker(q, parent):
-    global _QUEUE
-    _QUEUE = q
-    signals.worker_init(parent)
-
-
-def _pool_task(scenario_dict, task, success):
-    def report(s):
-        _QUEUE.put(s)
-
-    with signals.worker_task():
-        return run_task(scenario_dict, task, success=success, report=report)
-
-
-def _ray_task(scenario_dict, task, success):
-    return run_task(scenario_dict, task, success=success)
-
-
 def capped_workers(scenario: Scenario, workers: int) -> int:
     """``workers`` capped at the number of episodes of ``scenario`` (more processes would have nothing to do)."""
     n = sum(len(scenario.episodes(v)) for v in scenario.variants)
@@ -176,13 +165,16 @@ def capped_workers(scenario: Scenario, workers: int) -> int:
 def run_scenario(
     scenario: Scenario,
     *,
-    workers: int = 1,
+    workers: int | None = None,
     backend: str = "process",
     address: str | None = None,
     progress: bool = True,
     controllers: dict | None = None,
     success=None,
     desc: str | None = None,
+    retries: int = B.RETRIES,
+    journal=None,
+    chunks: int | None = None,
 ) -> RunResult:
     """Run every episode of ``scenario`` (see the module docstring).
 
@@ -194,7 +186,12 @@ def run_scenario(
     every episode's start (:func:`pf_gym.bench.preflight.check_starts`): a
     ``ValueError`` names what is wrong. ``workers`` is capped at the number of
     episodes (:func:`capped_workers`; ``RunResult.workers`` is the number
-    used). ``success`` is passed to :func:`run_batch`. On Ctrl-C (or SIGTERM /
+    used); ``None`` means 1 with ``backend="process"`` and every CPU of the
+    cluster with ``"ray"``. ``retries``: how many times a chunk whose worker
+    died is run again. ``journal``: a file to append every finished chunk to
+    (:mod:`pf_gym.bench.journal`). ``chunks``: chunks per variant (default:
+    enough for every worker, at most :data:`MAX_BATCH` episodes each).
+    ``success`` is passed to :func:`run_batch`. On Ctrl-C (or SIGTERM /
     SIGHUP under :func:`pf_gym.bench.signals.handle_stops`) the finished
     episodes are returned with ``interrupted=True``, and once such a signal
     was received every later call returns at once with no episodes; worker
@@ -202,12 +199,16 @@ def run_scenario(
     """
     from tqdm.auto import tqdm
 
-    integer(workers, "workers", lo=1)
+    integer(workers, "workers", lo=1, allow_none=True)
+    integer(retries, "retries", lo=0)
+    integer(chunks, "chunks", lo=1, allow_none=True)
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
-    workers = capped_workers(scenario, workers)
+    engine = B.make(backend, workers or 1, address=address, retries=retries)
+    if backend == "ray":
+        engine.requested = workers
     if signals.received() is not None:  # a command already told to stop (e.g. between the runs of a loop) runs nothing
-        return RunResult(scenario, [], interrupted=True, workers=workers, backend=backend)
+        return RunResult(scenario, [], interrupted=True, workers=capped_workers(scenario, workers or 1), backend=backend)
     controllers = {**{v.name: v.controller for v in scenario.variants if not CT.is_spec(v.controller)}, **dict(controllers or {})}
     provenance = {}
     for v in scenario.variants:
@@ -221,18 +222,30 @@ def run_scenario(
         scenario.variant(name)
     check_starts(scenario)
     t0 = time.perf_counter()
+    workers = capped_workers(scenario, engine.concurrency() if backend == "ray" else (workers or 1))
+    engine.workers = workers
     parallel = backend == "ray" or workers > 1
-    tasks = plan(scenario, workers if parallel else 1)
+    tasks = plan(scenario, workers if parallel else 1, chunks)
     sd = scenario.to_dict()  # what the other processes run: the variants named by specs, file specs made absolute
     sd["variants"] = [{**d, "controller": CT.absolute(d["controller"])} for d in sd["variants"] if d["name"] not in controllers]
     if parallel and not _picklable(sd):
         parallel = False  # the scenario holds Python objects that cannot be sent to other processes
     local = [t for t in tasks if t["variant"] in controllers or not parallel]
-    remote = [t for t in tasks if t not in local]
+    remote = [t for t in tasks if t["variant"] not in controllers and parallel]
     total = sum(t["sim_seconds"] for t in tasks)
     results: dict = {}
+    delivered: list = []
+    log = _open_journal(journal, scenario, provenance, success, backend, workers, tasks)
     interrupted = False
     bar = None
+
+    def deliver(chunk):
+        for i, r in chunk.rows:
+            results[i] = r
+        delivered.append(chunk.record())
+        if log is not None:
+            log.append(chunk)
+
     try:
         if progress and not kernels_cached():
             print("compiling kernels (first run only)…", file=sys.stderr, flush=True)
@@ -246,21 +259,17 @@ def run_scenario(
             leave=False,
             bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} sim-s [{elapsed}<{remaining}]",
         )
-        if remote and backend == "ray":
-            _run_ray(sd, remote, success, address, bar, results)
-        elif remote:
-            _run_pool(sd, remote, success, min(workers, len(remote)), bar, results)
-        for t in local:
-            for i, r in run_task(scenario, t, controller=controllers.get(t["variant"]), success=success, report=bar.update):
-                results[i] = r
-    except Interrupted as e:
-        interrupted = True
-        results.update(dict(e.results))
+        if remote:
+            engine.run(B.Work(run_task, sd, success), remote, deliver, bar.update)
+        if local:
+            B.make("process", 1).run(B.Work(run_task, scenario, success, controllers), local, deliver, bar.update)
     except KeyboardInterrupt:
         interrupted = True
     finally:
         if bar is not None:
             bar.close()
+        if log is not None:
+            log.close()
     rows = [results[i] for i in sorted(results)]
     trajs = {r["index"]: r.pop("trajectory", None) for r in rows}
     return RunResult(
@@ -272,7 +281,24 @@ def run_scenario(
         workers,
         backend,
         provenance,
+        delivered,
+        None if log is None else log.path,
     )
+
+
+def _open_journal(path, scenario, provenance, success, backend, workers, tasks):
+    if path is None:
+        return None
+    from pf_gym.bench.journal import Journal
+    from pf_gym.bench.results import run_header
+
+    facts = {
+        "backend": backend,
+        "workers": workers,
+        "planned_episodes": sum(len(t["episodes"]) for t in tasks),
+        "tasks": len(tasks),
+    }
+    return Journal(path, {**run_header(scenario, provenance), "success": success, "run": facts})
 
 
 def _picklable(obj) -> bool:
@@ -283,113 +309,3 @@ def _picklable(obj) -> bool:
     except Exception:
         return False
     return True
-
-
-def _run_pool(sd, tasks, success, workers, bar, results) -> None:
-    """Run ``tasks`` in ``workers`` processes; on a stop, collect what they return, then kill them (always)."""
-    ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
-    q = ctx.Queue()
-    ex = cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(q, os.getpid()))
-    futs: dict = {}
-    procs: list = []
-    try:
-        for t in tasks:
-            futs[ex.submit(_pool_task, sd, t, success)] = t
-        procs = list((getattr(ex, "_processes", None) or {}).values())
-        pending = set(futs)
-        while pending:
-            done, pending = cf.wait(pending, timeout=0.2, return_when=cf.FIRST_COMPLETED)
-            _drain(q, bar)
-            for f in done:
-                _collect(f, futs[f], sd, results)
-        _drain(q, bar)
-        ex.shutdown(wait=True)
-    except KeyboardInterrupt:
-        procs = procs or list((getattr(ex, "_processes", None) or {}).values())
-        _stop(futs, procs, sd, results)
-        raise
-    finally:
-        procs = procs or list((getattr(ex, "_processes", None) or {}).values())
-        for p in procs:
-            if p.is_alive():
-                p.kill()
-        ex.shutdown(wait=False, cancel_futures=True)
-        for p in procs:
-            p.join(timeout=2.0)
-        q.close()
-        q.cancel_join_thread()
-
-
-def _collect(f, t, sd, results) -> None:
-    """The rows of a finished future (a worker that died: its task's episodes as errors)."""
-    try:
-        for i, r in f.result():
-            results[i] = r
-    except Interrupted as e:  # a worker stopped by a signal of its own: the run stops
-        results.update(dict(e.results))
-        raise
-    except Exception as e:  # the worker process died: record the task's episodes
-        msg, tb = format_exception(e)
-        for (i, start, seed), r in zip(t["episodes"], error_rows(len(t["episodes"]), msg, tb)):
-            results[i] = {"index": i, "scenario": sd["name"], "variant": t["variant"], "start": start, "seed": seed, **r}
-
-
-def _stop(futs, procs, sd, results) -> None:
-    """Stop the pool's tasks: queued ones are cancelled, running ones interrupted and their episodes collected."""
-    for f in futs:
-        f.cancel()
-    for p in procs:  # a busy worker ends its batch ("interrupted" rows) and skips what is queued; an idle one ignores it
-        try:
-            os.kill(p.pid, signal.SIGINT)
-        except (OSError, TypeError):
-            pass
-    live = {f for f in futs if not f.done()}
-    deadline = time.monotonic() + STOP_GRACE
-    while live and time.monotonic() < deadline:
-        _, live = cf.wait(live, timeout=0.25)
-    for f in futs:
-        if f.done() and not f.cancelled():
-            try:
-                for i, r in f.result():
-                    results[i] = r
-            except Interrupted as e:
-                results.update(dict(e.results))
-            except BaseException:  # noqa: BLE001 - a skipped task, a worker killed: nothing to collect
-                pass
-
-
-def _drain(q, bar) -> None:
-    while True:
-        try:
-            bar.update(q.get_nowait())
-        except _queue.Empty:
-            return
-
-
-def _run_ray(sd, tasks, success, address, bar, results) -> None:
-    try:
-        import ray
-    except ModuleNotFoundError:
-        raise ValueError("--backend ray needs Ray: pip install 'pf_gym[ray]'") from None
-    if not ray.is_initialized():
-        ray.init(
-            address=address,
-            include_dashboard=False,
-            log_to_driver=False,
-            runtime_env={"env_vars": {"NUMBA_NUM_THREADS": os.environ.get("NUMBA_NUM_THREADS", "1")}},
-        )
-    remote = ray.remote(_ray_task)
-    refs = {remote.remote(sd, t, success): t for t in tasks}
-    pending = list(refs)
-    while pending:
-        done, pending = ray.wait(pending, num_returns=1, timeout=1.0)
-        for ref in done:
-            t = refs[ref]
-            try:
-                for i, r in ray.get(ref):
-                    results[i] = r
-            except Exception as e:
-                msg, tb = format_exception(e)
-                for (i, start, seed), r in zip(t["episodes"], error_rows(len(t["episodes"]), msg, tb)):
-                    results[i] = {"index": i, "scenario": sd["name"], "variant": t["variant"], "start": start, "seed": seed, **r}
-            bar.update(t["sim_seconds"])

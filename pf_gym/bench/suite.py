@@ -39,6 +39,7 @@ from pathlib import Path
 from pf_gym.bench import controllers as CT
 from pf_gym.bench import io
 from pf_gym.bench.bounds import TaskBound, check_bounds, episode_bounds, task_bound
+from pf_gym.bench.journal import FILE as JOURNAL
 from pf_gym.bench.leaderboard import leaderboard, leaderboard_markdown
 from pf_gym.bench.scenarios import Scenario, variant_dict
 from pf_gym.bench.selection import select_variants, with_params
@@ -183,9 +184,10 @@ def prepare(
 def run_prepared(
     prepared: list,
     *,
-    workers: int = 1,
+    workers: int | None = None,
     backend: str = "process",
     address: str | None = None,
+    retries: int = 2,
     progress: bool = True,
     out=None,
     figures: bool = True,
@@ -199,10 +201,20 @@ def run_prepared(
     t0 = time.perf_counter()
     out = Path(out) if out is not None else None
     result = SuiteResult(out=out)
-    if workers > 1 and backend == "process" and prepared:
+    if (workers or 1) > 1 and backend == "process" and prepared:
         _warm_up(prepared)
     for p in prepared:
-        res = run_scenario(p.scenario, workers=workers, backend=backend, address=address, progress=progress, desc=p.task.name)
+        journal = None if out is None else out / p.task.name / JOURNAL
+        res = run_scenario(
+            p.scenario,
+            workers=workers,
+            backend=backend,
+            address=address,
+            retries=retries,
+            progress=progress,
+            desc=p.task.name,
+            journal=journal,
+        )
         for name, info in p.tuned_from.items():
             if name in res.controllers:
                 res.controllers[name] = {**res.controllers[name], "tuned_from": info}
@@ -269,9 +281,10 @@ def run_suite(
     seeds: int | None = None,
     split: str = "test",
     max_time: float | None = None,
-    workers: int = 1,
+    workers: int | None = None,
     backend: str = "process",
     address: str | None = None,
+    retries: int = 2,
     progress: bool = True,
     out=None,
     figures: bool = True,
@@ -286,6 +299,7 @@ def run_suite(
         workers=workers,
         backend=backend,
         address=address,
+        retries=retries,
         progress=progress,
         out=out,
         figures=figures,

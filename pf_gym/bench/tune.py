@@ -102,7 +102,16 @@ class Evaluation:
         }
 
 
-def evaluate(scenario: dict, variants: list, seeds: range, *, workers: int = 1, backend: str = "process", address=None) -> dict:
+def evaluate(
+    scenario: dict,
+    variants: list,
+    seeds: range,
+    *,
+    workers: int | None = None,
+    backend: str = "process",
+    address=None,
+    retries: int = 2,
+) -> dict:
     """``{variant name: Evaluation}`` of ``variants`` (variant tables with their parameters) on ``seeds``.
 
     A pure function of its arguments: ``scenario`` is plain scenario data
@@ -113,7 +122,7 @@ def evaluate(scenario: dict, variants: list, seeds: range, *, workers: int = 1, 
     """
     d = {**scenario, "variants": list(variants), "run": {**scenario["run"], "seed": seeds.start, "seeds": len(seeds)}}
     sc = from_dict(d, scenario.get("name", "<tune>"), deep=False)
-    res = run_scenario(sc, workers=workers, backend=backend, address=address, progress=False)
+    res = run_scenario(sc, workers=workers, backend=backend, address=address, retries=retries, progress=False)
     if res.interrupted:
         raise KeyboardInterrupt
     by = res.by_variant()
@@ -269,7 +278,8 @@ class TuneResult:
     optuna_version: str
     interrupted: bool = False
     wall_time: float = 0.0
-    workers: int = 1
+    workers: int | str = 1
+    backend: str = "process"
 
 
 def _entry(number: int, params: dict, ev: Evaluation) -> dict:
@@ -285,7 +295,15 @@ def _entry(number: int, params: dict, ev: Evaluation) -> dict:
 
 
 def tune(
-    plan: Plan, trials: int, seed: int = 0, *, workers: int = 1, backend: str = "process", address=None, progress=True
+    plan: Plan,
+    trials: int,
+    seed: int = 0,
+    *,
+    workers: int | None = None,
+    backend: str = "process",
+    address=None,
+    retries: int = 2,
+    progress=True,
 ) -> TuneResult:
     """Run the studies of ``plan`` (module docstring): ``trials`` trials each, then the winners and defaults on the seeds.
 
@@ -303,7 +321,7 @@ def tune(
     verbosity = optuna.logging.get_verbosity()
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     sd = plan.scenario.to_dict()
-    kw = dict(workers=workers, backend=backend, address=address)
+    kw = dict(workers=workers, backend=backend, address=address, retries=retries)
     results = [ControllerResult(t) for t in plan.targets]
     studies = [optuna.create_study(direction="minimize", sampler=optuna.samplers.TPESampler(seed=seed)) for _ in plan.targets]
     dists = [TS.distributions(t.space) for t in plan.targets]
@@ -339,7 +357,8 @@ def tune(
     finally:
         bar.close()
         optuna.logging.set_verbosity(verbosity)
-    return TuneResult(plan, trials, seed, results, optuna.__version__, interrupted, time.perf_counter() - t0, workers)
+    used = workers if workers is not None else ("every CPU of the cluster" if backend == "ray" else 1)
+    return TuneResult(plan, trials, seed, results, optuna.__version__, interrupted, time.perf_counter() - t0, used, backend)
 
 
 def _final(sd: dict, plan: Plan, results: list, kw: dict) -> None:

@@ -139,7 +139,7 @@ def summary(result: TuneResult, doc: dict) -> str:
     if not plan.seeded:
         out.append(f"- **Warning**: {NOT_SEEDED}")
     out += [
-        f"- Wall time: {result.wall_time:.1f} s with {result.workers} worker(s).",
+        f"- Wall time: {result.wall_time:.1f} s with {result.workers} worker(s) ({getattr(result, 'backend', 'process')} backend).",
         "",
         table(doc),
         "",

@@ -54,11 +54,30 @@ def add_common(p):
     g = p.add_argument_group("common options")
     g.add_argument("--out", type=Path, default=None, help="output folder, new or empty (default: a new runs/<UTC time>)")
     g.add_argument("--force", action="store_true", help="let --out be a previous run's folder: its contents are deleted first")
-    g.add_argument("--workers", type=int_at_least("--workers", 1), default=1, help="worker processes (default 1: in-process)")
     g.add_argument(
-        "--backend", choices=("process", "ray"), default="process", help="parallel backend (ray: pip install 'pf_gym[ray]')"
+        "--workers",
+        type=int_at_least("--workers", 1),
+        default=None,
+        help="worker processes, or Ray tasks at once (default: 1 = in-process; with --backend ray every CPU of the cluster)",
     )
-    g.add_argument("--address", default=None, help="Ray cluster address (with --backend ray; default: a local instance)")
+    g.add_argument(
+        "--backend",
+        choices=("process", "ray"),
+        default="process",
+        help="where the chunks of episodes run: local processes, or a Ray cluster (pip install 'pf_gym[ray]')",
+    )
+    g.add_argument(
+        "--address",
+        default=None,
+        help="with --backend ray: the cluster to join (e.g. auto, or HOST:6379 of `ray start --head`; default: a new local one)",
+    )
+    g.add_argument(
+        "--retries",
+        type=int_at_least("--retries", 0),
+        default=2,
+        help="times a chunk whose worker died (killed, out of memory, node lost) is run again before its episodes are "
+        "recorded as errors (default 2)",
+    )
     g.add_argument("--seed", type=int_at_least("--seed", 0), default=None, help="base seed (episodes use seed, seed+1, ...)")
     g.add_argument("--max-time", type=positive_float("--max-time"), default=None, help="override the episodes' time limit (s)")
     g.add_argument("--quiet", action="store_true", help="no progress bars")
@@ -95,6 +114,8 @@ def out_dir(args) -> Path:
     """
     from pf_gym.bench import io
 
+    if hasattr(args, "backend"):
+        check_backend(args)  # also before any episode (and before the folder is made): a usage error
     given = getattr(args, "out", None)
     for path, owner in CLAIMED:
         if owner is args:
@@ -147,22 +168,40 @@ def say(args, *msg):
     print(*msg, flush=True)
 
 
-def run(sc, args, desc=None, success=None):
-    """Run scenario ``sc`` with the common options (``--workers`` capped at the number of episodes, saying so)."""
+def check_backend(args) -> None:
+    """``--backend`` / ``--address`` / ``--workers`` consistent and Ray importable when asked for: a usage error otherwise."""
+    if getattr(args, "address", None) is not None and args.backend != "ray":
+        raise UsageError(f"--address {args.address!r} is the address of a Ray cluster: give it with --backend ray")
+    if args.backend == "ray":
+        from pf_gym.bench.backends.ray_cluster import available
+
+        if not available():
+            raise UsageError("--backend ray needs Ray: pip install 'pf_gym[ray]'")
+
+
+def backend_options(args) -> dict:
+    """The keywords of :func:`pf_gym.bench.runner.run_scenario` the common options give."""
+    return {"workers": args.workers, "backend": args.backend, "address": args.address, "retries": args.retries}
+
+
+def run(sc, args, desc=None, success=None, save_to=None):
+    """Run scenario ``sc`` with the common options (``--workers`` capped at the number of episodes, saying so).
+
+    ``save_to``: the folder the run's files will be saved in (default: ``--out``); its journal is written there as
+    the chunks arrive (:mod:`pf_gym.bench.journal`).
+    """
+    from pf_gym.bench.journal import FILE
     from pf_gym.bench.runner import capped_workers, run_scenario
 
-    n = capped_workers(sc, args.workers)
-    if n < args.workers:
-        print(f"--workers {args.workers}: using {n}, the number of episodes", file=sys.stderr, flush=True)
+    check_backend(args)
+    if args.workers is not None:
+        n = capped_workers(sc, args.workers)
+        if n < args.workers:
+            print(f"--workers {args.workers}: using {n}, the number of episodes", file=sys.stderr, flush=True)
+    folder = Path(save_to) if save_to is not None else out_dir(args)
     try:
         return run_scenario(
-            sc,
-            workers=args.workers,
-            backend=args.backend,
-            address=args.address,
-            progress=not args.quiet,
-            success=success,
-            desc=desc,
+            sc, **backend_options(args), progress=not args.quiet, success=success, desc=desc, journal=folder / FILE
         )
     except ValueError as e:
         raise UsageError(str(e)) from None

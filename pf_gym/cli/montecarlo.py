@@ -41,6 +41,13 @@ def add_parser(sub) -> None:
         default=1e-3,
         help="|θ̇ − θ_vd| bound (default 1e-3)",
     )
+    m.add_argument(
+        "--map",
+        action="store_true",
+        help="also the basin of attraction: success and time to success over the initial distance x attitude angle, "
+        "starts with a negative scalar part apart (basin.json, figures/basin.png)",
+    )
+    m.add_argument("--map-bins", type=int_at_least("--map-bins", 2), default=12, help="bins per axis of the map (default 12)")
     add_compare_options(m)
     add_common(m)
 
@@ -88,6 +95,18 @@ def run_command(args) -> int:
         + f"; {res.wall_time:.1f} s wall",
     )
     say(args, f"{len(summary['failures'])} failures' seeds in {out / 'failures.json'}")
+    say(args, throughput_line(res))
+    if args.map and summary["starts"]:
+        from pf_gym.bench.basin import basin_figure, basin_map
+
+        with deferred():
+            data = basin_map(sc, res.rows, radius=args.radius, distance_bins=args.map_bins, angle_bins=args.map_bins)
+            data["run"] = {"wall_time_s": res.wall_time, "backend": res.backend, "workers": res.workers, **throughput(res)}
+            write_json(out / "basin.json", data)
+            fig = basin_figure(
+                data, out / "figures" / "basin.png", title=f"{args.controller} on {args.reference!r}, radius {args.radius:g} m"
+            )
+        say(args, f"basin of attraction: {fig} (data: {out / 'basin.json'})")
     if res.interrupted:
         return interrupted(out)
     return report_errors(res, args, out)
@@ -104,3 +123,20 @@ def montecarlo_params(args) -> dict:
     if unknown:
         raise UsageError(f"--param: unknown variant(s) {unknown}; the run's only variant is {args.controller!r}")
     return params.get(args.controller, {})
+
+
+def throughput(res) -> dict:
+    """Episodes per second of one worker (its wall and CPU time, summed over the chunks it ran)."""
+    from pf_gym.bench.results import chunk_facts
+
+    return chunk_facts(res.chunks).get("throughput", {})
+
+
+def throughput_line(res) -> str:
+    t = throughput(res)
+    if not t.get("episodes_per_worker_s"):
+        return f"{res.wall_time:.1f} s wall ({res.backend}, {res.workers} worker(s))"
+    return (
+        f"{res.wall_time:.1f} s wall on {res.workers} worker(s) ({res.backend}); per worker "
+        f"{t['episodes_per_worker_s']:.2f} starts/s of wall time, {t['episodes_per_cpu_s']:.2f} starts/s of CPU time"
+    )

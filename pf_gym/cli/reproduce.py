@@ -53,11 +53,12 @@ def run_command(args) -> int:
             all_claims += C.not_evaluated(sc.kind)
             continue
         try:
-            res = run(sc, args, desc=name)
+            folder = out / name if args.study == "all" else out
+            res = run(sc, args, desc=name, save_to=folder)
             stopped = res.interrupted
             cl = C.not_evaluated(sc.kind) if res.interrupted else C.check(res)
             all_claims += cl
-            save_run(res, out / name if args.study == "all" else out, claims=cl, figures=not args.no_figures, argv=sys.argv)
+            save_run(res, folder, claims=cl, figures=not args.no_figures, argv=sys.argv)
             labels = {v.name: v.display for v in sc.variants}
             say(args, f"\n## {name}  ({len(res.rows)} episodes, {res.wall_time:.1f} s)\n")
             say(args, metrics_table(res.rows, sc.kind, labels))

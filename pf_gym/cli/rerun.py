@@ -22,15 +22,44 @@ def add_parser(sub) -> None:
     rr.add_argument("--index", type=int_at_least("--index", 0), default=None, help="re-run only the row with this index")
     rr.add_argument("--workers", type=int_at_least("--workers", 1), default=None, help="worker processes (default: the recorded)")
     rr.add_argument("--quiet", action="store_true", help="no progress bars")
+    rr.add_argument(
+        "--recover",
+        action="store_true",
+        help="do not re-run: write results.json, results.csv and metrics.md of a run killed before it saved them, from "
+        "the chunks its journal (episodes.jsonl) holds",
+    )
 
 
 def run_command(args) -> int:
     from pf_gym.bench.rerun import rerun_run
 
-    path = args.results / "results.json" if args.results.is_dir() else args.results
+    if args.recover:
+        return recover(args)
+    path = args.results
     try:
         report = rerun_run(path, args.index, workers=args.workers, progress=not args.quiet)
     except ValueError as e:
         raise UsageError(str(e)) from None
     print(report.text() or "nothing to re-run", flush=True)
     return 0 if report.match else 1
+
+
+def recover(args) -> int:
+    import sys
+
+    from pf_gym.bench.journal import read, recover
+
+    if not args.results.is_dir():
+        raise UsageError(f"--recover: give the folder of the run, got {str(args.results)!r}")
+    try:
+        paths = recover(args.results, argv=sys.argv)
+        doc = read(args.results)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    run = doc["run"]
+    print(
+        f"recovered {run['episodes']} of {run.get('planned_episodes', '?')} episodes ({len(run['chunks'])} chunks) into "
+        + ", ".join(str(p) for p in paths.values()),
+        flush=True,
+    )
+    return 0

@@ -8,6 +8,7 @@ from pf_gym.cli.common import (
     UsageError,
     add_common,
     add_compare_options,
+    backend_options,
     int_at_least,
     interrupted,
     out_dir,
@@ -84,9 +85,7 @@ def run_command(args) -> int:
     try:
         result = run_prepared(
             prepared,
-            workers=args.workers,
-            backend=args.backend,
-            address=args.address,
+            **backend_options(args),
             progress=not args.quiet,
             out=out,
             figures=not args.no_figures,

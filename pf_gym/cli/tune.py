@@ -4,7 +4,16 @@ from __future__ import annotations
 
 import sys
 
-from pf_gym.cli.common import UsageError, add_common, add_compare_options, int_at_least, interrupted, out_dir, say
+from pf_gym.cli.common import (
+    UsageError,
+    add_common,
+    add_compare_options,
+    backend_options,
+    int_at_least,
+    interrupted,
+    out_dir,
+    say,
+)
 
 
 def add_parser(sub) -> None:
@@ -85,9 +94,7 @@ def run_command(args) -> int:
             plan,
             args.trials,
             0 if args.seed is None else args.seed,
-            workers=args.workers,
-            backend=args.backend,
-            address=args.address,
+            **backend_options(args),
             progress=not args.quiet,
         )
     except ValueError as e:

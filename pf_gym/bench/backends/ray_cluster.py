@@ -1,0 +1,130 @@
+"""The Ray backend: every task a Ray task, on a local instance or on the cluster at ``address``.
+
+What is sent: the :class:`~pf_gym.bench.backends.Work` once per run
+(``ray.put``: the scenario as plain data -- controller specs, file specs as
+absolute paths, the env keywords -- and the success criterion) and per task
+its variant name and episode list ``[(index, start name, seed), ...]``; what
+comes back: the rows (and trajectories when the scenario records them). So
+every node needs pf_gym (and a plug-in's file at the same path, or its
+package) installed; numba compiles the kernels once per node into its cache.
+
+At most ``workers`` tasks are in flight (default: every CPU of the cluster);
+one task takes one CPU (``NUMBA_NUM_THREADS=1`` on the workers). Ray's own
+retries are off (``max_retries=0``): a task whose worker process or node died
+(:class:`ray.exceptions.RayTaskError` is an exception *of* the task, anything
+else from ``ray.get`` a failure of the system) is submitted again, at most
+``retries`` times, then its episodes are errors naming Ray's reason. On a stop
+the tasks in flight are cancelled (their episodes are not in the results) and
+the finished ones are delivered.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from collections import deque
+
+from pf_gym.bench.backends import Backend, Chunk, Work, execute, failed_chunk
+
+#: what a local instance started by pf_gym gets
+LOCAL_INIT = {"include_dashboard": False, "log_to_driver": False}
+
+
+def _ray():
+    try:
+        import ray
+    except ModuleNotFoundError:
+        raise ValueError("--backend ray needs Ray: pip install 'pf_gym[ray]'") from None
+    return ray
+
+
+def available() -> bool:
+    """Whether Ray can be imported."""
+    try:
+        _ray()
+    except ValueError:
+        return False
+    return True
+
+
+def connect(address: str | None = None):
+    """``ray`` initialised: the instance already running in this process, the cluster at ``address``, or a new local one."""
+    ray = _ray()
+    if not ray.is_initialized():
+        env = {"NUMBA_NUM_THREADS": os.environ.get("NUMBA_NUM_THREADS", "1"), "OMP_NUM_THREADS": "1"}
+        try:
+            ray.init(address=address, runtime_env={"env_vars": env}, **LOCAL_INIT)
+        except ConnectionError as e:
+            raise ValueError(f"--address {address!r}: cannot connect to a Ray cluster there: {e}") from None
+    return ray
+
+
+def cluster_cpus(ray) -> int:
+    return max(1, int(ray.cluster_resources().get("CPU", 1)))
+
+
+def _remote_execute(work, task):
+    return execute(work, task)
+
+
+def system_failure(ray, e: BaseException) -> bool:
+    """Whether ``e`` (from ``ray.get``) is a failure of a worker, a node or an object, not an exception of the task."""
+    return isinstance(e, ray.exceptions.RayError) and not isinstance(e, ray.exceptions.RayTaskError)
+
+
+class RayCluster(Backend):
+    """Ray tasks (module docstring); ``workers=None`` or more than the cluster's CPUs: one task per CPU."""
+
+    name = "ray"
+
+    def __init__(self, workers: int | None = None, retries: int = 2, address: str | None = None):
+        super().__init__(workers or 1, retries)
+        self.requested = workers
+        self.address = address
+
+    def concurrency(self) -> int:
+        ray = connect(self.address)
+        cpus = cluster_cpus(ray)
+        return cpus if self.requested is None else min(int(self.requested), cpus)
+
+    def run(self, work: Work, tasks: list, deliver, progress=None) -> None:
+        ray = connect(self.address)
+        limit = self.concurrency()
+        remote = ray.remote(_remote_execute).options(max_retries=0, num_cpus=1)
+        work_ref = ray.put(work)
+        queue = deque(tasks)
+        attempts: dict = {}
+        inflight: dict = {}
+        try:
+            while queue or inflight:
+                while queue and len(inflight) < limit:
+                    t = queue.popleft()
+                    attempts[id(t)] = attempts.get(id(t), 0) + 1
+                    inflight[remote.remote(work_ref, t)] = t
+                done, _ = ray.wait(list(inflight), num_returns=1, timeout=0.5)
+                for ref in done:
+                    t = inflight.pop(ref)
+                    n = attempts[id(t)]
+                    try:
+                        rows, info = ray.get(ref)
+                    except Exception as e:  # noqa: BLE001 - sorted below: the system's failure or the task's
+                        reason = f"{type(e).__name__}: {str(e).strip().splitlines()[0] if str(e).strip() else ''}"
+                        if system_failure(ray, e) and n <= self.retries:
+                            print(
+                                f"Ray: a chunk of {t['variant']!r} failed ({reason}); running it again (attempt {n + 1})",
+                                file=sys.stderr,
+                            )
+                            queue.appendleft(t)
+                            continue
+                        deliver(failed_chunk(work.name, t, f"{reason} (after {n} attempt{'s' if n > 1 else ''})", n))
+                    else:
+                        deliver(Chunk(t, rows, attempts=n, **info))
+                    if progress is not None:
+                        progress(t["sim_seconds"])
+        except KeyboardInterrupt:
+            for ref in inflight:
+                try:
+                    ray.cancel(ref, force=True)
+                except Exception:  # noqa: BLE001 - already finished or gone
+                    pass
+            raise
