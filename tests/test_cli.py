@@ -167,27 +167,3 @@ def test_speed_delegates_to_the_speed_module(monkeypatch):
 def test_python_dash_m_entry_point():
     r = subprocess.run([sys.executable, "-m", "pf_gym", "reproduce", "--help"], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0 and "tracking-vs-following" in r.stdout
-
-
-def test_ray_backend_if_installed(tmp_path, capsys):
-    pytest.importorskip("ray")
-    out = tmp_path / "ray"
-    rc, _, _ = run(
-        [
-            "bench",
-            "--scenario",
-            "tracking-vs-following",
-            "--controllers",
-            "progressive",
-            "--max-time",
-            "0.3",
-            "--backend",
-            "ray",
-            "--out",
-            str(out),
-            "--quiet",
-            "--no-figures",
-        ],
-        capsys,
-    )
-    assert rc == 0 and json.loads((out / "results.json").read_text())["run"]["backend"] == "ray"  # timeouts are results

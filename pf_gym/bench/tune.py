@@ -23,6 +23,14 @@ Protocol (``pf-gym tune``; :func:`prepare`, then :func:`tune`)
 parameters, seeds); the studies only ask and tell (optuna's ask/tell interface). Trial k of
 every controller runs in one :func:`evaluate` call: the studies are independent, so the result
 is that of running them one after another, for any ``workers``.
+
+On a cluster (``backend="ray"``) the studies stay in this process and each round's episodes --
+every controller's trial k on every start × training seed, in chunks -- are Ray tasks, so the
+search is the serial one, trial for trial, for a fixed seed and trial count. Trials are not
+asked ahead (Ray Tune's optuna searcher with several trials at once, or several optuna workers
+sharing a storage): TPE's k-th suggestion is a function of the values of trials 0 … k−1, so a
+trial asked before those are told is another search, and one that depends on which trials
+finished first.
 """
 
 from __future__ import annotations
