@@ -117,8 +117,9 @@ def test_a_chunk_whose_ray_worker_always_dies_is_recorded_as_errors_with_rays_re
     ]
 
 
-def test_montecarlo_and_bench_on_ray_match_the_process_pool(cluster, tmp_path, capsys):
+def test_montecarlo_bench_and_reproduce_on_ray_match_the_process_pool(cluster, tmp_path, capsys):
     common = ["--quiet", "--max-time", "2"]
+    rcs = []
     for backend, workers in (("process", "2"), ("ray", "2")):
         assert (
             main(
@@ -140,7 +141,10 @@ def test_montecarlo_and_bench_on_ray_match_the_process_pool(cluster, tmp_path, c
         )
         assert main(["bench", "--scenario", "tracking-vs-following", "--controllers", "progressive,tracking", "--backend", backend,
                      "--workers", workers, "--no-figures", "--out", str(tmp_path / f"b-{backend}"), *common]) == 0  # fmt: skip
-    for kind in ("mc", "b"):
+        rcs.append(main(["reproduce", "tracking-vs-following", "--backend", backend, "--workers", workers, "--no-figures",
+                         "--out", str(tmp_path / f"r-{backend}"), *common]))  # fmt: skip
+    assert rcs == [1, 1]  # 2 s episodes fail the claims, on both backends alike
+    for kind in ("mc", "b", "r"):
         a, b = (json.loads((tmp_path / f"{kind}-{x}" / "results.json").read_text()) for x in ("process", "ray"))
         assert a["rows"] == b["rows"] and b["run"]["backend"] == "ray" and b["run"]["throughput"]["episodes"] == len(b["rows"])
     basin = json.loads((tmp_path / "mc-ray" / "basin.json").read_text())
@@ -206,3 +210,49 @@ def test_a_command_joins_an_existing_cluster_by_address(cluster, tmp_path):
     assert "Started a local Ray instance" not in r.stderr and "Connecting to existing Ray cluster" in r.stderr
     doc = json.loads((out / "results.json").read_text())
     assert doc["run"]["backend"] == "ray" and doc["run"]["workers"] == 2 and len(doc["rows"]) == 4
+
+
+def test_sigterm_on_ray_saves_the_finished_chunks_and_frees_the_cluster(cluster, tmp_path):
+    out = tmp_path / "stopped"
+    p = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "pf_gym",
+            "montecarlo",
+            "--starts",
+            "2000",
+            "--backend",
+            "ray",
+            "--address",
+            cluster["address"],
+            "--out",
+            str(out),
+            "--quiet",
+        ],  # fmt: skip
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    try:
+        t0 = time.monotonic()
+        while not (out / "episodes.jsonl").exists() or len((out / "episodes.jsonl").read_text().splitlines()) < 2:
+            assert p.poll() is None, p.communicate()
+            assert time.monotonic() - t0 < 240, "no chunk arrived"
+            time.sleep(0.05)
+        p.send_signal(signal.SIGTERM)
+        _, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+    assert p.returncode == 143, err[-2000:]
+    assert f"stopped by SIGTERM: the finished episodes are saved in {out}" in err
+    doc = json.loads((out / "results.json").read_text())
+    assert doc["run"]["interrupted"] and 0 < len(doc["rows"]) < 2000 and not (out / "episodes.jsonl").exists()
+    assert {r["status"] for r in doc["rows"]} <= {"converged", "timeout", "diverged"}  # whole chunks only
+    assert len(doc["rows"]) == sum(c["episodes"] for c in doc["run"]["chunks"])
+    deadline = time.monotonic() + 30  # the cancelled chunks give their CPUs back
+    while ray.available_resources().get("CPU", 0) < 2 and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert ray.available_resources().get("CPU", 0) == 2

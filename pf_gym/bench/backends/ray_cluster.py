@@ -21,9 +21,12 @@ the finished ones are delivered.
 from __future__ import annotations
 
 import os
+import signal
 import sys
+import threading
 from collections import deque
 
+from pf_gym.bench import signals
 from pf_gym.bench.backends import Backend, Chunk, Work, execute, failed_chunk
 
 #: what a local instance started by pf_gym gets
@@ -52,10 +55,16 @@ def connect(address: str | None = None):
     ray = _ray()
     if not ray.is_initialized():
         env = {"NUMBA_NUM_THREADS": os.environ.get("NUMBA_NUM_THREADS", "1"), "OMP_NUM_THREADS": "1"}
+        handlers = {s: signal.getsignal(s) for s in signals.STOP_SIGNALS}
         try:
             ray.init(address=address, runtime_env={"env_vars": env}, **LOCAL_INIT)
         except ConnectionError as e:
             raise ValueError(f"--address {address!r}: cannot connect to a Ray cluster there: {e}") from None
+        finally:  # ray.init installs its own SIGTERM handler (exit at once): stops stay pf_gym's (save what finished)
+            if threading.current_thread() is threading.main_thread():
+                for s, h in handlers.items():
+                    if h is not None:
+                        signal.signal(s, h)
     return ray
 
 
