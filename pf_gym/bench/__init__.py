@@ -10,7 +10,9 @@
 * :mod:`~pf_gym.bench.metrics`, :mod:`~pf_gym.bench.accumulator` -- per-episode metrics at the full control rate
   (:mod:`~pf_gym.bench.contour`: contour and lag errors); :mod:`~pf_gym.bench.metric_info` their units and
   frame invariance;
-* :mod:`~pf_gym.bench.runner` -- ``run_scenario``: in-process, ``--workers K`` processes, or Ray;
+* :mod:`~pf_gym.bench.runner` -- ``run_scenario``: the episodes in chunks on a backend
+  (:mod:`~pf_gym.bench.backends`: in-process, a process pool, Ray; a chunk whose worker died is run again),
+  every chunk appended to the run's journal as it arrives (:mod:`~pf_gym.bench.journal`);
   :mod:`~pf_gym.bench.preflight` every start checked and the kernels compiled before the first episode;
   :mod:`~pf_gym.bench.signals` Ctrl-C / SIGTERM / SIGHUP, results written whole, workers that die with their parent;
 * :mod:`~pf_gym.stats`, :mod:`~pf_gym.bench.report` -- aggregation and the metrics table;
@@ -21,7 +23,8 @@
 * :mod:`~pf_gym.bench.results` -- the files of a run (``save_run``; :mod:`~pf_gym.bench.record` what
   results.json records; :mod:`~pf_gym.bench.io` atomic writes and output folders of one run each),
   :mod:`~pf_gym.bench.rerun` -- re-running it and comparing bit for bit;
-* :mod:`~pf_gym.bench.montecarlo` -- random starts with a Wilson interval;
+* :mod:`~pf_gym.bench.montecarlo` -- random starts with a Wilson interval; :mod:`~pf_gym.bench.basin` the
+  basin-of-attraction map (``--map``);
 * :mod:`~pf_gym.bench.tune` -- ``pf-gym tune``: equal tuning effort (optuna studies, ``prepare``, ``evaluate``,
   ``tune``), :mod:`~pf_gym.bench.tune_space` the search spaces, :mod:`~pf_gym.bench.tune_report` its files,
   :mod:`~pf_gym.bench.tuned` reading ``tuned.json`` (``load_tuned``) for ``bench --tuned``;
