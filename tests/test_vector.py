@@ -321,8 +321,10 @@ def test_speed_benchmark_reports_every_row(tmp_path, capsys):
         ("single + pose-following", None),
         ("vector, zero action", 1),
         ("vector + pose-following", 1),
+        ("vector + pose-following, fused", 1),
         ("vector, zero action", 3),
         ("vector + pose-following", 3),
+        ("vector + pose-following, fused", 3),
     ]
     for r in rows:
         assert r["rate"] > 0 and r["ratio"] == pytest.approx(r["rate"] / rows[0]["rate"])

@@ -103,9 +103,9 @@ def phase_rows(n: int = 8192, repeats: int = 5, calls: int = 10, reference: str 
     step = _cpu_ns(lambda: K.step_batch(bodies, zero, data, cfg), n, calls, repeats)
     total = _cpu_ns(lambda: venv.step(zero), n, calls, repeats)
     plant = venv.plant
-    acc = Accumulator(n, plant.table, dt=plant.dt, pulses=b.pulses, ulo=plant.action_low, uhi=plant.action_high)
+    acc = Accumulator(n, plant.table, dt=plant.dt, pulses=b.pulses)
     acc.begin(b.t, b.x, b.aux, b.obs)
-    metrics = _cpu_ns(lambda: acc.update(b.x, b.aux, b.obs, zero, b.truncated), n, calls, repeats)
+    metrics = _cpu_ns(lambda: acc.update(b.x, b.aux, b.obs, b.truncated), n, calls, repeats)
     ctrl = baselines.make("pose-following", venv)
     predict = _cpu_ns(lambda: ctrl.predict(b.obs), n, calls, repeats)
     venv.close()
