@@ -350,10 +350,10 @@ def test_sigterm_during_the_design_checks_keeps_those_done(tmp_path, proc):
     out = tmp_path / "checks"
     p = proc(["reproduce", "checks", "--out", out, "--quiet"])
     t0 = time.monotonic()
-    while not (out / ".pf-gym-run.json").exists():  # the command has started (the checks take about 10 s)
+    while not (out / ".pf-gym-run.json").exists():  # the command has started (the checks take about 1 s)
         assert p.p.poll() is None and time.monotonic() - t0 < 240, p.err()
         time.sleep(0.05)
-    time.sleep(1.0)
+    time.sleep(0.3)
     os.kill(p.p.pid, signal.SIGTERM)
     assert p.finish() == 143, p.err()[-2000:]
     claims = json.loads((out / "claims.json").read_text())
