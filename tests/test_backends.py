@@ -187,3 +187,24 @@ def test_backend_options_are_checked_before_anything_runs(tmp_path, capsys, monk
     monkeypatch.setattr("pf_gym.bench.backends.ray_cluster.available", lambda: False)
     rc = main(["montecarlo", "--starts", "2", "--backend", "ray", "--out", str(out), "--quiet"])
     assert rc == 2 and "--backend ray needs Ray: pip install 'pf_gym[ray]'" in capsys.readouterr().err
+
+
+def test_an_address_where_no_cluster_answers_is_a_usage_error_before_any_work(tmp_path, capsys, monkeypatch):
+    import socket
+
+    import pf_gym.bench.runner as R
+
+    monkeypatch.setattr(R, "run_batch", lambda *a, **k: pytest.fail("an episode ran"))
+    monkeypatch.setattr("pf_gym.bench.backends.ray_cluster.available", lambda: True)  # the check needs no Ray
+    with socket.socket() as s:  # a port nothing listens on: bound, then released
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    out = tmp_path / "o"
+    for address, says in (
+        (f"127.0.0.1:{port}", f"--address '127.0.0.1:{port}': no Ray cluster answers there (Connection refused)"),
+        ("headnode", "--address 'headnode': expected HOST:PORT"),
+        ("h:99999", "--address 'h:99999': expected HOST:PORT"),
+    ):
+        rc = main(["montecarlo", "--starts", "2", "--backend", "ray", "--address", address, "--out", str(out), "--quiet"])
+        assert rc == 2 and says in capsys.readouterr().err
+        assert not out.exists()

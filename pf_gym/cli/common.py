@@ -173,10 +173,14 @@ def check_backend(args) -> None:
     if getattr(args, "address", None) is not None and args.backend != "ray":
         raise UsageError(f"--address {args.address!r} is the address of a Ray cluster: give it with --backend ray")
     if args.backend == "ray":
-        from pf_gym.bench.backends.ray_cluster import available
+        from pf_gym.bench.backends.ray_cluster import available, check_address
 
         if not available():
             raise UsageError("--backend ray needs Ray: pip install 'pf_gym[ray]'")
+        try:
+            check_address(getattr(args, "address", None))
+        except ValueError as e:
+            raise UsageError(str(e)) from None
 
 
 def backend_options(args) -> dict:

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import os
 import signal
+import socket
 import sys
 import threading
 from collections import deque
@@ -50,10 +51,40 @@ def available() -> bool:
     return True
 
 
+def check_address(address: str | None, timeout: float = 5.0) -> None:
+    """A ``ValueError`` at once when nothing listens at ``address`` (``HOST:PORT`` or ``ray://HOST:PORT``).
+
+    ``ray.init`` retries an address where no cluster answers for many minutes;
+    a TCP connection to the head's port settles it in at most ``timeout``
+    seconds. ``None``, ``auto`` and ``local`` are left to Ray (it says at once
+    when it finds no cluster on this machine).
+    """
+    if address is None or address in ("auto", "local"):
+        return
+    if not isinstance(address, str):
+        raise ValueError(f"--address must be a string (HOST:PORT, ray://HOST:PORT or auto), got {address!r}")
+    host, sep, port = address.split("://", 1)[-1].rpartition(":")
+    host = host.strip("[]")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise ValueError(
+            f"--address {address!r}: expected HOST:PORT (the head node's `ray start --head --port=PORT`), ray://HOST:PORT or auto"
+        )
+    try:
+        with socket.create_connection((host, int(port)), timeout=timeout):
+            pass
+    except OSError as e:
+        reason = e.strerror or str(e) or type(e).__name__
+        raise ValueError(
+            f"--address {address!r}: no Ray cluster answers there ({reason}); start one with "
+            f"`ray start --head --port={port}` on {host}, or give auto for a cluster on this machine"
+        ) from None
+
+
 def connect(address: str | None = None):
     """``ray`` initialised: the instance already running in this process, the cluster at ``address``, or a new local one."""
     ray = _ray()
     if not ray.is_initialized():
+        check_address(address)
         env = {"NUMBA_NUM_THREADS": os.environ.get("NUMBA_NUM_THREADS", "1"), "OMP_NUM_THREADS": "1"}
         handlers = {s: signal.getsignal(s) for s in signals.STOP_SIGNALS}
         try:
