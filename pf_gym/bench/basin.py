@@ -166,6 +166,6 @@ def basin_figure(data: dict, path, title: str = "") -> Path:
     lo, hi = data["wilson95"]
     head = f"{data['successes']}/{data['starts']} starts converge"
     if lo is not None:
-        head += f" (rate {data['success_rate']:.4f}, 95% Wilson [{lo:.4f}, {hi:.4f}])"
+        head += f" (rate {data['success_rate']:.6g}, 95% Wilson [{lo:.6g}, {hi:.6g}])"
     fig.suptitle((title + "\n" if title else "") + head + "; grey: no start in the bin", fontsize=11)
     return _save(fig, Path(path))

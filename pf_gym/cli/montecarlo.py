@@ -90,7 +90,7 @@ def run_command(args) -> int:
     med = summary["median_time_to_success"]
     say(
         args,
-        f"success rate {summary['success_rate']:.4f}, 95% Wilson interval [{lo:.4f}, {hi:.4f}]; median time to success "
+        f"success rate {summary['success_rate']:.6g}, 95% Wilson interval [{lo:.6g}, {hi:.6g}]; median time to success "
         + ("n/a" if med is None else f"{med:.2f} s")
         + f"; {res.wall_time:.1f} s wall",
     )
