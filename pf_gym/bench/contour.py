@@ -34,7 +34,7 @@ import numba as nb
 
 from pf_gym.algebra.compiled import NJIT
 from pf_gym.model.references.closest import closest_point
-from pf_gym.model.references.table import NCH, S
+from pf_gym.model.references.table import S, eval_channel
 
 #: half-width of the search window around θ, as a fraction of the θ domain
 WINDOW = 0.1
@@ -49,27 +49,8 @@ CHECK_EVERY = 16
 
 @nb.njit(inline="always")
 def arc_length(data, theta0, h, theta):
-    """``s(θ)``: the table's arc-length channel at ``θ`` (clamped), cubic Hermite like :func:`~pf_gym.model.references.table.eval_into`."""
-    m = data.shape[0]
-    u = (theta - theta0) / h
-    if u <= 0.0:
-        u = 0.0
-    elif u >= m - 1:
-        u = m - 1.0
-    i = int(u)
-    if i > m - 2:
-        i = m - 2
-    t = u - i
-    t2 = t * t
-    t3 = t2 * t
-    a = data[i]
-    b = data[i + 1]
-    return (
-        (2.0 * t3 - 3.0 * t2 + 1.0) * a[S]
-        + (t3 - 2.0 * t2 + t) * h * a[NCH + S]
-        + (-2.0 * t3 + 3.0 * t2) * b[S]
-        + (t3 - t2) * h * b[NCH + S]
-    )
+    """``s(θ)``: the table's arc-length channel at ``θ`` (clamped), as every kernel interpolates it."""
+    return eval_channel(data, theta0, h, theta, S)
 
 
 @nb.njit(inline="always")

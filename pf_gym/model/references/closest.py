@@ -12,28 +12,13 @@ import math
 import numba as nb
 
 from pf_gym.algebra.compiled import NJIT, NJIT_NORC
-from pf_gym.model.references.table import DDP, DP, NCH, P
+from pf_gym.model.references.table import DDP, DP, NCH, P, hermite_weights
 
 
 @nb.njit(inline="always")
 def _hermite_geometry(data, theta0, h, theta):
     """``(p_d, p_d′, p_d″)`` at ``theta`` (clamped): the position channels of :func:`eval_into` only."""
-    m = data.shape[0]
-    u = (theta - theta0) / h
-    if u <= 0.0:
-        u = 0.0
-    elif u >= m - 1:
-        u = m - 1.0
-    i = int(u)
-    if i > m - 2:
-        i = m - 2
-    t = u - i
-    t2 = t * t
-    t3 = t2 * t
-    h00 = 2.0 * t3 - 3.0 * t2 + 1.0
-    h10 = (t3 - 2.0 * t2 + t) * h
-    h01 = -2.0 * t3 + 3.0 * t2
-    h11 = (t3 - t2) * h
+    i, h00, h10, h01, h11 = hermite_weights(data.shape[0], theta0, h, theta)
     a = data[i]
     b = data[i + 1]
 

@@ -59,10 +59,15 @@ POSITION_TOLERANCE = 1e-6
 ATTITUDE_TOLERANCE = 1e-5
 
 
-@nb.njit(**NJIT_NORC)
-def eval_into(data, theta0, h, theta, out):
-    """Interpolate all channels at ``theta`` (clamped to the domain) into ``out[:NCH]``."""
-    m = data.shape[0]
+@nb.njit(inline="always")
+def hermite_weights(m, theta0, h, theta):
+    """``(i, h00, h10, h01, h11)``: the grid interval ``[θ_i, θ_i+1]`` holding ``theta`` (clamped to the
+    ``m`` nodes) and the cubic Hermite weights of the values and θ-derivatives at its two nodes.
+
+    The one owner of the table's interpolation: a channel ``c`` at ``theta`` is
+    ``h00·data[i, c] + h10·data[i, NCH+c] + h01·data[i+1, c] + h11·data[i+1, NCH+c]``
+    (the derivative weights carry the factor ``h``).
+    """
     u = (theta - theta0) / h
     if u <= 0.0:
         u = 0.0
@@ -74,10 +79,13 @@ def eval_into(data, theta0, h, theta, out):
     t = u - i
     t2 = t * t
     t3 = t2 * t
-    h00 = 2.0 * t3 - 3.0 * t2 + 1.0
-    h10 = (t3 - 2.0 * t2 + t) * h
-    h01 = -2.0 * t3 + 3.0 * t2
-    h11 = (t3 - t2) * h
+    return i, 2.0 * t3 - 3.0 * t2 + 1.0, (t3 - 2.0 * t2 + t) * h, -2.0 * t3 + 3.0 * t2, (t3 - t2) * h
+
+
+@nb.njit(**NJIT_NORC)
+def eval_into(data, theta0, h, theta, out):
+    """Interpolate all channels at ``theta`` (clamped to the domain) into ``out[:NCH]``."""
+    i, h00, h10, h01, h11 = hermite_weights(data.shape[0], theta0, h, theta)
     a = data[i]
     b = data[i + 1]
     for c in range(NCH):
@@ -133,26 +141,10 @@ def eval_channel(data, theta0, h, theta, c):
     """Channel ``c`` of :func:`eval_into` at ``theta`` (clamped) alone: the same cubic Hermite interpolation,
     without the scratch row (for kernels that allocate nothing; not for the attitude channels, which
     :func:`eval_into` renormalises)."""
-    m = data.shape[0]
-    u = (theta - theta0) / h
-    if u <= 0.0:
-        u = 0.0
-    elif u >= m - 1:
-        u = m - 1.0
-    i = int(u)
-    if i > m - 2:
-        i = m - 2
-    t = u - i
-    t2 = t * t
-    t3 = t2 * t
+    i, h00, h10, h01, h11 = hermite_weights(data.shape[0], theta0, h, theta)
     a = data[i]
     b = data[i + 1]
-    return (
-        (2.0 * t3 - 3.0 * t2 + 1.0) * a[c]
-        + ((t3 - 2.0 * t2 + t) * h) * a[NCH + c]
-        + (-2.0 * t3 + 3.0 * t2) * b[c]
-        + ((t3 - t2) * h) * b[NCH + c]
-    )
+    return h00 * a[c] + h10 * a[NCH + c] + h01 * b[c] + h11 * b[NCH + c]
 
 
 def _grid_derivative(values: np.ndarray, h: float) -> np.ndarray:
