@@ -16,6 +16,7 @@ import pf_gym  # noqa: F401
 from pf_gym.envs import kernel as K
 from pf_gym.envs import plant_of
 from pf_gym.model.references import make_reference
+from pf_gym.model.references.closest import closest
 
 ENV_ID = "pf_gym/PoseFollowing-v0"
 TRACK = make_reference("track")
@@ -66,8 +67,8 @@ def test_the_contour_error_across_the_seam_is_the_distance_to_the_path_and_theta
     ts = env._batch.aux[0, K.A_THETA_STAR]
     assert ts < 0 and abs((ts + 1.0) - th) < 1e-4  # θ* is −0.015…, the same point as 0.985
     # the search of the table wraps the same way, and without ``closed`` it cannot see across the seam
-    t_w, d_w = plant_of(env).table.closest(p, 0.0, half_window=0.1, closed=True)
-    t_o, d_o = plant_of(env).table.closest(p, 0.0, half_window=0.1)
+    t_w, d_w = closest(plant_of(env).table, p, 0.0, half_window=0.1, closed=True)
+    t_o, d_o = closest(plant_of(env).table, p, 0.0, half_window=0.1)
     assert abs(float(d_w) - d) < 1e-6 and float(t_w) < 0 and float(d_o) > d + 0.05 and float(t_o) == 0.0
 
 
@@ -78,7 +79,7 @@ def test_theta_star_counts_laps_when_followed_round_a_closed_path():
     ts = 0.0
     for t in th:
         p = TRACK.position(t - math.floor(t)) + offset
-        ts_new, d = table.closest(p, ts, half_window=0.02, n_coarse=8, closed=True)
+        ts_new, d = closest(table, p, ts, half_window=0.02, n_coarse=8, closed=True)
         ts = float(ts_new)
         assert abs(ts - t) < 2e-3 and float(d) < 0.021
     assert abs(ts - 2.5) < 1e-3

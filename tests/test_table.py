@@ -24,6 +24,7 @@ import pytest
 
 from pf_gym.model.references import make_reference
 from pf_gym.model.references import table as T
+from pf_gym.model.references.closest import closest
 from pf_gym.model.references.table import DEFAULT_NODES, ReferenceTable
 
 SMOOTH_REL = 1e-9
@@ -175,7 +176,7 @@ def test_closest_point_agrees_with_the_reference_projection(name):
     rng = np.random.default_rng(7)
     th0 = rng.uniform(0.05, 0.95, 500)
     pts = ref.position(th0) + rng.normal(scale=0.2, size=(500, 3))
-    th_t, d_t = tab.closest(pts, th0, 0.1)
+    th_t, d_t = closest(tab, pts, th0, 0.1)
     th_r, d_r = ref.project(pts, theta_guess=th0, window=0.1)
     tol = 1e-12 if name != "spatial" else 1e-9  # the spline's knots: the table is the interpolant there
     np.testing.assert_allclose(d_t, d_r, atol=tol)

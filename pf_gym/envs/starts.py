@@ -18,6 +18,7 @@ from pf_gym.envs.config import TaskConfig, max_theta_dot
 from pf_gym.envs.kernel import TUBE_GLOBAL_COARSE, TUBE_RESET_COARSE, TUBE_RESET_WINDOW
 from pf_gym.model.dynamics import make_state
 from pf_gym.model.references import table as T
+from pf_gym.model.references.closest import closest
 
 RESET_OPTIONS = ("p", "v", "q", "w", "theta", "theta_dot", "random_start")
 RANDOM_START_KEYS = ("radius", "max_angle", "theta")
@@ -133,11 +134,11 @@ def initial_state(cfg: TaskConfig, rng: np.random.Generator, options: dict | Non
             what = "distance to p_d(theta)" if name == "p" else "norm"
             raise ValueError(f"reset option {name!r}: {what} {value:g} exceeds the divergence limit {limit:g}")
     if cfg.tube_radius is not None:  # the kernel's reset search (kernel._closest), so both find the same distance
-        _, contour = cfg.table.closest(
-            p, theta, half_window=TUBE_RESET_WINDOW * span, n_coarse=TUBE_RESET_COARSE, closed=bool(ref.closed)
+        _, contour = closest(
+            cfg.table, p, theta, half_window=TUBE_RESET_WINDOW * span, n_coarse=TUBE_RESET_COARSE, closed=bool(ref.closed)
         )
         if cfg.arrival_radius is not None and float(contour) > cfg.arrival_radius:  # not on the path: the whole path
-            _, whole = cfg.table.closest(p, 0.5 * (ref.theta0 + ref.thetaf), half_window=0.5 * span, n_coarse=TUBE_GLOBAL_COARSE)
+            _, whole = closest(cfg.table, p, 0.5 * (ref.theta0 + ref.thetaf), half_window=0.5 * span, n_coarse=TUBE_GLOBAL_COARSE)
             contour = min(float(contour), float(whole))
         if not float(contour) <= cfg.tube_radius:  # NaN-safe
             raise ValueError(

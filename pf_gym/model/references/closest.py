@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 
 import numba as nb
+import numpy as np
 
 from pf_gym.algebra.compiled import NJIT, NJIT_NORC
 from pf_gym.model.references.table import DDP, DP, NCH, P, hermite_weights
@@ -124,3 +125,21 @@ def closest_points(data, theta0, h, thetaf, points, theta_c, half_window, n_coar
         theta_out[i], dist_out[i] = closest_point_wrapped(
             data, theta0, h, thetaf, (points[i, 0], points[i, 1], points[i, 2]), theta_c[i], half_window, n_coarse, closed
         )
+
+
+def closest(table, points, theta_c, half_window: float | None = None, n_coarse: int = 32, closed: bool = False):
+    """``(θ*, distance)`` of the points of ``table``'s path closest to ``points`` (…, 3) near ``theta_c`` (…)
+    (:func:`closest_point` for each).
+
+    ``table`` is a :class:`~pf_gym.model.references.table.ReferenceTable`; ``half_window`` defaults to 10 % of
+    its domain. With ``closed`` the window wraps around the seam and θ* is unwrapped
+    (:func:`closest_point_wrapped`).
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    shape = pts.shape[:-1]
+    flat = np.ascontiguousarray(pts.reshape(-1, 3))
+    tc = np.ascontiguousarray(np.broadcast_to(np.asarray(theta_c, dtype=np.float64), shape).reshape(-1))
+    w = 0.1 * (table.thetaf - table.theta0) if half_window is None else float(half_window)
+    th, d = np.empty(flat.shape[0]), np.empty(flat.shape[0])
+    closest_points(table.data, table.theta0, table.h, table.thetaf, flat, tc, w, int(n_coarse), bool(closed), th, d)
+    return th.reshape(shape), d.reshape(shape)

@@ -266,24 +266,6 @@ class ReferenceTable:
             + (f" (more than the {MAX_NODES} allowed: split or simplify the reference)" if need > MAX_NODES else "")
         )
 
-    def closest(self, points, theta_c, half_window: float | None = None, n_coarse: int = 32, closed: bool = False):
-        """``(θ*, distance)`` of the path points closest to ``points`` (…, 3) near ``theta_c`` (…)
-        (:func:`pf_gym.model.references.closest.closest_point`).
-
-        ``half_window`` defaults to 10 % of the domain. With ``closed`` the
-        window wraps around the seam and θ* is unwrapped (:func:`closest_point_wrapped`).
-        """
-        pts = np.asarray(points, dtype=np.float64)
-        shape = pts.shape[:-1]
-        flat = np.ascontiguousarray(pts.reshape(-1, 3))
-        tc = np.ascontiguousarray(np.broadcast_to(np.asarray(theta_c, dtype=np.float64), shape).reshape(-1))
-        w = 0.1 * (self.thetaf - self.theta0) if half_window is None else float(half_window)
-        from pf_gym.model.references.closest import closest_points  # compiled on first use
-
-        th, d = np.empty(flat.shape[0]), np.empty(flat.shape[0])
-        closest_points(self.data, self.theta0, self.h, self.thetaf, flat, tc, w, int(n_coarse), bool(closed), th, d)
-        return th.reshape(shape), d.reshape(shape)
-
     @property
     def nodes(self) -> int:
         return self.data.shape[0]
