@@ -578,3 +578,31 @@ def test_fig1a_draws_few_small_body_axis_triads_on_the_approach_only():
         tr = res.trajectories[r["index"]]
         t_conv = r["time_converged"]
         assert t_conv is not None and tr["t"][F.triad_times(tr["t"], t_conv)].max() <= F.TRIAD_SPAN * t_conv
+
+
+def test_a_closed_output_pipe_ends_the_command_quietly_with_status_141():
+    # `pf-gym suite --list | head -0`: the reader is gone before the first line is written
+    p = subprocess.Popen([sys.executable, "-m", "pf_gym", "suite", "--list"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    p.stdout.close()
+    err = p.stderr.read().decode()
+    assert p.wait(timeout=120) == 141, err
+    assert "Traceback" not in err and "BrokenPipeError" not in err and "Exception ignored" not in err, err
+
+
+def test_a_full_disk_is_one_line_naming_the_file_not_a_traceback(tmp_path, capsys, monkeypatch):
+    import errno
+    import types
+
+    from pf_gym.bench import io
+
+    def full(src, dst):  # the disk fills up at the moment a result file is put in place
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(io, "os", types.SimpleNamespace(**{**vars(os), "replace": full}))  # io's writes only
+    out = tmp_path / "run"
+    rc = main([*QUICK, "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 1, err
+    line = next(x for x in err.splitlines() if "cannot write" in x)
+    assert f"cannot write {out}" in line and os.strerror(errno.ENOSPC) in line and "Traceback" not in err
+    assert not list(tmp_path.rglob("*.tmp"))  # no temporary file left behind

@@ -50,9 +50,11 @@ def atomic_write_bytes(path, data: bytes) -> Path:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as e:
         if os.path.exists(tmp):
             os.unlink(tmp)
+        if isinstance(e, OSError) and not e.filename:  # a failed write (full disk, …) names the file meant, not the temporary
+            raise OSError(e.errno, e.strerror, str(path)) from e
         raise
     return path
 

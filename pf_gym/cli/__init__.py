@@ -16,13 +16,16 @@ raised (bench, montecarlo, suite; after everything is saved; ``--keep-going`` ma
 or a re-run does not match (rerun), 2 on bad
 arguments (every controller spec and parameter, every start and the output
 folder are checked before any episode runs), 130 on Ctrl-C, 143 on SIGTERM,
-129 on SIGHUP (the finished episodes are saved, and the command says where).
+129 on SIGHUP (the finished episodes are saved, and the command says where), 141 when the
+reader of its output went away (``pf-gym ... | head``); a full disk or a read-only folder is one line
+naming the file (status 1), not a traceback.
 Diverged and timed-out episodes are results, not errors.
 """
 
 from __future__ import annotations
 
 import argparse
+import errno
 import os
 import sys
 
@@ -80,15 +83,57 @@ def _run(ns) -> int:
         rc = COMMANDS[ns.command].run_command(ns)
         state = "finished"
     except UsageError as e:
-        print(f"pf-gym {ns.command}: error: {e}", file=sys.stderr)
+        _say(f"pf-gym {ns.command}: error: {e}")
         rc = 2
     except KeyboardInterrupt:
         rc = signals.exit_status()
-        saved = common.saved_in()
-        where = f"what was saved is in {', '.join(map(str, saved))}" if saved else "nothing was saved"
-        print(f"pf-gym {ns.command}: {signals.reason()}; {where}", file=sys.stderr)
+        _say(f"pf-gym {ns.command}: {signals.reason()}; {_where()}")
+    except BrokenPipeError:  # the reader of the output went away (`pf-gym suite --list | head -1`): stop, as Unix tools do
+        _silence_stdout()
+        rc, state = EXIT_BROKEN_PIPE, "interrupted"
+    except OSError as e:
+        if e.errno not in WRITE_ERRNOS:
+            raise
+        _say(f"pf-gym {ns.command}: error: cannot write {e.filename or 'the output'}: {e.strerror}; {_where()}")
+        rc = 1
     finally:
         if signals.received() is not None:
             rc = signals.exit_status()
-        common.finish(rc, "interrupted" if rc > 128 else state)
+        try:
+            common.finish(rc, "interrupted" if rc > 128 else state)
+        except OSError as e:
+            _say(
+                f"pf-gym {ns.command}: error: cannot record the end of the run in {e.filename or 'the output folder'}: {e.strerror}"
+            )
     return rc
+
+
+#: 128 + SIGPIPE, the status of a Unix tool whose output pipe closed
+EXIT_BROKEN_PIPE = 141
+#: errors of writing the results that end a command with a message instead of a traceback
+WRITE_ERRNOS = frozenset(
+    getattr(errno, n) for n in ("ENOSPC", "EDQUOT", "EROFS", "EIO", "EFBIG", "EACCES", "EPERM") if hasattr(errno, n)
+)
+
+
+def _where() -> str:
+    saved = common.saved_in()
+    return f"what was saved is in {', '.join(map(str, saved))}" if saved else "nothing was saved"
+
+
+def _say(message: str) -> None:
+    """A message on stderr, unless stderr is gone too."""
+    try:
+        print(message, file=sys.stderr)
+    except (BrokenPipeError, OSError, ValueError):
+        pass
+
+
+def _silence_stdout() -> None:
+    """Point stdout at the null device, so that the interpreter's last flush at exit does not fail again."""
+    try:
+        fd = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(fd, sys.stdout.fileno())
+        os.close(fd)
+    except (OSError, ValueError, AttributeError):  # no real file descriptor (captured output): nothing to flush
+        pass
