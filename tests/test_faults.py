@@ -346,20 +346,25 @@ def test_an_interrupted_reproduce_reports_claims_not_evaluated(tmp_path, capsys,
     assert "FAIL" not in (out / "claims.md").read_text()
 
 
-def test_sigterm_during_the_design_checks_keeps_those_done(tmp_path, proc):
+def test_sigterm_during_the_design_checks_keeps_those_done(tmp_path, capsys, monkeypatch):
+    from pf_gym.bench import checks
+
+    done = checks.check_tracking_convergence
+
+    def d3_then_sigterm(*a, **k):  # a real SIGTERM to this process, delivered while D3 is running
+        row = done(*a, **k)
+        os.kill(os.getpid(), signal.SIGTERM)
+        return row
+
+    monkeypatch.setattr(checks, "check_tracking_convergence", d3_then_sigterm)
     out = tmp_path / "checks"
-    p = proc(["reproduce", "checks", "--out", out, "--quiet"])
-    t0 = time.monotonic()
-    while not (out / ".pf-gym-run.json").exists():  # the command has started (the checks take about 1 s)
-        assert p.p.poll() is None and time.monotonic() - t0 < 240, p.err()
-        time.sleep(0.05)
-    time.sleep(0.3)
-    os.kill(p.p.pid, signal.SIGTERM)
-    assert p.finish() == 143, p.err()[-2000:]
+    rc, stdout, err = run(["reproduce", "checks", "--out", out, "--quiet"], capsys)
+    assert rc == 143, err[-2000:]
     claims = json.loads((out / "claims.json").read_text())
     assert [c["id"] for c in claims] == ["D1", "D2", "D3", "D4", "D5", "D6"]
-    assert claims[-1].get("interrupted") and all(c.get("interrupted") or c["passed"] is True for c in claims)
-    assert "FAIL" not in p.out() and f"stopped by SIGTERM: the finished episodes and checks are saved in {out}" in p.err()
+    assert [c["passed"] for c in claims[:2]] == [True, True]  # the checks done before the signal are kept
+    assert all(c.get("interrupted") and c["passed"] is None for c in claims[3:])
+    assert "FAIL" not in stdout and f"stopped by SIGTERM: the finished episodes and checks are saved in {out}" in err
 
 
 # --------------------------------------------------------------------------- 9: nothing left to one episode
