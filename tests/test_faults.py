@@ -346,20 +346,25 @@ def test_an_interrupted_reproduce_reports_claims_not_evaluated(tmp_path, capsys,
     assert "FAIL" not in (out / "claims.md").read_text()
 
 
-def test_sigterm_during_the_design_checks_keeps_those_done(tmp_path, proc):
+def test_sigterm_during_the_design_checks_keeps_those_done(tmp_path, capsys, monkeypatch):
+    from pf_gym.bench import checks
+
+    done = checks.check_tracking_convergence
+
+    def d3_then_sigterm(*a, **k):  # a real SIGTERM to this process, delivered while D3 is running
+        row = done(*a, **k)
+        os.kill(os.getpid(), signal.SIGTERM)
+        return row
+
+    monkeypatch.setattr(checks, "check_tracking_convergence", d3_then_sigterm)
     out = tmp_path / "checks"
-    p = proc(["reproduce", "checks", "--out", out, "--quiet"])
-    t0 = time.monotonic()
-    while not (out / ".pf-gym-run.json").exists():  # the command has started (the checks take about 10 s)
-        assert p.p.poll() is None and time.monotonic() - t0 < 240, p.err()
-        time.sleep(0.05)
-    time.sleep(1.0)
-    os.kill(p.p.pid, signal.SIGTERM)
-    assert p.finish() == 143, p.err()[-2000:]
+    rc, stdout, err = run(["reproduce", "checks", "--out", out, "--quiet"], capsys)
+    assert rc == 143, err[-2000:]
     claims = json.loads((out / "claims.json").read_text())
     assert [c["id"] for c in claims] == ["D1", "D2", "D3", "D4", "D5", "D6"]
-    assert claims[-1].get("interrupted") and all(c.get("interrupted") or c["passed"] is True for c in claims)
-    assert "FAIL" not in p.out() and f"stopped by SIGTERM: the finished episodes and checks are saved in {out}" in p.err()
+    assert [c["passed"] for c in claims[:2]] == [True, True]  # the checks done before the signal are kept
+    assert all(c.get("interrupted") and c["passed"] is None for c in claims[3:])
+    assert "FAIL" not in stdout and f"stopped by SIGTERM: the finished episodes and checks are saved in {out}" in err
 
 
 # --------------------------------------------------------------------------- 9: nothing left to one episode
@@ -578,3 +583,31 @@ def test_fig1a_draws_few_small_body_axis_triads_on_the_approach_only():
         tr = res.trajectories[r["index"]]
         t_conv = r["time_converged"]
         assert t_conv is not None and tr["t"][F.triad_times(tr["t"], t_conv)].max() <= F.TRIAD_SPAN * t_conv
+
+
+def test_a_closed_output_pipe_ends_the_command_quietly_with_status_141():
+    # `pf-gym suite --list | head -0`: the reader is gone before the first line is written
+    p = subprocess.Popen([sys.executable, "-m", "pf_gym", "suite", "--list"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    p.stdout.close()
+    err = p.stderr.read().decode()
+    assert p.wait(timeout=120) == 141, err
+    assert "Traceback" not in err and "BrokenPipeError" not in err and "Exception ignored" not in err, err
+
+
+def test_a_full_disk_is_one_line_naming_the_file_not_a_traceback(tmp_path, capsys, monkeypatch):
+    import errno
+    import types
+
+    from pf_gym.bench import io
+
+    def full(src, dst):  # the disk fills up at the moment a result file is put in place
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(io, "os", types.SimpleNamespace(**{**vars(os), "replace": full}))  # io's writes only
+    out = tmp_path / "run"
+    rc = main([*QUICK, "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 1, err
+    line = next(x for x in err.splitlines() if "cannot write" in x)
+    assert f"cannot write {out}" in line and os.strerror(errno.ENOSPC) in line and "Traceback" not in err
+    assert not list(tmp_path.rglob("*.tmp"))  # no temporary file left behind
