@@ -362,7 +362,8 @@ def test_pulse_window_of_the_accumulator_is_the_kernels():
 
 
 def test_a_saved_row_can_be_rerun_from_results_json(tmp_path):
-    from pf_gym.bench.results import rerun, save_run
+    from pf_gym.bench.rerun import rerun_row as rerun
+    from pf_gym.bench.results import save_run
 
     d = small()
     d["env"]["disturbances"] = [{"type": "wrench_noise", "force_std": 0.3}]

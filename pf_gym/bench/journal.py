@@ -3,7 +3,7 @@
 So a run that is killed outright (SIGKILL, out of memory, a lost machine)
 keeps every chunk finished before: one JSON line per chunk, written in one
 piece under a held stop signal, flushed and synced to disk. The first line is
-the header: the format (:data:`FORMAT`), what :func:`pf_gym.bench.results.run_header`
+the header: the format (:data:`FORMAT`), what :func:`pf_gym.bench.record.run_header`
 records in results.json (provenance, scenario, resolved variants, seeds), the
 success criterion, the backend and the planned episode count. Each further
 line is ``{"chunk", "variant", "attempts", "error", "partial", "rows"}`` with
@@ -106,37 +106,3 @@ def read(path) -> dict:
         pos, _, td = head["success"]
         doc["montecarlo"] = {"criteria": {"pose_tolerance": pos, "theta_dot_tolerance": td, "before": "theta_f"}}
     return doc
-
-
-def recover(folder, argv=None) -> dict:
-    """Write results.json, results.csv and metrics.md into ``folder`` from its journal; returns ``{name: path}``.
-
-    The rows are the journal's, unchanged; results.json records ``run.recovered_from`` and (as for any
-    stopped run) ``run.interrupted``. ``ValueError`` if the folder has no journal or already has a results.json.
-    """
-    from pf_gym.bench.rerun import scenario_of
-    from pf_gym.bench.results import save_run
-    from pf_gym.bench.runner import RunResult
-
-    folder = Path(folder)
-    if (folder / "results.json").exists():
-        raise ValueError(f"{str(folder)!r} already holds a results.json: nothing to recover")
-    j = find(folder)
-    if j is None:
-        raise ValueError(f"{str(folder)!r} has no {FILE}: not the folder of a run that stopped before writing its results")
-    doc = read(j)
-    sc, skipped, _ = scenario_of(doc, record_every=None)
-    if sc is None:
-        raise ValueError(f"{str(folder)!r}: no variant of the run can be re-created: {skipped}")
-    run = doc["run"]
-    res = RunResult(
-        sc,
-        [r for r in doc["rows"] if r["variant"] not in skipped],
-        interrupted=True,
-        workers=int(run.get("workers", 1)),
-        backend=run.get("backend", "process"),
-        controllers={k: v["controller"] for k, v in doc.get("resolved", {}).items()},
-        chunks=run["chunks"],
-    )
-    extra = {"recovered_from": FILE, **({"montecarlo": doc["montecarlo"]} if "montecarlo" in doc else {})}
-    return save_run(res, folder, figures=False, argv=argv, extra=extra)

@@ -16,7 +16,8 @@ import math
 
 from pf_gym import _plugins
 from pf_gym.bench import controllers as CT
-from pf_gym.bench import reftables
+from pf_gym.bench import io, reftables
+from pf_gym.envs.config import TaskConfig
 from pf_gym.model import disturbances as dist
 
 
@@ -164,3 +165,51 @@ def strip_sources(env: dict) -> dict:
             {k: v for k, v in d.items() if k != "source"} if isinstance(d, dict) else d for d in out["disturbances"]
         ]
     return out
+
+
+def resolved_env(scenario, variant) -> dict:
+    """Every ``PoseFollowing-v0`` keyword of a variant with its value (defaults filled in), as JSON data."""
+    kw = scenario.env_kwargs(variant)
+    raw = env_record(kw)
+    try:
+        from pf_gym.bench.scenarios import cached_reference
+
+        cfg = TaskConfig(**{**kw, "reference": cached_reference(kw.get("reference", "spatial"))})
+    except (TypeError, ValueError):
+        return raw
+    out = {}
+    for f in dataclasses.fields(TaskConfig):
+        if not f.init:
+            continue
+        if f.name in ("reference", "disturbances"):
+            out[f.name] = raw.get(f.name, "spatial" if f.name == "reference" else [])
+        elif f.name == "inertia":
+            out[f.name] = cfg.inertia.tolist()
+        else:
+            out[f.name] = plain(getattr(cfg, f.name))
+    return out
+
+
+def resolved_controller(variant) -> dict:
+    """The provenance of a variant's controller (:func:`pf_gym.bench.controllers.describe`)."""
+    return CT.describe(variant.controller, variant.params)
+
+
+def run_header(sc, provenance: dict, argv=None) -> dict:
+    """What identifies a run and re-creates its episodes: provenance, scenario record, source, resolved variants, seeds."""
+    resolved = {}
+    for v in sc.variants:
+        ctrl = provenance.get(v.name)
+        if ctrl is None:
+            try:
+                ctrl = resolved_controller(v)
+            except ValueError as e:
+                ctrl = {"spec": plain(v.controller), "rerunnable": False, "reason": str(e)}
+        resolved[v.name] = {"env": resolved_env(sc, v), "controller": ctrl}
+    return {
+        "provenance": io.provenance(argv),
+        "scenario": scenario_record(sc, provenance),
+        "source": sc.source,
+        "resolved": resolved,
+        "seeds": sc.run.seed_list,
+    }

@@ -19,7 +19,7 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from pf_gym.bench import io
+from pf_gym.bench import io, journal
 from pf_gym.bench.record import changed_sources, not_rerunnable, strip_sources
 
 SKIP = ("traceback", "index")
@@ -69,8 +69,6 @@ def load(results_json) -> dict:
         return results_json
     path = Path(results_json)
     if path.is_dir():
-        from pf_gym.bench import journal
-
         if not (path / "results.json").exists() and journal.find(path) is not None:
             return journal.read(path)
         path = path / "results.json"
@@ -219,3 +217,38 @@ def _success(doc: dict):
     if not crit:
         return None
     return (crit["pose_tolerance"], crit["pose_tolerance"], crit["theta_dot_tolerance"])
+
+
+def recover(folder, argv=None) -> dict:
+    """Write results.json, results.csv and metrics.md into ``folder`` from its journal; returns ``{name: path}``.
+
+    The rows are the journal's, unchanged; results.json records ``run.recovered_from`` and (as for any
+    stopped run) ``run.interrupted``. ``ValueError`` if the folder has no journal or already has a results.json.
+    """
+    from pf_gym.bench.results import save_run
+    from pf_gym.bench.runner import RunResult
+
+    folder = Path(folder)
+    if (folder / "results.json").exists():
+        raise ValueError(f"{str(folder)!r} already holds a results.json: nothing to recover")
+    j = journal.find(folder)
+    if j is None:
+        raise ValueError(
+            f"{str(folder)!r} has no {journal.FILE}: not the folder of a run that stopped before writing its results"
+        )
+    doc = journal.read(j)
+    sc, skipped, _ = scenario_of(doc, record_every=None)
+    if sc is None:
+        raise ValueError(f"{str(folder)!r}: no variant of the run can be re-created: {skipped}")
+    run = doc["run"]
+    res = RunResult(
+        sc,
+        [r for r in doc["rows"] if r["variant"] not in skipped],
+        interrupted=True,
+        workers=int(run.get("workers", 1)),
+        backend=run.get("backend", "process"),
+        controllers={k: v["controller"] for k, v in doc.get("resolved", {}).items()},
+        chunks=run["chunks"],
+    )
+    extra = {"recovered_from": journal.FILE, **({"montecarlo": doc["montecarlo"]} if "montecarlo" in doc else {})}
+    return save_run(res, folder, figures=False, argv=argv, extra=extra)

@@ -14,7 +14,6 @@ re-runnable, and every file is written.
 
 from __future__ import annotations
 
-import dataclasses
 import warnings
 from pathlib import Path
 
@@ -22,59 +21,9 @@ from pf_gym.bench import io, signals
 from pf_gym.bench import record as R
 from pf_gym.bench.claims import claims_markdown
 from pf_gym.bench.metric_info import metrics_list
+from pf_gym.bench.record import run_header
 from pf_gym.bench.report import metrics_markdown
-from pf_gym.envs.config import TaskConfig
 from pf_gym.stats import aggregate
-
-
-def resolved_env(scenario, variant) -> dict:
-    """Every ``PoseFollowing-v0`` keyword of a variant with its value (defaults filled in), as JSON data."""
-    kw = scenario.env_kwargs(variant)
-    raw = R.env_record(kw)
-    try:
-        from pf_gym.bench.scenarios import cached_reference
-
-        cfg = TaskConfig(**{**kw, "reference": cached_reference(kw.get("reference", "spatial"))})
-    except (TypeError, ValueError):
-        return raw
-    out = {}
-    for f in dataclasses.fields(TaskConfig):
-        if not f.init:
-            continue
-        if f.name in ("reference", "disturbances"):
-            out[f.name] = raw.get(f.name, "spatial" if f.name == "reference" else [])
-        elif f.name == "inertia":
-            out[f.name] = cfg.inertia.tolist()
-        else:
-            out[f.name] = R.plain(getattr(cfg, f.name))
-    return out
-
-
-def resolved_controller(variant) -> dict:
-    """The provenance of a variant's controller (:func:`pf_gym.bench.controllers.describe`)."""
-    from pf_gym.bench.controllers import describe
-
-    return describe(variant.controller, variant.params)
-
-
-def run_header(sc, provenance: dict, argv=None) -> dict:
-    """What identifies a run and re-creates its episodes: provenance, scenario record, source, resolved variants, seeds."""
-    resolved = {}
-    for v in sc.variants:
-        ctrl = provenance.get(v.name)
-        if ctrl is None:
-            try:
-                ctrl = resolved_controller(v)
-            except ValueError as e:
-                ctrl = {"spec": R.plain(v.controller), "rerunnable": False, "reason": str(e)}
-        resolved[v.name] = {"env": resolved_env(sc, v), "controller": ctrl}
-    return {
-        "provenance": io.provenance(argv),
-        "scenario": R.scenario_record(sc, provenance),
-        "source": sc.source,
-        "resolved": resolved,
-        "seeds": sc.run.seed_list,
-    }
 
 
 def chunk_facts(chunks) -> dict:
@@ -172,10 +121,3 @@ def _save_run(result, out_dir, *, claims, figures, argv, extra) -> dict:
     if journal is not None and Path(journal).parent.resolve() == out.resolve():
         Path(journal).unlink(missing_ok=True)
     return paths
-
-
-def rerun(results_json, index: int, record_every: int | None = None) -> dict:
-    """Run row ``index`` of a saved ``results.json`` again; returns its new result dict (:func:`pf_gym.bench.rerun.rerun_row`)."""
-    from pf_gym.bench.rerun import rerun_row
-
-    return rerun_row(results_json, index, record_every=record_every)

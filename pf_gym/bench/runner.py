@@ -290,7 +290,7 @@ def _open_journal(path, scenario, provenance, success, backend, workers, tasks):
     if path is None:
         return None
     from pf_gym.bench.journal import Journal
-    from pf_gym.bench.results import run_header
+    from pf_gym.bench.record import run_header
 
     facts = {
         "backend": backend,

@@ -47,7 +47,8 @@ def run_command(args) -> int:
 def recover(args) -> int:
     import sys
 
-    from pf_gym.bench.journal import read, recover
+    from pf_gym.bench.journal import read
+    from pf_gym.bench.rerun import recover
 
     if not args.results.is_dir():
         raise UsageError(f"--recover: give the folder of the run, got {str(args.results)!r}")
