@@ -107,7 +107,7 @@ def test_disturbance_estimate_does_not_read_gravity_as_a_disturbance():
     env.close()
 
 
-def test_batch_with_preview_equals_single_envs():
+def test_batch_with_preview_equals_single_envs_also_at_episode_ends_within_a_decision():
     n = 3
     kw = dict(SAT, max_time=3.0)
     core = ThetaPolicyBatch(n, **kw)
@@ -115,16 +115,21 @@ def test_batch_with_preview_equals_single_envs():
     f = core.reset_rows(np.arange(n), [11 + i for i in range(n)])
     assert np.array_equal(f, np.stack([e.reset(seed=11 + i)[0] for i, e in enumerate(singles)]))
     rng = np.random.default_rng(4)
-    for _ in range(25):
+    within = 0  # episodes that ended between two decisions (failures: the tube left mid-decision)
+    for _ in range(120):
         a = rng.uniform(-1, 1, (n, 1)).astype(np.float32)
         f, rew, term, trunc, _ = core.step(a)
         for i, e in enumerate(singles):
-            o, r, t, u, _ = e.step(a[i])
+            o, r, t, u, inf = e.step(a[i])
             assert rew[i] == r and term[i] == t and trunc[i] == u
-            # (a row that ends mid-decision keeps accumulating in the batch: its terminal features differ)
-            assert (t or u) or np.array_equal(f[i], o)
-        if (term | trunc).any():
+            assert np.array_equal(f[i], o)  # the terminal features too
+            if t or u:
+                within += bool(inf["failed"]) and not u
+                assert np.array_equal(core.reset_rows([i], [None])[0], e.reset()[0])
+                f[i] = core.features(core.batch.obs, np.array([i]))[0]
+        if within >= 2:
             break
+    assert within >= 2
 
 
 def test_time_optimal_fraction_is_floored_and_its_derivative_matches_finite_differences():

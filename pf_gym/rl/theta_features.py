@@ -166,9 +166,9 @@ class InnerLoop:
 
 
 @nb.njit(**NJIT)
-def record_rows(obs, act, high, dt, mass, grav, J, Jinv, dv, dw, elapsed):
-    """Accumulate ``Σ (f/m + g) Δt`` and ``Σ J⁻¹(τ − ω × Jω) Δt`` of the clipped actions (see :class:`ThetaFeatures`)."""
-    for i in range(obs.shape[0]):
+def record_rows(obs, act, rows, high, dt, mass, grav, J, Jinv, dv, dw, elapsed):
+    """Accumulate ``Σ (f/m + g) Δt`` and ``Σ J⁻¹(τ − ω × Jω) Δt`` of the clipped actions of ``rows`` (see :class:`ThetaFeatures`)."""
+    for i in rows:
         f = [0.0, 0.0, 0.0]
         tau = [0.0, 0.0, 0.0]
         for k in range(3):
@@ -333,6 +333,7 @@ class ThetaFeatures:
         self.dv = np.zeros((n, 3))
         self.dw = np.zeros((n, 3))
         self.elapsed = np.zeros(n)
+        self._all = np.arange(n, dtype=np.int64)
         self.dperp0 = np.zeros(n)
         self._out = np.zeros((n, self.dim))
 
@@ -378,11 +379,15 @@ class ThetaFeatures:
         self.elapsed[rows] = 0.0
         self._run(obs, np.asarray(rows, dtype=np.int64))
 
-    def record(self, obs, action) -> None:
-        """Accumulate the velocity change that ``action`` (``(N, 7)``, physical, applied from ``obs``) predicts."""
+    def record(self, obs, action, rows=None) -> None:
+        """Accumulate the velocity change that ``action`` (``(N, 7)``, physical, applied from ``obs``) predicts,
+        for ``rows`` (default all: a batch passes the rows still running, so that a row whose episode ended
+        within a decision keeps the features of its last period, as a single env does)."""
+        rows = self._all if rows is None else np.asarray(rows, dtype=np.int64)
         record_rows(
             self._check(obs),
             np.ascontiguousarray(action, dtype=np.float64),
+            rows,
             self.high,
             self.dt,
             self.mass,
@@ -394,7 +399,7 @@ class ThetaFeatures:
             self.elapsed,
         )
         if self.preview is not None:
-            self.preview.record(action)
+            self.preview.record(action, rows)
 
     def __call__(self, obs, rows=None) -> np.ndarray:
         """Features ``(len(rows), dim)`` of ``obs[rows]`` (default all rows); restarts their accumulation."""

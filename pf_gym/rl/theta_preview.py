@@ -73,8 +73,8 @@ class Preview:
             rows = np.arange(n)
         self.acc[np.asarray(rows, dtype=np.int64)] = 0.0
 
-    def record(self, action) -> None:
-        clip_rows(np.ascontiguousarray(action, dtype=np.float64), self.high, self.acc)
+    def record(self, action, rows) -> None:
+        clip_rows(np.ascontiguousarray(action, dtype=np.float64), np.asarray(rows, dtype=np.int64), self.high, self.acc)
 
     def into(self, obs, rows, out, col: int, clip: float) -> None:
         """Preview features of ``obs[rows]`` into ``out[rows, col:col + PREVIEW_DIM]``; restarts the clip accumulation."""
@@ -109,8 +109,8 @@ def star_at(star, th0, h, th):
 
 
 @nb.njit(**NJIT)
-def clip_rows(act, high, acc):
-    for i in range(act.shape[0]):
+def clip_rows(act, rows, high, acc):
+    for i in rows:
         rf = 0.0
         rt = 0.0
         for k in range(3):
