@@ -163,7 +163,7 @@ def fused_law(controller, cfg) -> FusedLaw | None:
 def command_law(plant, *, kp, kv, k_theta: float, lambda_switch: bool) -> FusedLaw:
     """Pose-following (eqs. 8–10) with ``θ̈ = −kθ(θ̇ − v)`` for a per-body θ̇ command ``v`` (the ``ext`` input).
 
-    The parameters are those of ``pf_gym.rl.theta_features.InnerLoop``; the
+    The parameters are those of ``pf_gym.rl.theta_loop.InnerLoop``; the
     actions equal its ``InnerLoop(obs, v)`` bit for bit.
     """
     prm = law_params(plant, kp=kp, kv=kv, k_theta=k_theta, law=law_row(MODE_EXTERNAL), lambda_switch=lambda_switch)

@@ -22,6 +22,7 @@ import pf_gym  # noqa: F401
 from pf_gym.algebra import dq, quat
 from pf_gym.model import disturbances as D
 from pf_gym.rl import theta_features as TP
+from pf_gym.rl import theta_loop as TL
 from pf_gym.rl.training import make_vec_env
 
 SINE = dict(reference="sine", dt=3e-3)
@@ -67,7 +68,7 @@ def test_bad_arguments_are_rejected():
 
 def test_action_mapping_is_the_documented_affine_map():
     # v = v_min + (a + 1)/2 (v_max − v_min), a clipped to [−1, 1]
-    v = TP.theta_command([-1.0, 0.0, 1.0, -3.0, 3.0, 0.5], (0.01, 0.075))
+    v = TL.theta_command([-1.0, 0.0, 1.0, -3.0, 3.0, 0.5], (0.01, 0.075))
     np.testing.assert_allclose(v, [0.01, 0.0425, 0.075, 0.01, 0.075, 0.05875], rtol=0, atol=1e-15)
 
 
@@ -176,7 +177,7 @@ def test_disturbance_estimate_recovers_the_applied_wrench():
     dist = [D.Wind(force=(0.3, -0.2, 0.1)), D.WrenchPulse(force=(2.0, 1.0, 0.0), torque=(0.0, 0.0, 0.01), time_window=(0.5, 0.8))]
     env = harness_env(dist)
     obs, _ = env.reset(seed=0)
-    loop = TP.InnerLoop(env)
+    loop = TL.InnerLoop(env)
     feats = TP.ThetaFeatures(loop.plant, env.unwrapped.action_space.high, 0.075)
     o = obs[None]
     feats.reset(o)

@@ -23,7 +23,8 @@ in the zip's ``data`` JSON): the algorithm, the env id and keywords, and for a
 
 Modules: :mod:`~pf_gym.rl.models` (saving and loading), :mod:`~pf_gym.rl.controllers`,
 :mod:`~pf_gym.rl.evaluation`, :mod:`~pf_gym.rl.theta_policy` (``ThetaPolicy-v0``) and its
-:mod:`~pf_gym.rl.theta_features` and :mod:`~pf_gym.rl.theta_preview` (the opt-in preview features),
+:mod:`~pf_gym.rl.theta_loop` (action mapping, inner loop), :mod:`~pf_gym.rl.theta_features` and
+:mod:`~pf_gym.rl.theta_preview` (the opt-in preview features),
 :mod:`~pf_gym.rl.full_action` (a full-action reward that racing θ cannot game),
 :mod:`~pf_gym.rl.training` (helpers of ``experiments/train_*.py``).
 """

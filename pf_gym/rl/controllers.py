@@ -7,7 +7,8 @@ import os
 import numpy as np
 
 from pf_gym.rl.models import _sb3, load_model, shipped_model_path
-from pf_gym.rl.theta_features import FEATURE_DIM, InnerLoop, ThetaFeatures, action_high, decision_steps, theta_command
+from pf_gym.rl.theta_features import FEATURE_DIM, ThetaFeatures
+from pf_gym.rl.theta_loop import InnerLoop, action_high, decision_steps, theta_command
 from pf_gym.rl.theta_preview import PREVIEW_DIM
 
 

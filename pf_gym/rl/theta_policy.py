@@ -25,16 +25,8 @@ from gymnasium import spaces
 from pf_gym._validate import finite_number, positive_number
 from pf_gym.envs.pose_following import PoseFollowingEnv
 from pf_gym.model.score import FAILURE_PENALTY, W_DEVIATION, DeviationIntegral, episode_failed, episode_score
-from pf_gym.rl.theta_features import (
-    FEATURE_CLIP,
-    InnerLoop,
-    ThetaFeatures,
-    _v_range,
-    decision_steps,
-    default_disturbances,
-    default_random_start,
-    theta_command,
-)
+from pf_gym.rl.theta_features import FEATURE_CLIP, ThetaFeatures, default_disturbances, default_random_start
+from pf_gym.rl.theta_loop import InnerLoop, _v_range, decision_steps, theta_command
 
 #: keywords of ThetaPolicy-v0 that go to the inner env (not allowed again in ``plant_options``)
 _OWN_KEYWORDS = ("reference", "dt", "disturbances", "max_time", "mass", "inertia", "timing_law", "render_mode")

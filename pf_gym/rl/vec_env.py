@@ -4,7 +4,7 @@
 in one :class:`~pf_gym.envs.simulator.Batch`: per control period one compiled
 call steps every running body with the inner pose-following law fused into the
 step (:func:`baselines.fused.command_law`, the law of
-:class:`~pf_gym.rl.theta_features.InnerLoop`), and the features
+:class:`~pf_gym.rl.theta_loop.InnerLoop`), and the features
 (:class:`~pf_gym.rl.theta_features.ThetaFeatures`) work on all rows at once.
 Row ``i`` is ``ThetaPolicyEnv(**kwargs)`` reset with its seed, decision for
 decision: the same observations, rewards, ends and scores bit for bit
