@@ -132,8 +132,9 @@ class RowProfile(Profile):
     code as the controllers and the metrics (:func:`vd_of_row`, :func:`dvd_of_row`).
     """
 
+    @abc.abstractmethod
     def kernel_row(self) -> np.ndarray:
-        raise NotImplementedError
+        """The law row (:data:`LAW_WIDTH` floats, mode first) every evaluation of this profile reads."""
 
     def _eval(self, arg):
         a = np.asarray(arg, dtype=np.float64)

@@ -25,6 +25,7 @@ backend, in any chunking, after any number of retries.
 
 from __future__ import annotations
 
+import abc
 import os
 import socket
 import time
@@ -114,7 +115,7 @@ def failed_chunk(name: str, task: dict, reason: str, attempts: int, traceback: s
     return Chunk(task, rows, attempts=attempts, error=reason)
 
 
-class Backend:
+class Backend(abc.ABC):
     """Runs tasks (module docstring). ``workers``: processes (or Ray tasks) at once; ``retries``: per task."""
 
     name = "?"
@@ -123,8 +124,10 @@ class Backend:
         self.workers = integer(workers, "workers", lo=1)
         self.retries = integer(retries, "retries", lo=0)
 
-    def run(self, work: Work, tasks: list, deliver, progress=None) -> None:  # pragma: no cover - interface
-        raise NotImplementedError
+    @abc.abstractmethod
+    def run(self, work: Work, tasks: list, deliver, progress=None) -> None:
+        """Run every task of ``tasks`` on ``work``; call ``deliver(chunk)`` once per task as it finishes (any order);
+        ``progress``, if given, is the runner's progress callback."""
 
 
 def make(backend: str = "process", workers: int = 1, *, address: str | None = None, retries: int = RETRIES) -> Backend:
