@@ -32,27 +32,7 @@ class Batch:
     """
 
     #: arrays with one row per body: views (:meth:`rows_view`) and compaction (:meth:`compact`) slice exactly these
-    ROW_ARRAYS = (
-        "x",
-        "t",
-        "mass",
-        "J",
-        "Jinv",
-        "timing",
-        "pulses",
-        "wind",
-        "noise",
-        "obs_noise",
-        "delay",
-        "delay_head",
-        "wrench_std",
-        "obs_std",
-        "obs",
-        "aux",
-        "reward",
-        "terminated",
-        "truncated",
-    )
+    ROW_ARRAYS = K.BODY_FIELDS + ("wrench_std", "obs_std")  # the kernel's Bodies and the per-body noise scales
 
     def __init__(self, cfg: TaskConfig, n: int):
         plant = cfg.plant
@@ -283,6 +263,3 @@ def check_memory(cfg: TaskConfig, n: int, name: str = "num_envs") -> None:
             f"{name} = {n} needs about {n * per / 2**30:.3g} GiB ({per / 1024:.2g} kiB per body) but only "
             f"{avail / 2**30:.3g} GiB are available; at most about {int(avail // per)} bodies fit"
         )
-
-
-assert set(K.BODY_FIELDS) <= set(Batch.ROW_ARRAYS), "every array of the kernel's Bodies is a row array"

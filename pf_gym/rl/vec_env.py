@@ -86,7 +86,7 @@ class ThetaPolicyBatch:
         self.law.start(b, np.arange(self.n), u, v)
         half = 0.5 * env.dt
         for _ in range(env.k):
-            self.features.record(b.obs, u, np.flatnonzero(active))
+            self.features.record(b.obs, u, None if active.all() else np.flatnonzero(active))
             rngs = self.rngs if active.all() else [g if a_ else self._spare for g, a_ in zip(self.rngs, active)]
             b.step_closed_loop(self.law, u, u_next, active, v, rngs)
             d = b.aux[:, K.A_DPERP]

@@ -149,7 +149,23 @@ class CurvatureTrack(Path):
         return self._derivs(t)[2]
 
 
-class FigureEight(Path):
+class _ClosedForm(Path):
+    """A path given in closed form by ``_d(θ, k)``, its k-th θ-derivative (k = 0 … 3)."""
+
+    def p(self, t):
+        return self._d(t, 0)
+
+    def dp(self, t):
+        return self._d(t, 1)
+
+    def ddp(self, t):
+        return self._d(t, 2)
+
+    def dddp(self, t):
+        return self._d(t, 3)
+
+
+class FigureEight(_ClosedForm):
     """``p_d(θ) = center + [a sin φ, (b/2) sin 2φ, h cos φ]``, ``φ = 2πθ``, θ ∈ [0, 1] (closed).
 
     A lemniscate of Gerono in the x-y plane whose two passes through the
@@ -175,20 +191,8 @@ class FigureEight(Path):
         out = np.stack([x, y, z], axis=-1)
         return out + self.center if k == 0 else out
 
-    def p(self, t):
-        return self._d(t, 0)
 
-    def dp(self, t):
-        return self._d(t, 1)
-
-    def ddp(self, t):
-        return self._d(t, 2)
-
-    def dddp(self, t):
-        return self._d(t, 3)
-
-
-class ClimbPath(Path):
+class ClimbPath(_ClosedForm):
     """``p_d(θ) = [length θ, weave sin 2πθ, height (θ − sin(2πθ)/(2π))]``, θ ∈ [0, 1].
 
     It starts and ends level (``z′ = 0``), climbs steepest half-way (slope
@@ -207,19 +211,8 @@ class ClimbPath(Path):
         t = np.asarray(t, dtype=np.float64)
         w = 2.0 * math.pi
         s = np.sin(w * t + 0.5 * math.pi * k) * w**k
-        x = self.length * (t if k == 0 else (1.0 + 0.0 * t if k == 1 else 0.0 * t))
+        ramp = t if k == 0 else (1.0 + 0.0 * t if k == 1 else 0.0 * t)  # d^k θ / dθ^k
+        x = self.length * ramp
         y = self.weave * s
-        z = self.height * ((t if k == 0 else (1.0 + 0.0 * t if k == 1 else 0.0 * t)) - s / w)
+        z = self.height * (ramp - s / w)
         return np.stack([x, y, z], axis=-1)
-
-    def p(self, t):
-        return self._d(t, 0)
-
-    def dp(self, t):
-        return self._d(t, 1)
-
-    def ddp(self, t):
-        return self._d(t, 2)
-
-    def dddp(self, t):
-        return self._d(t, 3)
