@@ -389,29 +389,34 @@ def builtin_names() -> list[str]:
     return sorted(p.name[: -len(".toml")] for p in root.iterdir() if p.name.endswith(".toml"))
 
 
-def load_scenario(name_or_path) -> Scenario:
-    """A built-in scenario by name, or a TOML file by path; validated (``ValueError`` naming the problem)."""
+def read_toml(name_or_path, folder: str, names: list, kind: str, path_hint: str) -> tuple[dict, str]:
+    """``(data, source)`` of a built-in TOML file of ``pf_gym/bench/FOLDER`` by name (one of ``names``) or of a
+    ``.toml`` file by path; ``ValueError`` naming the ``kind`` of file and the problem (missing, not UTF-8,
+    unreadable, invalid TOML). ``source`` is ``NAME.toml`` for a built-in, else the path."""
     s = os.fspath(name_or_path)
-    if s in builtin_names():
-        text = (resources.files("pf_gym.bench") / "scenarios" / f"{s}.toml").read_text(encoding="utf-8")
+    if s in names:
+        text = (resources.files("pf_gym.bench") / folder / f"{s}.toml").read_text(encoding="utf-8")
         source = f"{s}.toml"
     elif s.endswith(".toml") or os.sep in s:
         path = Path(s)
         if not path.is_file():
-            raise ValueError(f"scenario file {s!r} does not exist")
+            raise ValueError(f"{kind} file {s!r} does not exist")
         source = str(path)
         try:
             text = path.read_text(encoding="utf-8")
         except UnicodeDecodeError as e:
-            raise ValueError(
-                f"scenario file {s!r} is not UTF-8 text (byte {e.object[e.start]:#04x} at offset {e.start})"
-            ) from None
+            raise ValueError(f"{kind} file {s!r} is not UTF-8 text (byte {e.object[e.start]:#04x} at offset {e.start})") from None
         except OSError as e:
-            raise ValueError(f"cannot read the scenario file {s!r}: {e.strerror or e}") from None
+            raise ValueError(f"cannot read the {kind} file {s!r}: {e.strerror or e}") from None
     else:
-        raise ValueError(f"unknown scenario {s!r}; valid names: {builtin_names()} (or a path to a .toml file)")
+        raise ValueError(f"unknown {kind} {s!r}; valid names: {names} (or a path to {path_hint})")
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text), source
     except tomllib.TOMLDecodeError as e:
         raise ValueError(f"{source}: invalid TOML: {e}") from None
+
+
+def load_scenario(name_or_path) -> Scenario:
+    """A built-in scenario by name, or a TOML file by path; validated (``ValueError`` naming the problem)."""
+    data, source = read_toml(name_or_path, "scenarios", builtin_names(), "scenario", "a .toml file")
     return from_dict(data, source)

@@ -23,10 +23,9 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 from importlib import resources
-from pathlib import Path
 
 from pf_gym.bench import tables
-from pf_gym.bench.scenarios import Scenario, from_dict
+from pf_gym.bench.scenarios import Scenario, from_dict, read_toml
 
 try:  # Python >= 3.11
     import tomllib
@@ -155,21 +154,7 @@ def load_task(name_or_path) -> Task:
     if isinstance(name_or_path, Task):
         return name_or_path
     s = os.fspath(name_or_path)
-    if s in task_names():
-        text = (resources.files("pf_gym.bench") / "tasks" / f"{s}.toml").read_text(encoding="utf-8")
-        source = f"{s}.toml"
-    elif s.endswith(".toml") or os.sep in s:
-        path = Path(s)
-        if not path.is_file():
-            raise ValueError(f"task file {s!r} does not exist")
-        text = path.read_text(encoding="utf-8")
-        source = str(path)
-    else:
-        raise ValueError(f"unknown task {s!r}; valid names: {task_names()} (or a path to a task .toml file)")
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise ValueError(f"{source}: invalid TOML: {e}") from None
+    data, source = read_toml(s, "tasks", task_names(), "task", "a task .toml file")
     task = task_from_dict(data, source)
     if source == f"{s}.toml" and task.name != s:
         raise ValueError(f"{source}: name {task.name!r} differs from the file name")
