@@ -23,6 +23,7 @@ import copy
 import math
 
 from pf_gym.bench.paper.sections import claims_of, study_of
+from pf_gym.bench.run.results import markdown_table
 
 CONTROLLER, THETA_LAW, ENV = "controller", "θ-law", "env"
 
@@ -409,15 +410,12 @@ def result_text(c) -> str:
 
 def claims_markdown(claims: list[dict]) -> str:
     """The full table (claims.md): every claim with what it tests, its evidence and its result."""
-    from pf_gym.bench.run.results import markdown_table
-
     rows = [[c["id"], c.get("tests", ""), c["claim"], c["evidence"], result_text(c)] for c in ordered(claims)]
     return markdown_table(["#", "tests", "claim", "evidence", "result"], rows)
 
 
 def claims_table(claims: list[dict], width: int = 64) -> str:
     """The short terminal table: id, what it tests, result, one-line summary (details in claims.md)."""
-    from pf_gym.bench.run.results import markdown_table
 
     def cut(x):
         return x if len(x) <= width else x[: width - 1] + "…"

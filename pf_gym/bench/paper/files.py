@@ -29,7 +29,11 @@ def paper_writers(claims, figures: bool = True) -> tuple:
             "claims.json": write_json(out / "claims.json", claims),
         }
 
-    def paper_figures(result, out):
-        return {f"figures/{p.name}": p for p in make_figures(result, out)} if result.trajectories else {}
+    return (paper_metrics,) + ((paper_claims,) if claims else ()) + ((study_figures,) if figures else ())
 
-    return (paper_metrics,) + ((paper_claims,) if claims else ()) + ((paper_figures,) if figures else ())
+
+def study_figures(result, out) -> dict:
+    """The figures of a run of one of the paper's scenarios (``kind``): the Fig. 1 / Fig. 2 analogs, or the
+    comparison figure (none without trajectories). Also the ``figures`` hook of the ``kind`` section, so that
+    ``pf-gym bench`` on one of these scenarios draws them too."""
+    return {f"figures/{p.name}": p for p in make_figures(result, out)} if result.trajectories else {}

@@ -1,7 +1,7 @@
 """The paper's sections of a scenario file: ``kind`` (which of the paper's studies) and ``[claims]``.
 
-Registered with the harness's schema (:func:`pf_gym.bench.run.scenario.register_section`)
-when :mod:`pf_gym.bench.paper` is imported; the core keeps them in
+Their validators, registered with the harness's schema (:func:`pf_gym.bench.run.scenario.register_section`)
+by :mod:`pf_gym.bench.paper` when it is imported; the core keeps the values in
 ``Scenario.sections`` and never reads them::
 
     kind = "stability"           # "tracking-vs-following" (study 1) | "stability" (study 2) | "generic"
@@ -10,10 +10,7 @@ when :mod:`pf_gym.bench.paper` is imported; the core keeps them in
 
 from __future__ import annotations
 
-from importlib import resources
-
 from pf_gym.bench.run import schema
-from pf_gym.bench.run.scenario import register_builtin_scenarios, register_section
 
 #: the paper's studies (``generic``: any other scenario)
 KINDS = ("generic", "tracking-vs-following", "stability")
@@ -34,13 +31,13 @@ CLAIM_KEYS = {
 }
 
 
-def _check_kind(value, data, where: str) -> str:
+def check_kind(value, data, where: str) -> str:
     if value not in KINDS:
         raise ValueError(f"{where.rsplit(' [', 1)[0]}: kind must be one of {list(KINDS)}, got {value!r}")
     return value
 
 
-def _check_claims(value, data, where: str) -> dict:
+def check_claims(value, data, where: str) -> dict:
     claims = dict(schema.table(value, where))
     kind = data.get("kind", "generic")
     schema.unknown(claims, CLAIM_KEYS.get(kind, ()), where)
@@ -86,22 +83,8 @@ COLUMNS = {
         ("score", "score", "{:.2f}"),
     ),
 }
-#: frame-invariant comparison columns (pf-gym bench ranks on these; pf_gym.bench.run.results)
 
 
 def columns_of(scenario):
     """The metrics-table columns of ``scenario``'s study (the harness's ``\"generic\"`` set for any other)."""
     return COLUMNS.get(study_of(scenario), "generic")
-
-
-def _study_figures(result, out) -> dict:
-    """The figures of a run of one of the paper's scenarios (``kind``): Fig. 1 / Fig. 2 analogs, or the comparison."""
-    from pf_gym.bench.paper.figures import make_figures
-
-    return {f"figures/{p.name}": p for p in make_figures(result, out)}
-
-
-_check_kind.figures = _study_figures  # what the harness draws for a run of a scenario with a kind (results.figure_writers)
-register_section("kind", _check_kind)
-register_section("claims", _check_claims)
-register_builtin_scenarios(resources.files("pf_gym.bench.paper") / "scenarios")

@@ -56,6 +56,7 @@ import ast
 import dataclasses
 import os
 import re
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -80,21 +81,40 @@ from pf_gym.model.references import Reference
 TOP_KEYS = ("name", "description", "env", "run", "starts", "variants")
 VARIANT_KEYS = ("name", "label", "controller", "params", "env", "starts")
 ENV_KEYS = TaskConfig.keywords()
-#: top-level keys owned by a study: key -> validate(value, data, where) -> value (:func:`register_section`)
-SECTIONS: dict = {}
 
 
-def register_section(key: str, validate) -> None:
+@dataclass(frozen=True)
+class Section:
+    """A top-level key of a scenario file owned by a study (:func:`register_section`).
+
+    ``validate(value, data, where)`` returns the value kept in ``Scenario.sections`` or raises ``ValueError``
+    naming ``where``; ``check(scenario)``, when given, runs on the whole scenario once it is built (a section
+    that needs it: ``[tune]`` builds the scenario it runs); ``figures(result, out) -> {name: path}``, when
+    given, draws the figures of a run of a scenario holding the key (the paper's studies draw their Fig. 1 /
+    Fig. 2 analogs; :func:`pf_gym.bench.run.results.figure_writers`).
+    """
+
+    validate: Callable
+    check: Callable | None = None
+    figures: Callable | None = None
+
+
+#: top-level keys owned by a study: key -> :class:`Section`
+SECTIONS: dict[str, Section] = {}
+
+
+def register_section(key: str, validate, *, check=None, figures=None) -> None:
     """Let a scenario file hold the top-level key ``key``, validated by ``validate(value, data, where)``.
 
     ``data`` is the whole parsed file (a section may depend on another, as
     ``[claims]`` on ``kind``); ``validate`` returns the value to keep or raises
-    ``ValueError`` naming ``where``. Studies register their sections when
-    imported (``pf_gym.bench`` imports them all).
+    ``ValueError`` naming ``where``. ``check`` and ``figures``: see
+    :class:`Section`. Studies register their sections when imported
+    (``pf_gym.bench`` imports them all).
     """
     if key in TOP_KEYS:
         raise ValueError(f"{key!r} is a key of the harness's own schema")
-    SECTIONS[key] = validate
+    SECTIONS[key] = Section(validate, check, figures)
 
 
 #: at most this many seeds per start in one run (a million episodes per start is already days of compute): a larger
@@ -325,14 +345,14 @@ def from_dict(data: dict, source: str = "<dict>", deep: bool = True) -> Scenario
         variants.append(Variant(vname, spec, params, venv, label, vstarts))
     tables.unique([v.name for v in variants], f"{source}: variant names")
     sections = {}
-    for key, validate in SECTIONS.items():
+    for key, section in SECTIONS.items():
         if key in data:
-            sections[key] = validate(data[key], data, f"{source} [{key}]")
+            sections[key] = section.validate(data[key], data, f"{source} [{key}]")
     sc = Scenario(name, description, env, run, starts, tuple(variants), source, sections)
     if deep:
         _deep_validate(sc)
         for key in sections:
-            check = getattr(SECTIONS[key], "check", None)
+            check = SECTIONS[key].check
             if check is not None:
                 check(sc)  # a section that needs the whole scenario (``[tune]`` builds the scenario it runs)
     return sc

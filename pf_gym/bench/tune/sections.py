@@ -53,5 +53,4 @@ def tuning_of(scenario):
     return from_dict(d, f"{scenario.source} [tune]")
 
 
-_check_tune.check = tuning_of  # a bad [tune] value fails when the file is loaded
-register_section("tune", _check_tune)
+register_section("tune", _check_tune, check=tuning_of)  # check: a bad [tune] value fails when the file is loaded
