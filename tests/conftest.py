@@ -32,3 +32,14 @@ def _no_ray_left():
     ray = sys.modules.get("ray")
     if ray is not None and getattr(ray, "is_initialized", lambda: False)():
         ray.shutdown()
+
+
+#: test files that start Ray clusters: run on one worker under ``pytest -n N --dist loadgroup`` (pytest-xdist),
+#: so that two local clusters never compete for the same ports, session folder and 2 cores
+RAY_FILES = ("test_ray.py", "test_ray_cluster.py")
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if item.path.name in RAY_FILES:
+            item.add_marker(pytest.mark.xdist_group("ray"))
