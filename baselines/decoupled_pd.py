@@ -27,14 +27,15 @@ import numba as nb
 import numpy as np
 
 from baselines.base import CompiledController, dual_gain, law_params
-from baselines.pose_following import first_non_finite, write_action
+from baselines.pose_following import write_action
 from baselines.profiles import theta_law
 from pf_gym._validate import boolean
 from pf_gym.algebra.compiled import NJIT, NJIT_NORC, matvec, qconj, qmul, qrot, qrot_inv, vadd, vcross, vscale, vsub
 from pf_gym.envs import plant_of
-from pf_gym.model.dynamics import THETA, state_parts
+from pf_gym.envs.loop import predict_rows
+from pf_gym.model.dynamics import NX, state_parts
 from pf_gym.model.errors import lambda_log, ref_parts
-from pf_gym.model.references.table import NCH, eval_consistent
+from pf_gym.model.references.table import NCH
 
 
 @nb.njit(**NJIT_NORC)
@@ -80,20 +81,12 @@ def pd_law_batch(x, uext, out, data, prm):
     ``prm`` is a :data:`~baselines.base.LAW_PARAMS` record (``Jinv`` and ``lookahead_dt`` unused).
     Gravity feedforward: ``−m g`` with the record's (nominal) mass and gravity.
     """
-    return _pd_rows(x, uext, out, data, prm, np.empty(NCH))
+    return _pd_rows(x, uext, out, data, prm, np.empty(NCH), np.empty(NCH), np.empty(NX))
 
 
 @nb.njit(**NJIT_NORC)
-def _pd_rows(x, uext, out, data, prm, r):
-    bad = first_non_finite(x)
-    if bad >= 0:
-        return bad
-    c = prm[0]
-    for i in range(x.shape[0]):
-        xi = x[i]
-        eval_consistent(data, c.theta0, c.h, xi[THETA], r)
-        pd_law_row(xi, r, c, uext[i], out[i], data, (), r, r)
-    return -1
+def _pd_rows(x, uext, out, data, prm, r, r2, xm):
+    return predict_rows(pd_law_row, x, uext, out, data, prm, r, r2, xm)
 
 
 class DecoupledPD(CompiledController):

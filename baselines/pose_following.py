@@ -76,6 +76,7 @@ from baselines.profiles import LAW_MODE, MODE_CLOCK, theta_law
 from pf_gym._validate import boolean, finite_number, shown
 from pf_gym.algebra.compiled import NJIT, NJIT_NORC, dq_translation, dv_Ad, dv_cross, matvec, qrot_inv, vcross, vscale, vsub
 from pf_gym.envs import plant_of
+from pf_gym.envs.loop import predict_rows
 from pf_gym.model.dynamics import NX, THETA, THETA_DOT, X_P, X_Q, X_V, X_W, body_rhs, dual_drift, input_parts, state_parts
 from pf_gym.model.errors import body_error, lambda_log, ref_parts, ref_twists
 from pf_gym.model.references.table import NCH, eval_consistent
@@ -173,16 +174,6 @@ def predict_half_step(x, u, c, dt, xm):
     xm[THETA_DOT] = x[THETA_DOT] + dt * dthd
 
 
-@nb.njit(inline="always")
-def first_non_finite(x):
-    """Index of the first row of ``x`` whose state columns are not all finite, or −1."""
-    for i in range(x.shape[0]):
-        for k in range(NX):
-            if not math.isfinite(x[i, k]):
-                return i
-    return -1
-
-
 @nb.njit(**NJIT)
 def dq_law_batch(x, uext, out, data, prm):
     """:func:`dq_law_body` over the rows of ``x`` (N, ≥15), optionally with the lookahead (:func:`dq_law_row`).
@@ -196,15 +187,7 @@ def dq_law_batch(x, uext, out, data, prm):
 
 @nb.njit(**NJIT_NORC)
 def _dq_rows(x, uext, out, data, prm, r, r2, xm):
-    bad = first_non_finite(x)
-    if bad >= 0:
-        return bad
-    c = prm[0]
-    for i in range(x.shape[0]):
-        xi = x[i]
-        eval_consistent(data, c.theta0, c.h, xi[THETA], r)
-        dq_law_row(xi, r, c, uext[i], out[i], data, body_error(xi, r), r2, xm)
-    return -1
+    return predict_rows(dq_law_row, x, uext, out, data, prm, r, r2, xm)
 
 
 class PoseFollowing(CompiledController):

@@ -91,9 +91,10 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from baselines.pose_following import PoseFollowing, first_non_finite, predict_half_step, write_action
+from baselines.pose_following import PoseFollowing, predict_half_step, write_action
 from baselines.profiles import LAW_MODE, MODE_CLOCK, theta_law
 from pf_gym.algebra.compiled import NJIT, NJIT_NORC, dv_cross, matvec, qconj, qmul, qrot, qrot_inv, vadd, vcross, vscale, vsub
+from pf_gym.envs.loop import predict_rows
 from pf_gym.model.dynamics import NX, THETA, THETA_DOT, state_parts
 from pf_gym.model.errors import lambda_log, ref_parts
 from pf_gym.model.references.table import NCH, eval_consistent
@@ -160,15 +161,7 @@ def local_law_batch(x, uext, out, data, prm):
 
 @nb.njit(**NJIT_NORC)
 def _local_rows(x, uext, out, data, prm, r, r2, xm):
-    bad = first_non_finite(x)
-    if bad >= 0:
-        return bad
-    c = prm[0]
-    for i in range(x.shape[0]):
-        xi = x[i]
-        eval_consistent(data, c.theta0, c.h, xi[THETA], r)
-        local_law_row(xi, r, c, uext[i], out[i], data, (), r2, xm)
-    return -1
+    return predict_rows(local_law_row, x, uext, out, data, prm, r, r2, xm)
 
 
 class PoseFollowingLocal(PoseFollowing):

@@ -18,12 +18,14 @@ controller.
 actions ``u`` (:func:`pf_gym.envs.kernel.step_row`, the env's step) and writes
 each body's action for the *next* period from its new observation to
 ``unext``, while the reference evaluation and the error are still in hand;
-:func:`law_rows` computes actions from observations alone (at reset). Per
+:func:`law_rows` computes actions from observations alone (at reset), and
+:func:`predict_rows` is a controller's ``predict`` over a batch of
+observation rows (the one loop of every compiled built-in law). Per
 body the operations and their order are exactly those of the env's step
 followed by the controller's ``predict`` on the observation, so the results
 are bit-identical to the two calls (``tests/baselines/test_fused.py``).
 
-Both are inlined templates: a caller compiles them for one law (module-level
+All three are inlined templates: a caller compiles them for one law (module-level
 functions, so that numba caches them), with reference counting off
 (:data:`~pf_gym.algebra.compiled.NJIT_NORC`) and the scratch arrays passed in.
 """
@@ -92,3 +94,32 @@ def law_rows(law, obs, rows, unext, data, prm, ext, r, r2, xm):
         if bad < 0 and not _finite_row(unext[i]):
             bad = i
     return bad
+
+
+@nb.njit(inline="always")
+def first_non_finite(x):
+    """Index of the first row of ``x`` whose state columns are not all finite, or −1."""
+    for i in range(x.shape[0]):
+        for k in range(NX):
+            if not math.isfinite(x[i, k]):
+                return i
+    return -1
+
+
+@nb.njit(inline="always")
+def predict_rows(law, x, uext, out, data, prm, r, r2, xm):
+    """The law's actions for every observation row of ``x`` (N, ≥15) into ``out`` (N, 7): a compiled ``predict``.
+
+    ``uext`` (N,) is the per-row input. Returns the index of the first row with a
+    non-finite state (nothing is computed then), or −1. Per row the operations
+    are those of :func:`law_rows`, so ``predict`` and the fused loop agree bit for bit.
+    """
+    bad = first_non_finite(x)
+    if bad >= 0:
+        return bad
+    c = prm[0]
+    for i in range(x.shape[0]):
+        xi = x[i]
+        eval_consistent(data, c.theta0, c.h, xi[THETA], r)
+        law(xi, r, c, uext[i], out[i], data, body_error(xi, r), r2, xm)
+    return -1
