@@ -37,6 +37,8 @@ _EXPORTS = {
     "PoseFollowingVectorEnv": "pf_gym.envs.vector",
     "Plant": "pf_gym.model.plant",
     "plant_of": "pf_gym.envs",
+    "EpisodeRules": "pf_gym.envs.rules",
+    "rules_of": "pf_gym.envs",
     "Reference": "pf_gym.model.references",
     "make_reference": "pf_gym.model.references",
     "disturbances": "pf_gym.model.disturbances",

@@ -3,7 +3,8 @@
 :class:`TaskConfig` checks the constructor keywords shared by the single env
 and the vector env, stores each in canonical form (the reference as an object,
 the inertia as a 3×3 matrix) and builds the typed :class:`~pf_gym.model.plant.Plant`
-that controllers read. :func:`observation_bounds`, :func:`max_theta_dot` and
+that controllers read, and the :class:`~pf_gym.envs.rules.EpisodeRules` of its
+episodes. :func:`observation_bounds`, :func:`max_theta_dot` and
 :func:`max_episode_steps` derive the finite observation box and the step count
 from it; :meth:`TaskConfig.step_config` is the kernel's configuration record.
 """
@@ -18,6 +19,7 @@ import numpy as np
 
 from pf_gym._validate import finite_number, float_array, integer, positive_number, shown
 from pf_gym.envs import kernel as K
+from pf_gym.envs.rules import DEFAULT_REWARD_WEIGHTS, EpisodeRules
 from pf_gym.model import disturbances as dist
 from pf_gym.model.dynamics import (
     INERTIA_BOUNDS,
@@ -36,7 +38,6 @@ from pf_gym.model.plant import Plant
 from pf_gym.model.references import Reference, make_reference
 from pf_gym.model.references import table as T
 
-DEFAULT_REWARD_WEIGHTS = {"progress": 1.0, "position": 1.0, "attitude": 0.5, "effort": 0.01}
 REWARD_SCALES = {"progress": 0.075, "position": 1.0, "effort": 10.0}
 #: the positive limits of the config (each a ``float``, checked by :func:`positive_number`)
 POSITIVE_LIMITS = (
@@ -97,6 +98,7 @@ class TaskConfig:
     arrival_radius: float | None = None
     tube_radius: float | None = None
     plant: Plant = field(init=False, repr=False)
+    rules: EpisodeRules = field(init=False, repr=False)
 
     def __post_init__(self):
         if isinstance(self.reference, str):
@@ -126,6 +128,16 @@ class TaskConfig:
         for name in OPTIONAL_LIMITS:
             setattr(self, name, _optional_positive(getattr(self, name), name))
         self._check_hover()
+        self.rules = EpisodeRules(
+            max_time=self.max_time,
+            theta_tolerance=self.theta_tolerance,
+            arrival_radius=self.arrival_radius,
+            tube_radius=self.tube_radius,
+            max_position_error=self.max_position_error,
+            max_speed=self.max_speed,
+            max_angular_speed=self.max_angular_speed,
+            reward_weights=self.reward_weights,
+        )
         self.plant = Plant(
             mass=self.mass,
             inertia=self.inertia,
@@ -135,14 +147,11 @@ class TaskConfig:
             table=self.reference.table(self.table_nodes),
             action_high=[self.force_limit] * 3 + [self.torque_limit] * 3 + [self.theta_ddot_limit],
             timing_law=self.timing_law,
-            max_time=self.max_time,
-            theta_tolerance=self.theta_tolerance,
             gravity=np.zeros(3) if self.gravity is None else self.gravity,
             action_delay=self.action_delay,
             force_norm_limit=self.force_norm_limit,
             torque_norm_limit=self.torque_norm_limit,
-            arrival_radius=self.arrival_radius,
-            tube_radius=self.tube_radius,
+            _rules=self.rules,
         )
 
     def _check_episode_body(self) -> None:
@@ -376,7 +385,8 @@ def env_spec(spec, cfg: TaskConfig, keywords: dict):
 
 
 class PlantShortcuts:
-    """``plant`` and its shortcuts ``reference``, ``mass``, ``inertia``, ``dt``, ``timing_law`` of an env with a ``config``."""
+    """``plant``, ``rules`` and the shortcuts ``reference``, ``mass``, ``inertia``, ``dt``, ``timing_law`` of an env
+    with a ``config``."""
 
     config: TaskConfig
 
@@ -384,6 +394,11 @@ class PlantShortcuts:
     def plant(self) -> Plant:
         """The nominal model (:class:`~pf_gym.model.plant.Plant`) that controllers read."""
         return self.config.plant
+
+    @property
+    def rules(self) -> EpisodeRules:
+        """What an episode asks (:class:`~pf_gym.envs.rules.EpisodeRules`): time limit, tolerances, radii, reward weights."""
+        return self.config.rules
 
     @property
     def reference(self):

@@ -3,10 +3,14 @@
 A :class:`Plant` holds every model value of ``PoseFollowing-v0`` once, in
 canonical form: the mass, the 3×3 inertia (its inverse computed once), the
 control period and its RK4 substeps, the reference and the interpolation table
-the kernels evaluate, the action bounds, the timing law and the time limit.
-The env builds it from its keywords (:class:`pf_gym.envs.config.TaskConfig`)
+the kernels evaluate, the action bounds, gravity, the action delay and the
+timing law. The env builds it from its keywords (:class:`pf_gym.envs.config.TaskConfig`)
 and publishes it as ``env.unwrapped.plant`` (and ``vector_env.plant``);
 controllers read it through :func:`pf_gym.envs.plant_of`, whatever wraps the env.
+What an *episode* asks (its time limit, the tolerance at θ's end, the arrival
+and tube radii, the divergence bounds, the reward weights) is not the plant:
+it is the env's :class:`~pf_gym.envs.rules.EpisodeRules` (``env.unwrapped.rules``,
+:func:`pf_gym.envs.rules_of`).
 
 The values are *nominal*: a disturbance that randomizes the mass or inertia per
 episode (``mass_randomization``, ``model_mismatch``) changes the simulated body,
@@ -16,7 +20,8 @@ given carries the episode's true values.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import warnings
+from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
@@ -55,10 +60,6 @@ class Plant:
         Bounds ``|f_i| ≤ force_limit``, ``|τ_i| ≤ torque_limit``, ``|θ̈| ≤ theta_ddot_limit`` (read-only).
     timing_law : float or None
         ``T`` (s) when the env drives ``θ = θ_start + t/T`` (pose-tracking), else ``None``.
-    max_time : float
-        Episode time limit (s).
-    theta_tolerance : float
-        The episode ends when ``θ ≥ θf − theta_tolerance``.
     gravity : ndarray (3,)
         Uniform gravity ``g`` (world frame, m/s²; zeros: the paper's free body):
         ``m p̈ = f + m g + f_dist`` (read-only).
@@ -67,10 +68,10 @@ class Plant:
         earlier (``θ̈`` acts at once: it is the controller's own virtual input).
     force_norm_limit, torque_norm_limit : float or None
         ``‖f‖ ≤ F``, ``‖τ‖ ≤ T`` on top of the per-axis box (``None``: box only).
-    arrival_radius : float or None
-        Reaching θf counts as arriving only within this Cartesian error (m).
-    tube_radius : float or None
-        A contour error (distance to the path) above it ends the episode as a failure (m).
+
+    ``max_time``, ``theta_tolerance``, ``arrival_radius`` and ``tube_radius``
+    were attributes of the plant up to 0.x; they still read (with a
+    ``DeprecationWarning``) from the rules of the env that built the plant.
     """
 
     mass: float
@@ -81,14 +82,12 @@ class Plant:
     table: ReferenceTable
     action_high: np.ndarray
     timing_law: float | None = None
-    max_time: float = 120.0
-    theta_tolerance: float = 1e-3
     gravity: np.ndarray = (0.0, 0.0, 0.0)
     action_delay: int = 0
     force_norm_limit: float | None = None
     torque_norm_limit: float | None = None
-    arrival_radius: float | None = None
-    tube_radius: float | None = None
+    #: the rules of the episode of the env that built this plant (only for the moved attributes' shims)
+    _rules: object = field(default=None, repr=False)
 
     def __post_init__(self):
         object.__setattr__(self, "inertia", _frozen(self.inertia))
@@ -143,7 +142,27 @@ class Plant:
     def __repr__(self) -> str:
         return (
             f"Plant(mass={self.mass:g}, inertia={self.inertia.tolist()}, dt={self.dt:g}, substeps={self.substeps}, "
-            f"reference={self.reference.name!r}, timing_law={self.timing_law}, max_time={self.max_time:g}, "
+            f"reference={self.reference.name!r}, timing_law={self.timing_law}, "
             f"gravity={self.gravity.tolist()}, action_delay={self.action_delay}, force_norm_limit={self.force_norm_limit}, "
-            f"torque_norm_limit={self.torque_norm_limit}, arrival_radius={self.arrival_radius}, tube_radius={self.tube_radius})"
+            f"torque_norm_limit={self.torque_norm_limit})"
         )
+
+
+def _moved_to_rules(name: str) -> property:
+    def get(self):
+        warnings.warn(
+            f"Plant.{name} is a rule of the episode, not of the plant: read pf_gym.envs.rules_of(env).{name}",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        if self._rules is None:
+            raise AttributeError(f"Plant.{name}: this plant was not built by an env; the episode's rules are the env's")
+        return getattr(self._rules, name)
+
+    get.__doc__ = f"Deprecated: ``pf_gym.envs.rules_of(env).{name}``."
+    return property(get)
+
+
+for _name in ("max_time", "theta_tolerance", "arrival_radius", "tube_radius"):
+    setattr(Plant, _name, _moved_to_rules(_name))
+del _name

@@ -42,7 +42,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pf_gym._validate import finite_number, integer
+from pf_gym._validate import finite_number, integer, positive_number
 from pf_gym.algebra import quat
 
 #: directions of the polyhedron that replaces a norm limit
@@ -125,6 +125,7 @@ def time_optimal(
     *,
     theta_start: float | None = None,
     theta_end: float | None = None,
+    theta_tolerance: float = 1e-3,
     n_grid: int = DEFAULT_GRID,
     rotational: bool = True,
     norm_faces: int = DEFAULT_NORM_FACES,
@@ -133,7 +134,10 @@ def time_optimal(
 
     ``plant`` is a :class:`~pf_gym.model.plant.Plant` (its nominal mass,
     inertia, gravity and limits are used). ``theta_start`` defaults to ``θ0``,
-    ``theta_end`` to ``θf − theta_tolerance`` (where the env's episode ends).
+    ``theta_end`` to ``θf − theta_tolerance``: where the env's episode ends
+    (``theta_tolerance`` is the episode's rule; the default is the env's,
+    :class:`pf_gym.envs.rules.EpisodeRules`; pass ``rules_of(env).theta_end(reference)``
+    as ``theta_end`` for an env of other rules).
     Needs ``toppra`` (``pip install toppra``).
     """
     try:
@@ -144,7 +148,11 @@ def time_optimal(
         raise ImportError("the time-optimal bound needs toppra: pip install toppra") from e
     ref = plant.reference
     t0 = ref.theta0 if theta_start is None else finite_number(theta_start, "theta_start")
-    t1 = ref.thetaf - plant.theta_tolerance if theta_end is None else finite_number(theta_end, "theta_end")
+    t1 = (
+        ref.thetaf - positive_number(theta_tolerance, "theta_tolerance")
+        if theta_end is None
+        else finite_number(theta_end, "theta_end")
+    )
     if not ref.theta0 <= t0 < t1 <= ref.thetaf:
         raise ValueError(f"need theta0 <= theta_start < theta_end <= thetaf = [{ref.theta0}, {ref.thetaf}], got {t0}, {t1}")
     n_grid = integer(n_grid, "n_grid", lo=10)

@@ -27,7 +27,7 @@ def run_episode(env, controller, seed=None, options=None) -> dict:
         if terminated or truncated:
             break
     failed = episode_failed(terminated, truncated, info["failure"])
-    return episode_score(info["t"], deviation.value, failed, env.unwrapped.plant.max_time)
+    return episode_score(info["t"], deviation.value, failed, env.unwrapped.rules.max_time)
 
 
 def mean_ci(values) -> tuple:

@@ -222,7 +222,7 @@ def test_the_top_level_names_are_the_objects_they_stand_for():
     from pf_gym.bench.run.controllers import ControllerSpec, make_controller
     from pf_gym.bench.run.runner import run_scenario
     from pf_gym.bench.run.scenario import Scenario, load_scenario
-    from pf_gym.envs import plant_of
+    from pf_gym.envs import EpisodeRules, plant_of, rules_of
     from pf_gym.envs.protocol import Controller
     from pf_gym.model import disturbances
     from pf_gym.model.plant import Plant
@@ -235,6 +235,8 @@ def test_the_top_level_names_are_the_objects_they_stand_for():
         Scenario=Scenario,
         load_scenario=load_scenario,
         plant_of=plant_of,
+        EpisodeRules=EpisodeRules,
+        rules_of=rules_of,
         Controller=Controller,
         disturbances=disturbances,
         Plant=Plant,

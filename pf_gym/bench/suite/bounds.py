@@ -54,6 +54,8 @@ class TaskBound:
     time: float | None = None
     constraints: tuple = ()
     reason: str = ""
+    #: where the episode's θ counts as at its end (the task's rules; ``None``: the env's default)
+    theta_end: float | None = None
     _cache: dict = field(default_factory=dict, repr=False)
 
     def at(self, theta_start) -> float | None:
@@ -63,7 +65,7 @@ class TaskBound:
         th = max(float(theta_start), self.theta0)
         if th not in self._cache:
             try:
-                prof = time_optimal(self.plant, theta_start=th, rotational=self.rotational)
+                prof = time_optimal(self.plant, theta_start=th, theta_end=self.theta_end, rotational=self.rotational)
                 self._cache[th] = prof.total_time
                 if not self.constraints:
                     self.constraints = prof.constraints
@@ -99,7 +101,7 @@ def task_bound(scenario: Scenario) -> TaskBound:
             else "no torque limits (the inertia is random)"
         )
     notes.append("dropped: action delay, divergence bounds, disturbances")
-    tb = TaskBound(plant, rotational, float(plant.reference.theta0), tuple(notes))
+    tb = TaskBound(plant, rotational, float(plant.reference.theta0), tuple(notes), theta_end=cfg.rules.theta_end(plant.reference))
     tb.time = tb.at(tb.theta0)
     return tb
 

@@ -95,10 +95,11 @@ class TimeOptimalFraction(Profile):
 def curvature_aware(env, factor: float, v_floor: float = 0.01, **law):
     """The pose-following law (eqs. 8–10) with :class:`TimeOptimalFraction` of the env's plant as its profile."""
     import baselines
-    from pf_gym.envs import plant_of
+    from pf_gym.envs import plant_of, rules_of
     from pf_gym.model.time_optimal import time_optimal
 
-    prof = time_optimal(plant_of(env))
+    plant = plant_of(env)
+    prof = time_optimal(plant, theta_end=rules_of(env).theta_end(plant.reference))
     return baselines.make("pose-following", env, profile=TimeOptimalFraction(prof, factor, v_floor), **law)
 
 
