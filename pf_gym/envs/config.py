@@ -72,7 +72,9 @@ MIN_TIMING_LAW = 1e-9
 
 @dataclass
 class TaskConfig:
-    """Validated parameters of ``PoseFollowing-v0`` (the env docstring documents each)."""
+    """Validated parameters of ``PoseFollowing-v0`` (the env docstring documents each).
+
+    The defaults of the episode's rules are :class:`~pf_gym.envs.rules.EpisodeRules`' own (one owner)."""
 
     reference: object = "spatial"
     mass: float = 1.0
@@ -81,22 +83,22 @@ class TaskConfig:
     substeps: int = 1
     disturbances: object = ()
     timing_law: float | None = None
-    max_time: float = 120.0
+    max_time: float = EpisodeRules.max_time
     reward_weights: dict | None = None
     force_limit: float = 100.0
     torque_limit: float = 10.0
     theta_ddot_limit: float = 10.0
-    theta_tolerance: float = 1e-3
-    max_position_error: float = 1e3
-    max_speed: float = 1e3
-    max_angular_speed: float = 1e4
+    theta_tolerance: float = EpisodeRules.theta_tolerance
+    max_position_error: float = EpisodeRules.max_position_error
+    max_speed: float = EpisodeRules.max_speed
+    max_angular_speed: float = EpisodeRules.max_angular_speed
     table_nodes: int | None = None
     gravity: object = None
     action_delay: int = 0
     force_norm_limit: float | None = None
     torque_norm_limit: float | None = None
-    arrival_radius: float | None = None
-    tube_radius: float | None = None
+    arrival_radius: float | None = EpisodeRules.arrival_radius
+    tube_radius: float | None = EpisodeRules.tube_radius
     plant: Plant = field(init=False, repr=False)
     rules: EpisodeRules = field(init=False, repr=False)
 
