@@ -21,7 +21,7 @@ point) reads them there; every controller reads the same values.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from types import MappingProxyType
 
 #: the reward's default weights (the env docstring's reward table)
@@ -60,6 +60,10 @@ class EpisodeRules:
 
     def __post_init__(self):
         object.__setattr__(self, "reward_weights", MappingProxyType(dict(self.reward_weights)))
+
+    def __reduce__(self):  # a mapping proxy does not pickle: rebuild from the plain values (envs pickle, vector workers)
+        values = (getattr(self, f.name) for f in fields(self))
+        return (type(self), tuple(dict(v) if isinstance(v, MappingProxyType) else v for v in values))
 
     def theta_end(self, reference) -> float:
         """Where θ's end is judged on ``reference``: ``θf − theta_tolerance``."""

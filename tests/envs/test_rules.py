@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import inspect
+import pickle
 
 import gymnasium as gym
 import numpy as np
@@ -65,6 +66,8 @@ def test_the_rules_hold_the_keywords_given_and_are_found_through_wrappers_and_ve
         rules_of(env).reward_weights["effort"] = 1.0  # read-only
     with pytest.raises(ValueError, match="PoseFollowing env"):
         rules_of(object())
+    again = pickle.loads(pickle.dumps(rules_of(env)))
+    assert again.reward_weights == rules_of(env).reward_weights and again.tube_radius == 0.3
     # the env's episode horizon is judged by these rules: max_time / dt periods
     assert env.spec.max_episode_steps == int(np.ceil(7.5 / plant_of(env).dt))
 
