@@ -32,6 +32,27 @@ ROWS = {
     "sqp-qrqp": ("mpcc", dict(casadi="sqpmethod")),
     "fatrop": ("mpcc", dict(casadi="fatrop")),
 }
+#: ``--sweep``: acados solver options (``solver_options`` of the controllers) tried against the defaults, one at a time
+SWEEP = {
+    "defaults": {},
+    "cond_N=1": dict(qp_solver_cond_N=1),
+    "cond_N=2": dict(qp_solver_cond_N=2),
+    "cond_N=10": dict(qp_solver_cond_N=10),
+    "cond_N=N": dict(qp_solver_cond_N=20),
+    "full-cond": dict(qp_solver="FULL_CONDENSING_HPIPM"),
+    "hpipm=SPEED": dict(hpipm_mode="SPEED"),
+    "hpipm=SPEED_ABS": dict(hpipm_mode="SPEED_ABS"),
+    "hpipm=ROBUST": dict(hpipm_mode="ROBUST"),
+    "warm_start=0": dict(qp_solver_warm_start=0),
+    "warm_start=2": dict(qp_solver_warm_start=2),
+    "qp_iter_max=15": dict(qp_solver_iter_max=15),
+    "qp_tol=1e-4": dict(qp_tol=1e-4),
+    "lm=1e-2": dict(levenberg_marquardt=1e-2),
+    "exact-hessian": dict(hessian_approx="EXACT"),
+    "SPEED_ABS+cond_N=10": dict(hpipm_mode="SPEED_ABS", qp_solver_cond_N=10),
+    "SPEED_ABS+warm_start=2": dict(hpipm_mode="SPEED_ABS", qp_solver_warm_start=2),
+    "SPEED_ABS+qp_tol=1e-4": dict(hpipm_mode="SPEED_ABS", qp_tol=1e-4),
+}
 
 
 class CasadiSolver:
@@ -123,13 +144,13 @@ class CasadiSolver:
         return dt, int(st.get("iter_count", 1)), ok, X, U
 
 
-def run(name: str, seconds: float):
+def run(name: str, seconds: float, extra: dict | None = None, controller: str | None = None):
     import gymnasium as gym
 
     import baselines
     import pf_gym  # noqa: F401
 
-    ctrl_name, params = ROWS[name]
+    ctrl_name, params = ROWS[name] if extra is None else (controller, dict(solver_options=extra))
     params = dict(params)
     plugin = params.pop("casadi", None)
     env = gym.make("pf_gym/PoseFollowing-v0", **ENV)
@@ -150,9 +171,11 @@ def run(name: str, seconds: float):
 
         ctrl._decide = decide
     obs, _ = env.reset(seed=1000000)
-    for _ in range(int(round(seconds / env.unwrapped.plant.dt))):
+    contour_max, t_end, term = 0.0, 0.0, False
+    for i in range(int(round(seconds / env.unwrapped.plant.dt))):
         a, _ = ctrl.predict(obs)
         obs, _, term, trunc, info = env.step(a)
+        contour_max, t_end = max(contour_max, info["contour_error"]), (i + 1) * env.unwrapped.plant.dt
         if term or trunc:
             break
     if plugin is None:
@@ -165,7 +188,7 @@ def run(name: str, seconds: float):
     print(
         f"{name:16s} decisions {t.size + 1:5d}  median {np.median(t):8.3f} ms  p99 {np.percentile(t, 99):8.3f} ms  "
         f"max {t.max():8.3f} ms  iterations {np.mean(iters):6.1f}  failures {fails}  theta {obs[13]:.4f}  "
-        f"contour {info['contour_error']:.4f} m",
+        f"contour max {contour_max:.4f} m  {'ended' if term else 'running'} at {t_end:.2f} s",
         flush=True,
     )
 
@@ -176,7 +199,24 @@ def main():
     ap.add_argument(
         "--solvers", default="acados-rti,acados-rti-N40,acados-sqp,dq-rti,ipopt,sqp-qrqp", help=f"rows, of {sorted(ROWS)}"
     )
+    ap.add_argument(
+        "--sweep",
+        default=None,
+        help=f"instead of --solvers: run CONTROLLER (mpcc or dq-mpcc) with each acados option set of {sorted(SWEEP)}",
+    )
+    ap.add_argument("--only", default=None, help="with --sweep: a comma-separated subset of the option sets")
     args = ap.parse_args()
+    if args.sweep is not None:
+        if args.sweep not in ("mpcc", "dq-mpcc"):
+            ap.error(f"--sweep must be mpcc or dq-mpcc, got {args.sweep!r}")
+        rows = args.only.split(",") if args.only else list(SWEEP)
+        bad = [n for n in rows if n not in SWEEP]
+        if bad:
+            ap.error(f"unknown option sets {bad}; expected some of {sorted(SWEEP)}")
+        print(f"load average: {os.getloadavg()}, {os.cpu_count()} CPUs", flush=True)
+        for n in rows:
+            run(n, args.seconds, SWEEP[n], args.sweep)
+        return
     names = args.solvers.split(",")
     bad = [n for n in names if n not in ROWS]
     if bad:

@@ -77,6 +77,10 @@ class MPCC:
         RTI iterations at the first decision of an episode.
     nlp_solver : str
         ``"SQP_RTI"`` (default: one QP per decision) or ``"SQP"`` (iterated to convergence; slower).
+    solver_options : dict, optional
+        acados solver options in place of the defaults (names and defaults in
+        :data:`baselines.mpcc.ocp.SOLVER_OPTIONS`; ``experiments/bench_mpc.py --sweep`` measures them).
+        They are part of the generated code's structure (a new build per set).
     verbose : bool
         Print the one-time build message.
     """
@@ -113,6 +117,7 @@ class MPCC:
         w_slack: float = 1e4,
         warmup_iterations: int = 10,
         nlp_solver: str = "SQP_RTI",
+        solver_options: dict | None = None,
         verbose: bool = True,
     ):
         from baselines.mpcc.solver import ocp_solver, require_mpc_extra
@@ -143,7 +148,9 @@ class MPCC:
         from baselines.mpcc import ocp as ocp_mod
 
         self._ocp = ocp_mod
-        self.structure = ocp_mod.OcpStructure(self.steps, self.horizon, self.rk_substeps, self.error_kind, self.nlp_solver)
+        self.structure = ocp_mod.OcpStructure(
+            self.steps, self.horizon, self.rk_substeps, self.error_kind, self.nlp_solver, ocp_mod.solver_options(solver_options)
+        )
         self.solver = ocp_solver(self.structure, log=print if self.verbose else (lambda *_: None))
         self._interval = self.horizon / self.steps
         self._plant_par = self._plant_parameters()

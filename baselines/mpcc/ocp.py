@@ -69,6 +69,27 @@ NY_E = 8
 H_FORCE, H_TORQUE, H_TUBE = 0, 1, 2
 NH = 3
 ERROR_KINDS = ("cartesian", "dual-quaternion")
+#: the acados solver options a caller may set (``solver_options`` of the controllers), with their defaults here
+SOLVER_OPTIONS = {
+    "qp_solver": "PARTIAL_CONDENSING_HPIPM",
+    "qp_solver_cond_N": None,  # None: N // 4
+    "hpipm_mode": "BALANCE",
+    "qp_solver_iter_max": 50,
+    "qp_solver_warm_start": 1,
+    "qp_tol": None,  # None: acados' default
+    "levenberg_marquardt": 1e-6,
+    "hessian_approx": "GAUSS_NEWTON",
+    "nlp_solver_max_iter": 50,
+}
+
+
+def solver_options(options) -> tuple:
+    """``options`` (a mapping or ``None``) checked against :data:`SOLVER_OPTIONS`, as sorted ``(name, value)`` pairs."""
+    options = dict(options or {})
+    bad = sorted(set(options) - set(SOLVER_OPTIONS))
+    if bad:
+        raise ValueError(f"solver_options has unknown names {bad}; expected some of {sorted(SOLVER_OPTIONS)}")
+    return tuple(sorted(options.items()))
 
 
 @dataclass(frozen=True)
@@ -80,6 +101,8 @@ class OcpStructure:
     rk_substeps: int
     error_kind: str
     nlp_solver: str = "SQP_RTI"
+    #: acados solver options that replace the defaults of :func:`acados_ocp`, as sorted ``(name, value)`` pairs
+    options: tuple = ()
 
     def key(self, version: str) -> str:
         """The cache key: the package version and a hash of this structure and of this module's source."""
@@ -274,12 +297,9 @@ def acados_ocp(structure: OcpStructure, name: str, export_dir: str, acados_templ
     o.tf = structure.horizon
     o.integrator_type = "DISCRETE"
     o.nlp_solver_type = structure.nlp_solver
-    o.nlp_solver_max_iter = 50
-    o.hessian_approx = "GAUSS_NEWTON"
-    o.qp_solver = "PARTIAL_CONDENSING_HPIPM"
-    o.qp_solver_cond_N = max(1, structure.N // 4)
-    o.qp_solver_iter_max = 50
-    o.qp_solver_warm_start = 1
-    o.levenberg_marquardt = 1e-6
     o.print_level = 0
+    chosen = SOLVER_OPTIONS | {"qp_solver_cond_N": max(1, structure.N // 4)} | dict(structure.options)
+    for name, value in chosen.items():
+        if value is not None:
+            setattr(o, name, value)
     return ocp
