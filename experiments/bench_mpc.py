@@ -156,6 +156,17 @@ def run(name: str, seconds: float, extra: dict | None = None, controller: str | 
     env = gym.make("pf_gym/PoseFollowing-v0", **ENV)
     ctrl = baselines.make(ctrl_name, env, verbose=True, **params)
     times, iters, fails = [], [], 0
+    cpu = []  # process CPU time of each acados solve call: what preemption by other processes does not inflate
+    if plugin is None:
+        solve = ctrl.solver.solve
+
+        def timed_solve():
+            c0 = time.process_time()
+            status = solve()
+            cpu.append(time.process_time() - c0)
+            return status
+
+        ctrl.solver.solve = timed_solve
     if plugin is not None:
         cs = CasadiSolver(ctrl, plugin)
 
@@ -182,12 +193,14 @@ def run(name: str, seconds: float, extra: dict | None = None, controller: str | 
         st = ctrl.episode_stats()
         t = np.asarray(ctrl._times[1:]) * 1e3  # without the first decision's warm-up iterations
         iters, fails = ctrl._iters[1:], st["solver_failures"]
+        c = np.asarray(cpu[ctrl.warmup_iterations if ctrl.nlp_solver == "SQP_RTI" else 1 :]) * 1e3
     else:
         t = np.asarray(times[1:]) * 1e3
         iters = iters[1:]
+        c = np.full(1, np.nan)
     print(
         f"{name:16s} decisions {t.size + 1:5d}  median {np.median(t):8.3f} ms  p99 {np.percentile(t, 99):8.3f} ms  "
-        f"max {t.max():8.3f} ms  iterations {np.mean(iters):6.1f}  failures {fails}  theta {obs[13]:.4f}  "
+        f"max {t.max():8.3f} ms  cpu median {np.median(c):7.3f} p99 {np.percentile(c, 99):7.3f} ms  iterations {np.mean(iters):6.1f}  failures {fails}  theta {obs[13]:.4f}  "
         f"contour max {contour_max:.4f} m  {'ended' if term else 'running'} at {t_end:.2f} s",
         flush=True,
     )

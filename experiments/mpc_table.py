@@ -127,7 +127,8 @@ def reusable(reuse: Path, task_name: str, table: list[dict], seeds: list) -> dic
     if not res_file.exists() or not board.exists():
         return {}
     doc = json.loads(res_file.read_text(encoding="utf-8"))
-    lb = json.loads(board.read_text(encoding="utf-8"))["tasks"].get(task_name, {}).get("results", {})
+    lbt = json.loads(board.read_text(encoding="utf-8"))["tasks"].get(task_name, {})
+    lb, tb = lbt.get("results", {}), lbt.get("time_optimal_bound")
     sc = from_dict(doc["scenario"]) if "scenario" in doc else None
     got = {}
     for d in table:
@@ -137,7 +138,7 @@ def reusable(reuse: Path, task_name: str, table: list[dict], seeds: list) -> dic
         rows = [r for r in doc["rows"] if r["variant"] == d["name"]]
         if [r["seed"] for r in rows] != seeds or any(r.get("status") == "error" for r in rows):
             continue
-        got[d["name"]] = (rows, lb[d["name"]]["episode_bound"], res_file)
+        got[d["name"]] = (rows, lb[d["name"]]["episode_bound"], res_file, tb)
     return got
 
 
@@ -187,6 +188,7 @@ def run_scale(tasks: list, scale: float, seeds: int, out: Path, workers: int, re
                     "source": str(res_file),
                     "sha256": _sha(res_file),
                     "definition": d,
+                    "bound": tr.bound.time,
                 }
     return got
 
@@ -393,9 +395,7 @@ def main(argv=None) -> int:
     log(f"load average {os.getloadavg()}, {os.cpu_count()} CPUs")
     t0 = time.perf_counter()
     stats: dict = {t.name: {} for t in tasks}
-    from pf_gym.bench.suite.bounds import task_bound
-
-    bounds = {t.name: task_bound(t).time for t in tasks}
+    bounds: dict = {}
     for s in sorted(scales, key=lambda s: (not math.isclose(s, 1.0), s)):
         n = args.seeds if math.isclose(s, 1.0) else args.sweep_seeds
         got = run_scale(tasks, s, n, out, args.workers, reuse, log, args.max_time)
@@ -405,7 +405,8 @@ def main(argv=None) -> int:
             for name, e in by.items():
                 st = row_stats(e)
                 st |= {"label": e["definition"]["label"], "source": e["source"], "sha256": e["sha256"]}
-                st |= {"definition": e["definition"], "bound": bounds[task]}
+                st |= {"definition": e["definition"], "bound": e["bound"]}
+                bounds.setdefault(task, e["bound"])
                 stats[task][key][name] = st
     wall = time.perf_counter() - t0
     cmd = "python experiments/mpc_table.py " + " ".join(sys.argv[1:] if argv is None else argv)

@@ -73,7 +73,7 @@ ERROR_KINDS = ("cartesian", "dual-quaternion")
 SOLVER_OPTIONS = {
     "qp_solver": "PARTIAL_CONDENSING_HPIPM",
     "qp_solver_cond_N": None,  # None: N // 4
-    "hpipm_mode": "BALANCE",
+    "hpipm_mode": "SPEED_ABS",  # measured: 2.6-5x fewer QP iterations than BALANCE, the same closed loop (docs/mpc.md)
     "qp_solver_iter_max": 50,
     "qp_solver_warm_start": 1,
     "qp_tol": None,  # None: acados' default

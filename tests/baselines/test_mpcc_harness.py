@@ -16,9 +16,13 @@ def _need_extra():
     pytest.importorskip("acados", reason='the optional extra "mpc" is not installed (pip install -e ".[mpc]")')
 
 
+@pytest.mark.slow  # the suite's time-optimal bound and three short mpcc runs: about 15 s on an idle 2-core machine
 def test_an_mpcc_suite_run_reruns_bit_for_bit(tmp_path):
-    """0.3 s of saturated-track (two seeds, 30 decisions each) through the suite, then ``pf-gym rerun`` on the record."""
+    """0.3 s of saturated-track (two seeds, 30 decisions each) through the suite, then ``pf-gym rerun`` on the record;
+    and the comparison can fail: a record whose contour weight was edited does not match its re-run."""
     _need_extra()
+    import json
+
     from pf_gym.bench.run.rerun import rerun_run
     from pf_gym.bench.suite.compare import run_suite
     from pf_gym.cli import main
@@ -34,24 +38,13 @@ def test_an_mpcc_suite_run_reruns_bit_for_bit(tmp_path):
     assert report.match and report.compared == 2, report.text()
     # the command line says it, too
     assert main(["rerun", str(out / "saturated-track")]) == 0
-
-
-def test_rerun_catches_a_changed_mpcc_parameter(tmp_path):
-    """The check above can fail: a record whose weight was edited after the run does not match its re-run."""
-    _need_extra()
-    import json
-
-    from pf_gym.bench.run.rerun import rerun_run
-    from pf_gym.bench.suite.compare import run_suite
-
-    out = tmp_path / "suite"
-    run_suite(["saturated-track"], ["mpcc"], params={"mpcc": {"w_contour": 2000.0}}, seeds=1, max_time=0.3, out=out)
-    path = out / "saturated-track" / "results.json"
-    doc = json.loads(path.read_text(encoding="utf-8"))
-    text = json.dumps(doc).replace('"w_contour": 2000.0', '"w_contour": 20.0')
-    assert text != json.dumps(doc)
-    report = rerun_run(json.loads(text), allow_changed=True)
-    assert not report.match
+    doc = json.loads((out / "saturated-track" / "results.json").read_text(encoding="utf-8"))
+    (variant,) = doc["scenario"]["variants"]
+    variant["params"] = {**variant.get("params", {}), "w_contour": 20.0}  # the run was made at the default 2000
+    doc["rows"] = doc["rows"][:1]
+    edited = rerun_run(doc, allow_changed=True)
+    assert edited.compared == 1 and not edited.match
+    assert {d[4] for d in edited.differences} >= {"rms_contour_error"}, edited.text()
 
 
 def test_solver_options_are_checked_before_any_build():
