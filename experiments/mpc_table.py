@@ -100,7 +100,12 @@ def variants(task, scale: float) -> list[dict]:
 
 def task_file(task, table: list[dict], path: Path) -> Path:
     """The shipped task file of ``task`` with its ``[[variants]]`` replaced by ``table``."""
-    text = Path(task.source).read_text(encoding="utf-8")
+    from importlib import resources
+
+    src = Path(task.source)
+    if not src.exists():  # a built-in task: its source is the file's name in the package
+        src = Path(str(resources.files("pf_gym.bench.suite") / "tasks" / src.name))
+    text = src.read_text(encoding="utf-8")
     head = text[: text.index("[[variants]]")].rstrip() + "\n"
     parts = [head]
     for d in table:
@@ -142,7 +147,7 @@ def reusable(reuse: Path, task_name: str, table: list[dict], seeds: list) -> dic
     return got
 
 
-def run_scale(tasks: list, scale: float, seeds: int, out: Path, workers: int, reuse: Path | None, log, max_time=None) -> dict:
+def run_scale(tasks: list, scale: float, seeds: int, out: Path, workers: int, reuse: Path | None, log) -> dict:
     """``{task: {variant: {"rows", "bounds", "source", "definition"}}}`` of one progress scale."""
     from pf_gym.bench.suite.catalog import load_task
     from pf_gym.bench.suite.compare import run_suite
@@ -352,6 +357,32 @@ def pareto_figure(stats: dict, path: Path) -> Path:
     return path
 
 
+def write(out: Path, stats: dict, bounds: dict, argv, wall: float, partial: bool) -> None:
+    """``table.md``, ``table.json`` and ``pareto.png`` of the scales run so far (after each one)."""
+    cmd = "python experiments/mpc_table.py " + " ".join(sys.argv[1:] if argv is None else argv)
+    fig = pareto_figure(stats, out / "pareto.png")
+    md = [
+        "# MPC and the reactive laws side by side\n",
+        ("**Partial: not every progress scale has run yet.**\n" if partial else "")
+        + f"Command: `{cmd}`; wall time {wall / 60:.1f} min; load average at the end {os.getloadavg()[0]:.1f} "
+        f"on {os.cpu_count()} CPUs; code {_git()}.\n",
+        "Every controller at its defaults (no tuning); mean ± 95 % CI half-width over the seeds "
+        "(arrival time and ratio over the episodes that arrived). Time-optimal bounds: "
+        + ", ".join(f"`{k}` {v:.2f} s" for k, v in bounds.items())
+        + ".\n",
+        "## Table (progress scale 1: each task's own setting)\n",
+        table_markdown(stats, "1"),
+        "\n## Progress sweep\n",
+        sweep_markdown(stats),
+        f"\n![Pareto]({fig.name})\n",
+        "\n## Provenance of each row\n",
+        provenance_markdown(stats),
+    ]
+    (out / "table.md").write_text("\n".join(md), encoding="utf-8")
+    clean = {t: {s: {n: {k: v for k, v in st.items()} for n, st in by.items()} for s, by in d.items()} for t, d in stats.items()}
+    (out / "table.json").write_text(json.dumps({"command": cmd, "wall_time_s": wall, "tasks": clean}, indent=1, default=str))
+
+
 def _git() -> str:
     try:
         here = Path(__file__).resolve().parent.parent
@@ -372,7 +403,6 @@ def main(argv=None) -> int:
     ap.add_argument("--sweep-seeds", type=int, default=32, help="test seeds of the other progress scales (default 32)")
     ap.add_argument("--scales", default="0.8,1,1.2", help="progress scales (default 0.8,1,1.2; must contain 1)")
     ap.add_argument("--workers", type=int, default=1, help="worker processes of each suite run (default 1)")
-    ap.add_argument("--max-time", type=float, default=None, help="cut every episode at this simulated time (a smoke test)")
     ap.add_argument("--reuse", default=None, help="a pf-gym suite output folder whose scale-1 rows to take where they match")
     args = ap.parse_args(argv)
     from pf_gym.bench.suite.catalog import load_task
@@ -396,9 +426,10 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     stats: dict = {t.name: {} for t in tasks}
     bounds: dict = {}
-    for s in sorted(scales, key=lambda s: (not math.isclose(s, 1.0), s)):
+    ordered = sorted(scales, key=lambda s: (not math.isclose(s, 1.0), s))
+    for s in ordered:
         n = args.seeds if math.isclose(s, 1.0) else args.sweep_seeds
-        got = run_scale(tasks, s, n, out, args.workers, reuse, log, args.max_time)
+        got = run_scale(tasks, s, n, out, args.workers, reuse, log)
         for task, by in got.items():
             key = f"{s:g}"
             stats[task][key] = {}
@@ -408,29 +439,8 @@ def main(argv=None) -> int:
                 st |= {"definition": e["definition"], "bound": e["bound"]}
                 bounds.setdefault(task, e["bound"])
                 stats[task][key][name] = st
-    wall = time.perf_counter() - t0
-    cmd = "python experiments/mpc_table.py " + " ".join(sys.argv[1:] if argv is None else argv)
-    fig = pareto_figure(stats, out / "pareto.png")
-    md = [
-        "# MPC and the reactive laws side by side\n",
-        f"Command: `{cmd}`; wall time {wall / 60:.1f} min; load average at the end {os.getloadavg()[0]:.1f} "
-        f"on {os.cpu_count()} CPUs; code {_git()}.\n",
-        "Every controller at its defaults (no tuning); mean ± 95 % CI half-width over the seeds "
-        "(arrival time and ratio over the episodes that arrived). Time-optimal bounds: "
-        + ", ".join(f"`{k}` {v:.2f} s" for k, v in bounds.items())
-        + ".\n",
-        "## Table (progress scale 1: each task's own setting)\n",
-        table_markdown(stats, "1"),
-        "\n## Progress sweep\n",
-        sweep_markdown(stats),
-        f"\n![Pareto]({fig.name})\n",
-        "\n## Provenance of each row\n",
-        provenance_markdown(stats),
-    ]
-    (out / "table.md").write_text("\n".join(md), encoding="utf-8")
-    clean = {t: {s: {n: {k: v for k, v in st.items()} for n, st in by.items()} for s, by in d.items()} for t, d in stats.items()}
-    (out / "table.json").write_text(json.dumps({"command": cmd, "wall_time_s": wall, "tasks": clean}, indent=1, default=str))
-    log(f"wrote {out / 'table.md'}, {out / 'table.json'}, {fig} in {wall / 60:.1f} min")
+        write(out, stats, bounds, argv, time.perf_counter() - t0, partial=s != ordered[-1])
+    log(f"wrote {out / 'table.md'}, {out / 'table.json'}, {out / 'pareto.png'} in {(time.perf_counter() - t0) / 60:.1f} min")
     return 0
 
 
