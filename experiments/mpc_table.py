@@ -166,8 +166,9 @@ def run_scale(tasks: list, scale: float, seeds: int, out: Path, workers: int, re
                 "source": str(f),
                 "sha256": _sha(f),
                 "definition": next(d for d in table if d["name"] == n),
+                "bound": tb,
             }
-            for n, (r, b, f) in old.items()
+            for n, (r, b, f, tb) in old.items()
         }
         todo = [d for d in table if d["name"] not in old]
         if old:
