@@ -14,7 +14,7 @@ import numpy as np
 
 from pf_gym._validate import boolean, float_array, integer, shown
 from pf_gym._validate import positive_number as positive
-from pf_gym.envs import plant_of
+from pf_gym.envs import plant_of, rules_of
 from pf_gym.model.dynamics import NU, NX, THETA, THETA_DOT
 from pf_gym.model.plant import Plant
 from pf_gym.model.references.table import DDP, DP, NCH, Q, W, eval_many
@@ -123,6 +123,7 @@ class MPCC:
         from baselines.mpcc.solver import ocp_solver, require_mpc_extra
 
         self.plant: Plant = plant_of(env)
+        self.rules = rules_of(env)  # the episode's tube: a soft constraint of the OCP
         self.horizon = positive(horizon, "horizon")
         self.steps = integer(steps, "steps", lo=2, hi=400)
         self.rk_substeps = integer(rk_substeps, "rk_substeps", lo=1, hi=50)
@@ -166,7 +167,7 @@ class MPCC:
         par[o.PAR_J : o.PAR_J + 9] = self.plant.inertia.reshape(-1)
         par[o.PAR_JINV : o.PAR_JINV + 9] = self.plant.inertia_inv.reshape(-1)
         par[o.PAR_G : o.PAR_G + 3] = self.plant.gravity
-        r = self.plant.tube_radius
+        r = self.rules.tube_radius
         # no tube: a 100 m one, which never binds (a huge radius would make the lower bound of the row, below, infeasible)
         par[o.PAR_TUBE_R2] = (self.tube_margin * r) ** 2 if r is not None else 1e4
         return par

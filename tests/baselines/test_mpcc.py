@@ -115,7 +115,7 @@ def test_episode_makes_progress_and_stays_near_the_path(episode, env):
     assert theta[-1] > 0.03  # 24 m track: > 0.7 m in 1.5 s from rest
     assert np.all(np.diff(theta) >= -1e-12)  # θ̇ ≥ 0 is a constraint
     contour = np.array([i["contour_error"] for i in infos])
-    assert contour.max() < 0.1 * env.unwrapped.plant.tube_radius / 0.3
+    assert contour.max() < 0.1 * env.unwrapped.rules.tube_radius / 0.3
     stats = ctrl.episode_stats()
     assert stats["decisions"] == 150 and stats["solver_failures"] == 0
     assert set(stats) >= {"solve_time_ms_p50", "solve_time_ms_p99", "solve_time_ms_max", "solver_iterations_mean"}
