@@ -38,6 +38,10 @@ from pf_gym.model.references import table as T
 
 DEFAULT_REWARD_WEIGHTS = {"progress": 1.0, "position": 1.0, "attitude": 0.5, "effort": 0.01}
 REWARD_SCALES = {"progress": 0.075, "position": 1.0, "effort": 10.0}
+#: the default ``arrival_radius`` (m): reaching θf farther than this from ``p_d(θ)`` is a failure ("finished off
+#: the path"), so a policy cannot race θ to the end and leave the body behind. Every episode of the paper's
+#: studies arrives within 1e-3 m, so their outcomes are unchanged; ``arrival_radius=None`` turns the check off.
+DEFAULT_ARRIVAL_RADIUS = 1.0
 #: the positive limits of the config (each a ``float``, checked by :func:`positive_number`)
 POSITIVE_LIMITS = (
     "force_limit",
@@ -94,7 +98,7 @@ class TaskConfig:
     action_delay: int = 0
     force_norm_limit: float | None = None
     torque_norm_limit: float | None = None
-    arrival_radius: float | None = None
+    arrival_radius: float | None = DEFAULT_ARRIVAL_RADIUS
     tube_radius: float | None = None
     plant: Plant = field(init=False, repr=False)
 

@@ -41,14 +41,21 @@ body first comes within ``r`` of the path near its own θ (a window of
 that (a start far off the path, whose closest point is ambiguous on a path
 that approaches itself) ``θ*`` is undefined (NaN) and the contour error is the
 distance to the whole path (:data:`TUBE_GLOBAL_COARSE` samples, then Newton).
-Without one, ``θ*`` is followed from reset.
+With an arrival radius and no tube, nothing needs that distance: the body comes on
+the path when ``‖p − p_d(θ)‖ ≤ r`` (no search before it; contour error and ``θ*``
+NaN until then), so the default ``arrival_radius`` costs a racing or far-off body nothing.
+Without an arrival radius, ``θ*`` is followed from reset.
 
 Arrival (with ``arrival_radius = r``): reaching ``θ ≥ θf − theta_tolerance`` is a
 failure ("finished off the path") when ``‖p − p_d(θ)‖ > r``, or when the body's
 own closest point has not come to the end: ``s(θ) − s(θ*) > 2 r`` in arc
 length (``s`` of the unwrapped θ* counts the laps). The second condition matters on a closed path, where ``p_d(θf) =
 p_d(θ0)``: a body that stayed at its start while θ raced to θf would otherwise
-be within ``r`` of ``p_d(θf)``. A body that arrives honestly has ``θ*`` near
+be within ``r`` of ``p_d(θf)``. On a closed path θ*'s lap is re-taken from θ
+whenever the body is within ``r`` of ``p_d(θ)`` with θ in the middle half of the
+domain and θ* equal to θ up to whole laps (:func:`_same_lap`): a start far off
+the path, whose closest point first swings backwards across the seam, is not
+counted a lap behind, while a body parked at its start never meets that condition. A body that arrives honestly has ``θ*`` near
 the end: its closest point lies within ``2 r`` of ``p_d(θf)`` (it is within
 ``r`` of it, so the path is too), which on a smooth path is ``2 r`` of arc
 length up to the arc/chord ratio.
@@ -216,25 +223,53 @@ def reset_batch(b, rows, data, cfg):
         if c.follow_closest:
             xi = b.x[i]
             p = (xi[X_P], xi[X_P + 1], xi[X_P + 2])
-            ts, d = _closest(data, c, p, xi[THETA], np.nan, b.timing[i, TIMING_THETA_START])
+            cart = vnorm(vsub(p, (r[T.P], r[T.P + 1], r[T.P + 2])))
+            ts, d = _closest(data, c, p, xi[THETA], np.nan, b.timing[i, TIMING_THETA_START], cart)
             b.aux[i, A_THETA_STAR] = ts
             b.aux[i, A_CONTOUR] = d
 
 
 @nb.njit(**NJIT_NORC)
-def _closest(data, c, p, theta, theta_star, theta_start):
-    """``(θ*, contour error)`` of a body (module docstring, "Contour error"); ``theta_star`` NaN: not yet on the path."""
+def _closest(data, c, p, theta, theta_star, theta_start, cart):
+    """``(θ*, contour error)`` of a body (module docstring, "Contour error"); ``theta_star`` NaN: not yet on the path.
+
+    ``cart`` is ``‖p − p_d(θ)‖``. Without a tube nothing needs the distance of a body not yet on the
+    path: it comes on it when ``cart ≤ r`` (no search before that) and the result is then ``(NaN, NaN)``.
+    """
     if theta_star == theta_star:  # on the path: follow θ* from the last period
         return closest_point_wrapped(data, c.theta0, c.h, c.thetaf, p, theta_star, c.tube_half_window, c.tube_coarse, c.closed)
+    no_tube = c.tube_radius == math.inf
+    if no_tube and not cart <= c.contact_radius:
+        return np.nan, np.nan
     span = c.thetaf - c.theta0
     th = min(max(theta, c.theta0), c.thetaf)
     tw, dw = closest_point_wrapped(data, c.theta0, c.h, c.thetaf, p, th, TUBE_RESET_WINDOW * span, TUBE_RESET_COARSE, c.closed)
-    if dw <= c.contact_radius:  # on the path near θ: θ* from here on, on the lap of the start
+    if dw <= c.contact_radius or no_tube:  # on the path near θ: θ* from here on, on the lap of the start
         if c.closed:
             tw -= span * math.floor((tw - theta_start) / span + 0.5)
         return tw, dw
     _, dg = closest_point(data, c.theta0, c.h, c.thetaf, p, 0.5 * (c.theta0 + c.thetaf), 0.5 * span, TUBE_GLOBAL_COARSE)
     return np.nan, min(dw, dg)
+
+
+@nb.njit(**NJIT_NORC)
+def _same_lap(theta_star, theta, c):
+    """``θ*`` on the lap of ``θ`` when the body is on the path at ``θ`` away from the seam (module docstring, "Arrival").
+
+    Called with the body within the contact radius of ``p_d(θ)``. While ``θ`` is in the middle half of the domain
+    and ``θ*`` agrees with it up to whole laps (within :data:`TUBE_RESET_WINDOW` of the domain), ``θ*`` takes
+    ``θ``'s lap: a start far off a closed path whose closest point first went backwards across the seam would
+    otherwise be counted a lap behind. Near the seam it is left alone, so a body parked at the start while θ
+    races to ``θf ≡ θ0`` keeps the lap of its start.
+    """
+    span = c.thetaf - c.theta0
+    u = (theta - c.theta0) / span
+    if not 0.25 <= u <= 0.75:
+        return theta_star
+    k = math.floor((theta_star - theta) / span + 0.5)
+    if k != 0 and abs(theta_star - theta - k * span) <= TUBE_RESET_WINDOW * span:
+        return theta_star - k * span
+    return theta_star
 
 
 @nb.njit(**NJIT_NORC)
@@ -343,7 +378,9 @@ def step_row(b, i, u, data, c, r, xold, ua):
         elif vnorm((xi[X_W], xi[X_W + 1], xi[X_W + 2])) > c.max_angular_speed:
             fail = FAIL_ANGULAR_SPEED
     if c.follow_closest:
-        ts, dcont = _closest(data, c, pw, xi[THETA], ai[A_THETA_STAR], b.timing[i, TIMING_THETA_START])
+        ts, dcont = _closest(data, c, pw, xi[THETA], ai[A_THETA_STAR], b.timing[i, TIMING_THETA_START], cart)
+        if c.closed and ts == ts and cart <= c.contact_radius:
+            ts = _same_lap(ts, xi[THETA], c)
         ai[A_THETA_STAR] = ts
         ai[A_CONTOUR] = dcont
         if fail == FAIL_NONE and dcont > c.tube_radius:

@@ -9,7 +9,7 @@ from gymnasium.envs.registration import EnvSpec
 
 from pf_gym._validate import float_array, shown
 from pf_gym.envs import kernel as K
-from pf_gym.envs.config import PlantShortcuts, TaskConfig, action_high_f32, env_spec, observation_bounds
+from pf_gym.envs.config import DEFAULT_ARRIVAL_RADIUS, PlantShortcuts, TaskConfig, action_high_f32, env_spec, observation_bounds
 from pf_gym.envs.info import InfoExtras, info_from_aux
 from pf_gym.envs.rendering import Trail
 from pf_gym.envs.simulator import Batch
@@ -42,7 +42,8 @@ class PoseFollowingEnv(PlantShortcuts, gym.Env):
       zeros). ``θ̈`` is the controller's own virtual input and acts at once.
     * ``force_norm_limit``, ``torque_norm_limit``: after the per-axis box,
       ``f`` is scaled down to ``‖f‖ ≤ F`` and ``τ`` to ``‖τ‖ ≤ T`` (direction kept).
-    * ``arrival_radius``, ``tube_radius``: see Episode End.
+    * ``tube_radius``: see Episode End. (``arrival_radius``, on by default at
+      1 m, only judges the end of an episode, never the plant: see Episode End.)
     * Model mismatch is a disturbance (``model_mismatch``, ``mass_randomization``):
       the simulated body's mass and inertia differ from ``plant``, which is all
       a controller is given.
@@ -114,10 +115,14 @@ class PoseFollowingEnv(PlantShortcuts, gym.Env):
     "effort": 0.01}``; 0.075 is the paper's fast velocity profile.
 
     It rewards θ progress up to the paper's pace, less the pose error (capped at
-    1 m) and a little effort; it does not judge arrival: with the default
-    ``arrival_radius = None`` a policy that races θ to θf, leaving the body
-    behind, ends ``terminated`` with ``failure = ""``. Set ``arrival_radius``
-    (and ``tube_radius``) to make that a failure, as every suite task does.
+    1 m) and a little effort. The reward does not judge arrival; the episode end
+    does: with the default ``arrival_radius = 1`` m a policy that races θ to θf
+    and leaves the body behind ends ``terminated`` with ``info["failure"] =
+    "finished off the path"`` (and ``bench`` counts it as failed), while an
+    episode that reaches θf on the path ends with ``failure = ""``. The reward of
+    that last step is the same either way: penalise a failure in a wrapper if
+    the learner should see it (``info["failure"] != ""``).
+    ``arrival_radius=None`` turns the check off (racing θ then "arrives").
 
     ## Starting State
 
@@ -152,7 +157,7 @@ class PoseFollowingEnv(PlantShortcuts, gym.Env):
       around the last one, across the seam of a closed path,
       ``pf_gym.model.references.closest.closest_point_wrapped``) --
       exceeds it. A start outside the tube is a ``ValueError``.
-    * With ``arrival_radius`` ``r``: reaching ``θ ≥ θf − theta_tolerance`` with the
+    * With ``arrival_radius`` ``r`` (default 1 m; ``None`` turns it off): reaching ``θ ≥ θf − theta_tolerance`` with the
       Cartesian error ``‖p − p_d(θ)‖`` above ``r`` is a failure, ``"finished off
       the path"``; so is reaching it while the body's own closest path point
       (followed continuously from the start, as for the tube) is more than
@@ -234,7 +239,7 @@ class PoseFollowingEnv(PlantShortcuts, gym.Env):
     | `action_delay`       | `0`                  | control periods between choosing a wrench `(f, τ)` and the plant applying it |
     | `force_norm_limit`   | `None`               | `‖f‖ ≤ F` (N) on top of the box (`None`: box only) |
     | `torque_norm_limit`  | `None`               | `‖τ‖ ≤ T` (N·m) on top of the box (`None`: box only) |
-    | `arrival_radius`     | `None`               | reaching θf counts as arriving only with `‖p − p_d(θ)‖` ≤ it (m); else failure |
+    | `arrival_radius`     | `1.0`                | reaching θf counts as arriving only with `‖p − p_d(θ)‖` ≤ it (m); else failure (`None`: off) |
     | `tube_radius`        | `None`               | a contour error (distance to the path) above it is a failure (m) |
     | `render_mode`        | `None`               | `"rgb_array"`, `"human"` or `None` |
 
@@ -276,7 +281,7 @@ class PoseFollowingEnv(PlantShortcuts, gym.Env):
         action_delay: int = 0,
         force_norm_limit: float | None = None,
         torque_norm_limit: float | None = None,
-        arrival_radius: float | None = None,
+        arrival_radius: float | None = DEFAULT_ARRIVAL_RADIUS,
         tube_radius: float | None = None,
         render_mode: str | None = None,
         **unknown_keywords,
