@@ -38,7 +38,7 @@ from pf_gym._validate import float_array, shown
 from pf_gym.algebra.compiled import NJIT
 from pf_gym.bench.run.controllers import profile_of
 from pf_gym.bench.run.metrics import E_NOW, S_CE, S_DONE, S_TDE, Accumulator
-from pf_gym.bench.run.signals import Stopped, pending
+from pf_gym.bench.run.signals import Stopped, pending, stop_if_output_closed
 from pf_gym.envs import kernel as env_kernel
 from pf_gym.envs.simulator import Batch
 from pf_gym.model.dynamics import NU, NX, THETA, THETA_DOT
@@ -405,6 +405,7 @@ class Predictor:
                 self.batched, self.state = True, st
                 return (a if a.flags.writeable and a.flags.c_contiguous else np.array(a)), {}
             except Exception as e:
+                stop_if_output_closed(e)
                 tb = format_exception(e)[1]
                 if (
                     declared and start and not self.ours
@@ -448,6 +449,7 @@ class Predictor:
                     out[k] = (int(v) if isinstance(v, (int, np.integer)) else float(v)) if math.isfinite(v) else None
             return out
         except Exception as e:  # noqa: BLE001 - the user's method; the row stays
+            stop_if_output_closed(e)
             return {"episode_stats_error": _message(e)}
 
     def _episode_start(self, m):
@@ -480,6 +482,7 @@ class Predictor:
                     ctrls[i].predict(obs[i], state=states[i], episode_start=es, deterministic=True), _SHAPE
                 )
             except Exception as e:  # one episode's failure must not end the others
+                stop_if_output_closed(e)
                 errors[i] = _message(e)
                 self.tracebacks[i] = format_exception(e)[1]
                 out[i] = 0.0

@@ -144,6 +144,7 @@ def run_task(scenario, task: dict, *, controller=None, success=None, report=None
     except KeyboardInterrupt:
         raise
     except Exception as e:
+        signals.stop_if_output_closed(e)  # a closed output pipe stops the run; it is no episode's error
         msg, tb = format_exception(e)
         res = error_rows(len(eps), msg, tb)
         if report is not None:

@@ -14,6 +14,10 @@
   held until the files are complete, then delivered as it would have been
   (with any handler, including Python's defaults), so a results folder is
   never left half-written by a signal.
+* :func:`stop_if_output_closed`: a ``BrokenPipeError`` raised in the user's code (a controller's ``print``) while
+  this process's stdout or stderr is a pipe whose reader went away (``pf-gym … | head -1``) is the run's own
+  business, never an episode's error: the output is pointed at the null device and the run stops as on a stop
+  signal, SIGPIPE (finished episodes saved, exit status 141).
 * :func:`worker_init` / :func:`worker_task` for pool processes: the process
   is killed when its parent dies (Linux ``PR_SET_PDEATHSIG``; elsewhere a
   watcher thread), so no orphan keeps running or holds the caller's
@@ -35,6 +39,9 @@ import threading
 STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
 
 _received: int | None = None  # the first stop signal of this command
+_handling = False  # within handle_stops (the pf-gym command)
+#: SIGPIPE's number (13; not defined on Windows): the "signal" of a closed output pipe, exit status 141
+SIGPIPE = int(getattr(signal, "SIGPIPE", 13))
 
 
 class Stopped(KeyboardInterrupt):
@@ -78,6 +85,8 @@ def reason() -> str:
     """What stopped the run, for messages: ``interrupted (Ctrl-C)`` or ``stopped by SIGTERM``."""
     if _received is None or _received == signal.SIGINT:
         return "interrupted (Ctrl-C)"
+    if _received == SIGPIPE:
+        return "stopped: the output pipe was closed"
     return f"stopped by {name(_received)}"
 
 
@@ -99,18 +108,64 @@ def handle_stops():
     :func:`received` tells the first one until the block ends; then the
     previous handlers are back and nothing is remembered.
     """
-    global _received
+    global _received, _handling
     if not _main_thread():
         yield
         return
     _received = None
     old = {s: signal.signal(s, _stop) for s in STOP_SIGNALS}
+    _handling = True
     try:
         yield
     finally:
         for s, h in old.items():
             signal.signal(s, h if h is not None else signal.SIG_DFL)
         _received = None
+        _handling = False
+
+
+def _closed_pipes() -> list:
+    """The file descriptors among stdout (1) and stderr (2) that are pipes whose reader has gone (poll: POLLERR)."""
+    try:
+        import select
+
+        poll = select.poll()
+    except (ImportError, AttributeError):  # no poll (Windows): a BrokenPipeError is taken at its word
+        return [1]
+    for fd in (1, 2):
+        poll.register(fd, select.POLLOUT)
+    try:
+        return [fd for fd, ev in poll.poll(0) if ev & (select.POLLERR | select.POLLNVAL)]
+    except OSError:
+        return []
+
+
+def stop_if_output_closed(e: BaseException) -> None:
+    """Stop the run (raise :class:`Stopped` with SIGPIPE) if ``e`` is a write to this process's closed output pipe.
+
+    Called where the harness catches the user's exceptions: a ``BrokenPipeError`` while stdout or stderr is
+    a pipe without reader is not the controller's error. The closed descriptors are pointed at the null
+    device (so later writes, the interpreter's last flush included, succeed), the stop is recorded as
+    SIGPIPE (the command exits with 141, :func:`exit_status`) and :class:`Stopped` is raised: the episodes
+    running end as ``"interrupted"``, the finished ones are saved. Any other exception returns.
+    """
+    global _received
+    if not isinstance(e, BrokenPipeError):
+        return
+    closed = _closed_pipes()
+    if not closed:  # the controller's own pipe (a subprocess it talks to): its error
+        return
+    with contextlib.suppress(OSError):
+        null = os.open(os.devnull, os.O_WRONLY)
+        for fd in closed:
+            os.dup2(null, fd)
+        os.close(null)
+    if _worker["pool"]:
+        if _worker["stop"] is None:
+            _worker["stop"] = SIGPIPE
+    elif _handling and _received is None:
+        _received = SIGPIPE
+    raise Stopped(SIGPIPE) from None
 
 
 @contextlib.contextmanager
@@ -146,7 +201,7 @@ def deferred():
 
 
 # --------------------------------------------------------------------------- pool workers
-_worker = {"busy": False, "stop": None}
+_worker = {"busy": False, "stop": None, "pool": False}
 
 
 class _Skipped(KeyboardInterrupt):
@@ -188,7 +243,7 @@ def _die_with_parent(parent: int) -> None:
 def worker_init(parent: int) -> None:
     """Set up a pool process forked or spawned by process ``parent`` (see the module docstring)."""
     _die_with_parent(parent)
-    _worker.update(busy=False, stop=None)
+    _worker.update(busy=False, stop=None, pool=True)
     for s in STOP_SIGNALS:
         signal.signal(s, _worker_signal)
 
