@@ -38,7 +38,7 @@ from pf_gym._validate import float_array, shown
 from pf_gym.algebra.compiled import NJIT
 from pf_gym.bench.run.controllers import profile_of
 from pf_gym.bench.run.metrics import E_NOW, S_CE, S_DONE, S_TDE, Accumulator
-from pf_gym.bench.run.signals import Stopped, pending, stop_if_output_closed
+from pf_gym.bench.run.signals import SIGPIPE, Stopped, pending, stop_if_output_closed
 from pf_gym.envs import kernel as env_kernel
 from pf_gym.envs.simulator import Batch
 from pf_gym.model.dynamics import NU, NX, THETA, THETA_DOT
@@ -262,9 +262,10 @@ def run_batch(
                     idx = list(range(b.n))
             if report is not None and step % 1000 == 0:
                 report(1000 * dt * n_active)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as e:
         rows = np.flatnonzero(active)
-        finish(rows, ["interrupted"] * rows.size, ["interrupted by the user"] * rows.size)
+        why = "interrupted: the output pipe was closed" if getattr(e, "signum", None) == SIGPIPE else "interrupted by the user"
+        finish(rows, ["interrupted"] * rows.size, [why] * rows.size)
         _attach(out, rec, record_every)
         raise Interrupted(out) from None
     _attach(out, rec, record_every)
