@@ -158,6 +158,7 @@ def prepare(
 ) -> list[Prepared]:
     """Validate everything before any episode runs: the tasks, the controllers (each loaded and constructed once
     per task), the tuned file, the seeds. A ``ValueError`` names the problem."""
+    from pf_gym.bench.run.runner import check_starts
     from pf_gym.bench.tune.tuned import load_tuned
 
     if split not in SPLITS:
@@ -176,6 +177,7 @@ def prepare(
                 task_params[name] = {**task_params.get(name, {}), **kv}
             variants, tuned_from = suite_variants(t, controllers, task_params, tuned if by_task is None else by_task[t.name])
             sc = t.make_scenario(split, seeds, variants=variants, max_time=max_time)
+            check_starts(sc)  # every start of every task, before the first task runs
         except ValueError as e:
             msg = str(e)
             raise ValueError(msg if msg.startswith(f"task {t.name!r}") else f"task {t.name!r}: {msg}") from None
