@@ -26,6 +26,7 @@ import importlib
 import importlib.metadata as _md
 import importlib.util
 import os
+import re
 import sys
 from pathlib import Path
 
@@ -185,6 +186,29 @@ def entry_point_names(group: str) -> list[str]:
     return sorted(_entry_points(group))
 
 
+#: an entry point's value: ``module[:attr] [extras]``, spaces allowed around ``:`` (the packaging specification's form)
+_EP_VALUE = re.compile(r"\s*(?P<module>[A-Za-z_][\w.]*)\s*(?::\s*(?P<attr>[A-Za-z_][\w.]*)\s*)?(?:\[[^\]]*\]\s*)?")
+
+
+def entry_point_spec(ep, group: str) -> str:
+    """The ``module:attr`` spec of entry point ``ep``'s value, as the packaging specification reads it.
+
+    Spaces around ``:`` and a trailing ``[extras]`` are accepted (``"pkg.mod : Ctrl [gpu]"`` is ``pkg.mod:Ctrl``);
+    a value that is not ``module:attr`` is a :class:`PluginError` naming the entry point, its distribution and
+    how to write it.
+    """
+    value = str(getattr(ep, "value", ""))
+    m = _EP_VALUE.fullmatch(value)
+    dist = getattr(getattr(ep, "dist", None), "name", None)
+    where = f"entry point {ep.name!r} of group {group!r}" + (f" (distribution {dist!r})" if dist else "")
+    if m is None or m["attr"] is None or ".." in value or m["module"].endswith("."):
+        raise PluginError(
+            f"{where}: malformed value {value!r}; write it as 'package.module:attr', e.g. "
+            f'[project.entry-points."{group}"] {ep.name} = "my_package.controllers:MyController"'
+        )
+    return f"{m['module']}:{m['attr']}"
+
+
 def entry_point(group: str, name: str) -> tuple[object, dict] | None:
     """The object of entry point ``name`` of ``group`` and its provenance, or ``None`` if no such entry point.
 
@@ -195,7 +219,7 @@ def entry_point(group: str, name: str) -> tuple[object, dict] | None:
     ep = _entry_points(group).get(name)
     if ep is None:
         return None
-    obj, prov = load(ep.value)
+    obj, prov = load(entry_point_spec(ep, group))
     dist = getattr(ep, "dist", None)
     prov = {
         **prov,

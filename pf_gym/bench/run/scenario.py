@@ -581,6 +581,21 @@ def with_params(variants: list, params: dict) -> list:
 VARIANT_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.\-]*")
 
 
+def _file_part(spec: str) -> str:
+    """The file of a ``path/to/file.py[:attr]`` spec (the text before the last ``:``, when it ends in ``.py``)."""
+    head, sep, _ = spec.rpartition(":")
+    return head if sep and head.endswith(".py") else spec
+
+
+def _looks_like_file(spec: str) -> bool:
+    return _file_part(spec).endswith(".py")
+
+
+def _names_file(spec: str) -> bool:
+    """Whether ``spec`` is a file spec whose file exists (relative paths: from the current directory)."""
+    return _looks_like_file(spec) and Path(_file_part(spec)).expanduser().is_file()
+
+
 def select_variants(sc, controllers: str | None, params: dict) -> list:
     """The variant tables of a run: the scenario's, or those named by ``controllers``, with ``params`` applied.
 
@@ -601,6 +616,13 @@ def select_variants(sc, controllers: str | None, params: dict) -> list:
     variants = []
     for e in entries:
         name, sep, spec = e.partition("=")
+        if sep and VARIANT_NAME.fullmatch(name.strip()) and _names_file(e) and not _names_file(spec.strip()):
+            sep = ""  # `runs=2/ctrl.py:C` names an existing file whose path holds "=": the spec alone, as meant
+        elif sep and VARIANT_NAME.fullmatch(name.strip()) and not _names_file(spec.strip()) and "=" in e and _looks_like_file(e):
+            raise ValueError(
+                f"--controllers: {e!r}: read as NAME={spec.strip()!r}, but no file {_file_part(spec.strip())!r} exists; a file "
+                f"whose path holds '=' is given as NAME=PATH:attr (the first '=' ends the name), e.g. mine={e}"
+            )
         if sep and not VARIANT_NAME.fullmatch(name.strip()):  # no NAME= before it: a spec whose path holds "="
             if not (e.endswith(".py") or ":" in e or "/" in e):
                 raise ValueError(
