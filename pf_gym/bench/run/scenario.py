@@ -412,9 +412,71 @@ def read_toml(name_or_path, folders, names: list, kind: str, path_hint: str) -> 
 
 
 def load_scenario(name_or_path) -> Scenario:
-    """A built-in scenario by name, or a TOML file by path; validated (``ValueError`` naming the problem)."""
+    """A built-in scenario by name, or a TOML file by path; validated (``ValueError`` naming the problem).
+
+    Relative paths inside a file (controller files and models, Python references and disturbances) are taken
+    from the file's folder (:func:`anchor_paths`), not from the current directory.
+    """
     data, source = read_toml(name_or_path, BUILTIN_FOLDERS, builtin_names(), "scenario", "a .toml file")
+    if os.fspath(name_or_path) not in builtin_names():  # a file: its relative paths are taken from its folder
+        data = anchor_paths(data, Path(source).resolve().parent)
     return from_dict(data, source)
+
+
+#: controller spec kinds whose argument is a path (``KIND:PATH``)
+_PATH_KINDS = ("sb3", "learned-theta", "residual")
+
+
+def _anchored_spec(spec, base: Path):
+    """A ``path/to/file.py:attr`` or ``KIND:PATH`` spec with a relative path taken from ``base``; anything else as it is."""
+    if not isinstance(spec, str):
+        return spec
+    kind, sep, arg = spec.partition(":")
+    if sep and kind in _PATH_KINDS and arg and not os.path.isabs(os.path.expanduser(arg)):
+        return f"{kind}:{base / arg}"
+    target, sep, attr = spec.rpartition(":")
+    if sep and target.endswith(".py") and not os.path.isabs(os.path.expanduser(target)):
+        return f"{base / target}:{attr}"
+    return spec
+
+
+def _anchored_env(env, base: Path):
+    if not isinstance(env, dict):
+        return env
+    env = dict(env)
+    ref = env.get("reference")
+    if isinstance(ref, dict) and ref.get("type") == "python":
+        env["reference"] = {**ref, "spec": _anchored_spec(ref.get("spec"), base)}
+    dist = env.get("disturbances")
+    if isinstance(dist, list):
+        env["disturbances"] = [
+            {**d, "spec": _anchored_spec(d.get("spec"), base)} if isinstance(d, dict) and d.get("type") == "python" else d
+            for d in dist
+        ]
+    return env
+
+
+def anchor_paths(data: dict, base) -> dict:
+    """Scenario (or suite task) data with every relative path in it taken from the folder ``base``.
+
+    The paths: file and model specs of ``[[variants]]`` controllers (``path/to/file.py:attr``, ``sb3:PATH``,
+    ``learned-theta:PATH``, ``residual:PATH``), and the ``spec`` of ``type = "python"`` references and
+    disturbances in ``[env]`` and in each variant's ``env``. Absolute paths, module specs and names stay.
+    """
+    if not isinstance(data, dict):
+        return data
+    base = Path(base)
+    out = dict(data)
+    if "env" in out:
+        out["env"] = _anchored_env(out["env"], base)
+    if isinstance(out.get("variants"), list):
+        out["variants"] = [
+            {**v, "controller": _anchored_spec(v.get("controller"), base), **({"env": _anchored_env(v["env"], base)} if "env" in v else {})}
+            if isinstance(v, dict) and "controller" in v
+            else v
+            for v in out["variants"]
+        ]
+    return out
 
 
 # ----------------------------------------------------------------------------------------------------

@@ -21,11 +21,12 @@ load (a ``ValueError`` naming the file, the table and the key).
 from __future__ import annotations
 
 import os
+from pathlib import Path
 from dataclasses import dataclass
 from importlib import resources
 
 from pf_gym.bench.run import schema as tables
-from pf_gym.bench.run.scenario import Scenario, from_dict, read_toml
+from pf_gym.bench.run.scenario import Scenario, anchor_paths, from_dict, read_toml
 
 try:  # Python >= 3.11
     import tomllib
@@ -156,6 +157,8 @@ def load_task(name_or_path) -> Task:
         return name_or_path
     s = os.fspath(name_or_path)
     data, source = read_toml(s, [resources.files("pf_gym.bench.suite") / "tasks"], task_names(), "task", "a task .toml file")
+    if s not in task_names():  # a task file: its relative paths are taken from its folder
+        data = anchor_paths(data, Path(source).resolve().parent)
     task = task_from_dict(data, source)
     if source == f"{s}.toml" and task.name != s:
         raise ValueError(f"{source}: name {task.name!r} differs from the file name")
