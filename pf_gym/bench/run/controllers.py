@@ -141,7 +141,13 @@ def check_controller(controller) -> None:
 
 
 def absolute(spec: str) -> str:
-    """``spec`` with a relative file path made absolute (for other processes, whose directory may differ)."""
+    """``spec`` with a relative file or model path made absolute (for other processes, whose directory may differ,
+    and for the files that record it: ``tuned.json``, ``results.json``). ``sb3:PATH``, ``learned-theta:PATH`` and
+    ``residual:PATH`` keep their kind."""
+    if isinstance(spec, str):
+        kind, sep, arg = spec.partition(":")
+        if sep and kind in LEARNED_KINDS and arg:
+            return f"{kind}:{os.path.abspath(os.path.expanduser(arg))}"
     try:
         kind, target, attr = _plugins.parse(spec)
     except _plugins.PluginError:

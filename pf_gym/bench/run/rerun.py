@@ -129,6 +129,8 @@ def _file_spec(prov: dict) -> str | None:
     src = prov.get("source") or {}
     if prov.get("kind") == "file" and src.get("path") and src.get("attr"):
         return f"{src['path']}:{src['attr']}"
+    if prov.get("kind") in ("sb3", "learned-theta", "residual") and src.get("path"):  # the model file recorded
+        return f"{prov['kind']}:{src['path']}"
     return None
 
 
@@ -157,8 +159,10 @@ def scenario_of(doc: dict, *, record_every: int | None = 0, allow_changed: bool 
         if v.get("controller") is None and not reasons:
             reasons.append(ctrl.get("reason", "the controller was not recorded by a spec"))
         src = ctrl.get("source") if isinstance(ctrl.get("source"), dict) else {}
-        if not reasons and ctrl.get("kind") == "file" and src.get("path") and not Path(src["path"]).is_file():
-            reasons.append(f"its controller file {src['path']!r} no longer exists")
+        if not reasons and ctrl.get("kind") in ("file", "sb3", "learned-theta", "residual") and src.get("path"):
+            if not Path(src["path"]).is_file():
+                what = "controller file" if ctrl["kind"] == "file" else "model"
+                reasons.append(f"its {what} {src['path']!r} no longer exists")
         if not reasons and not allow_changed:
             mine = changed_sources(resolved.get(name, {}), f"resolved.{name}") + env_changed
             if mine:
