@@ -471,7 +471,11 @@ def anchor_paths(data: dict, base) -> dict:
         out["env"] = _anchored_env(out["env"], base)
     if isinstance(out.get("variants"), list):
         out["variants"] = [
-            {**v, "controller": _anchored_spec(v.get("controller"), base), **({"env": _anchored_env(v["env"], base)} if "env" in v else {})}
+            {
+                **v,
+                "controller": _anchored_spec(v.get("controller"), base),
+                **({"env": _anchored_env(v["env"], base)} if "env" in v else {}),
+            }
             if isinstance(v, dict) and "controller" in v
             else v
             for v in out["variants"]

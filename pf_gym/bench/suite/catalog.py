@@ -21,9 +21,9 @@ load (a ``ValueError`` naming the file, the table and the key).
 from __future__ import annotations
 
 import os
-from pathlib import Path
 from dataclasses import dataclass
 from importlib import resources
+from pathlib import Path
 
 from pf_gym.bench.run import schema as tables
 from pf_gym.bench.run.scenario import Scenario, anchor_paths, from_dict, read_toml
