@@ -264,6 +264,7 @@ class ResidualController:
         if not np.all(np.isfinite(o)):
             raise ValueError("observation must be finite")
         n = o.shape[0]
+        starts = episode_starts(episode_start, n)  # checked before any state changes (a wrong length is a ValueError)
         es = np.zeros(n, dtype=bool)
         if self._count is None or self._count.shape[0] != n:
             self.features.reset(o)
@@ -271,8 +272,8 @@ class ResidualController:
             self._corr = np.zeros((n, 7))
             self._base_state = None
             es[:] = True
-        elif episode_start is not None:
-            rows = np.flatnonzero(np.asarray(episode_start, dtype=bool).reshape(-1))
+        elif starts is not None:
+            rows = np.flatnonzero(starts)
             if rows.size:
                 self.features.reset(o, rows)
                 self._count[rows] = 0
