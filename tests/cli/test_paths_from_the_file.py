@@ -62,3 +62,24 @@ def test_a_scenario_files_relative_paths_and_its_rerun_work_from_other_folders(t
     (project / "lib" / "push.py").write_text(PUSH + "\n# edited\n")
     assert cli.main(["rerun", "../elsewhere/o", "--quiet"]) != 0
     assert "allow-changed" in capsys.readouterr().err
+
+
+def test_a_python_scenario_with_a_relative_disturbance_reruns_from_another_folder(tmp_path, monkeypatch, capsys):
+    import tomllib
+
+    from pf_gym.bench.run.results import save_run
+    from pf_gym.bench.run.runner import run_scenario
+    from pf_gym.bench.run.scenario import from_dict
+
+    project = tmp_path / "project"
+    (project / "lib").mkdir(parents=True)
+    (project / "lib" / "ctrl.py").write_text(CTRL)
+    (project / "lib" / "push.py").write_text(PUSH)
+    (tmp_path / "other").mkdir()
+    monkeypatch.chdir(project)  # from Python, relative paths are the current directory's
+    sc = from_dict(tomllib.loads(SCENARIO), "mine (from Python)")
+    save_run(run_scenario(sc, progress=False), tmp_path / "o", figures=False)
+    monkeypatch.chdir(tmp_path / "other")
+    capsys.readouterr()
+    assert cli.main(["rerun", str(tmp_path / "o"), "--quiet"]) == 0
+    assert "bit for bit" in capsys.readouterr().out

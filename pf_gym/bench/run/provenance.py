@@ -158,14 +158,26 @@ def changed_sources(record, where: str = "") -> list[str]:
 
 
 def strip_sources(env: dict) -> dict:
-    """An env record without the ``source`` provenance of its python reference and disturbances (what from_dict takes)."""
+    """An env record without the ``source`` provenance of its python reference and disturbances (what from_dict takes).
+
+    A ``python`` item whose source is a file takes the recorded absolute ``path:attr`` as its ``spec``, so that
+    a record re-runs from any directory (the spec as given may be relative to the directory of the run).
+    """
+
+    def strip(d):
+        if not isinstance(d, dict):
+            return d
+        src = d.get("source")
+        out = {k: v for k, v in d.items() if k != "source"}
+        if isinstance(src, dict) and src.get("kind") == "file" and src.get("path") and src.get("attr") and "spec" in out:
+            out["spec"] = f"{src['path']}:{src['attr']}"
+        return out
+
     out = dict(env)
     if isinstance(out.get("reference"), dict):
-        out["reference"] = {k: v for k, v in out["reference"].items() if k != "source"}
+        out["reference"] = strip(out["reference"])
     if isinstance(out.get("disturbances"), list):
-        out["disturbances"] = [
-            {k: v for k, v in d.items() if k != "source"} if isinstance(d, dict) else d for d in out["disturbances"]
-        ]
+        out["disturbances"] = [strip(d) for d in out["disturbances"]]
     return out
 
 
