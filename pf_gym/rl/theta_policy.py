@@ -128,7 +128,10 @@ class ThetaPolicyEnv(gym.Env):
       ``gravity``, ``substeps``, ``theta_tolerance``, ...): a suite task's plant,
       e.g. ``experiments/train_theta_policy.py --task saturated-track``. Leaving
       the tube or arriving off the path ends the episode as a failure (the
-      inner env's rules), charged as in the score.
+      inner env's rules), charged as in the score. Unlike ``PoseFollowing-v0``
+      (default 1 m), the inner env judges arrival only when ``plant_options``
+      sets ``arrival_radius``: this task's episodes and its trained models are
+      those of its first version.
 
     Unknown keywords raise ``TypeError``; bad values ``ValueError``.
 
@@ -170,6 +173,7 @@ class ThetaPolicyEnv(gym.Env):
         clash = sorted(set(plant_options) & set(_OWN_KEYWORDS))
         if clash:
             raise ValueError(f"plant_options: give {clash} as ThetaPolicy-v0 keywords, not in plant_options")
+        plant_options = {"arrival_radius": None, **plant_options}  # the task as first defined (docstring)
         self.inner = PoseFollowingEnv(
             reference=reference, dt=dt, disturbances=disturbances, max_time=max_time, mass=mass, inertia=inertia, **plant_options
         )

@@ -27,6 +27,7 @@ from pathlib import Path
 
 from pf_gym.bench.run import schema as tables
 from pf_gym.bench.run.scenario import Scenario, anchor_paths, from_dict, read_toml
+from pf_gym.envs.config import DEFAULT_ARRIVAL_RADIUS
 
 try:  # Python >= 3.11
     import tomllib
@@ -204,7 +205,8 @@ def describe_env(sc: Scenario) -> str:
         counts = {k: dist.count(k) for k in dict.fromkeys(dist)}
         parts.append(", ".join(f"{k}" + (f" ×{n}" if n > 1 else "") for k, n in counts.items()))
     parts.append(f"tube {_num(e['tube_radius'])} m" if e.get("tube_radius") is not None else "no tube")
-    parts.append(f"arrival {_num(e['arrival_radius'])} m" if e.get("arrival_radius") is not None else "no arrival radius")
+    arrival = e.get("arrival_radius", DEFAULT_ARRIVAL_RADIUS)  # a task file that sets none has the env's default
+    parts.append(f"arrival {_num(arrival)} m" if arrival is not None else "no arrival radius")
     starts = []
     for s in sc.starts:
         kind = "random" if "random_start" in s.spec else "fixed"
