@@ -40,7 +40,8 @@ DEFAULT_REWARD_WEIGHTS = {"progress": 1.0, "position": 1.0, "attitude": 0.5, "ef
 REWARD_SCALES = {"progress": 0.075, "position": 1.0, "effort": 10.0}
 #: the default ``arrival_radius`` (m): reaching θf farther than this from ``p_d(θ)`` is a failure ("finished off
 #: the path"), so a policy cannot race θ to the end and leave the body behind. Every episode of the paper's
-#: studies arrives within 1e-3 m, so their outcomes are unchanged; ``arrival_radius=None`` turns the check off.
+#: studies arrives within 1e-3 m, so their outcomes are unchanged; ``arrival_radius=None`` (or ``False``, as a
+#: TOML scenario file writes it: ``arrival_radius = false``) turns the check off.
 DEFAULT_ARRIVAL_RADIUS = 1.0
 #: the positive limits of the config (each a ``float``, checked by :func:`positive_number`)
 POSITIVE_LIMITS = (
@@ -250,7 +251,7 @@ class TaskConfig:
 
 
 def _optional_positive(value, name: str) -> float | None:
-    if value is None:
+    if value is None or (value is False and name == "arrival_radius"):  # False: off (TOML has no null)
         return None
     try:
         return positive_number(value, name, hi=MAX_LIMIT)

@@ -122,7 +122,8 @@ class PoseFollowingEnv(PlantShortcuts, gym.Env):
     episode that reaches θf on the path ends with ``failure = ""``. The reward of
     that last step is the same either way: penalise a failure in a wrapper if
     the learner should see it (``info["failure"] != ""``).
-    ``arrival_radius=None`` turns the check off (racing θ then "arrives").
+    ``arrival_radius=None`` (or ``False``; ``arrival_radius = false`` in a
+    scenario file) turns the check off (racing θ then "arrives").
 
     ## Starting State
 
@@ -239,7 +240,7 @@ class PoseFollowingEnv(PlantShortcuts, gym.Env):
     | `action_delay`       | `0`                  | control periods between choosing a wrench `(f, τ)` and the plant applying it |
     | `force_norm_limit`   | `None`               | `‖f‖ ≤ F` (N) on top of the box (`None`: box only) |
     | `torque_norm_limit`  | `None`               | `‖τ‖ ≤ T` (N·m) on top of the box (`None`: box only) |
-    | `arrival_radius`     | `1.0`                | reaching θf counts as arriving only with `‖p − p_d(θ)‖` ≤ it (m); else failure (`None`: off) |
+    | `arrival_radius`     | `1.0`                | reaching θf counts as arriving only with `‖p − p_d(θ)‖` ≤ it (m); else failure (`None` or `False`: off) |
     | `tube_radius`        | `None`               | a contour error (distance to the path) above it is a failure (m) |
     | `render_mode`        | `None`               | `"rgb_array"`, `"human"` or `None` |
 

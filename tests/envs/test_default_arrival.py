@@ -63,3 +63,15 @@ def test_time_aware_observation_works_on_the_stock_env():
         steps += 1
         assert not terminated
     assert steps == 5 and obs[-1] == 5  # the wrapper's time feature counts the env's own horizon
+
+
+def test_a_scenario_file_turns_the_check_off_with_false(tmp_path):
+    from pf_gym.bench.run.scenario import from_dict
+
+    assert gym.make("pf_gym/PoseFollowing-v0", arrival_radius=False).unwrapped.config.arrival_radius is None
+    data = {"name": "off", "env": {"reference": "line", "arrival_radius": False}, "starts": [{"name": "s", "theta": 0.0}]}
+    data["variants"] = [{"name": "pf", "controller": "pose-following"}]
+    sc = from_dict(data)
+    assert sc.make_env(sc.variants[0]).unwrapped.config.arrival_radius is None
+    with pytest.raises(ValueError, match="arrival_radius"):
+        gym.make("pf_gym/PoseFollowing-v0", arrival_radius=True)
