@@ -19,7 +19,7 @@ import numpy as np
 
 from pf_gym._validate import finite_number, float_array, integer, positive_number, shown
 from pf_gym.envs import kernel as K
-from pf_gym.envs.rules import DEFAULT_REWARD_WEIGHTS, EpisodeRules
+from pf_gym.envs.rules import DEFAULT_ARRIVAL_RADIUS, DEFAULT_REWARD_WEIGHTS, EpisodeRules  # noqa: F401 - re-exported
 from pf_gym.model import disturbances as dist
 from pf_gym.model.dynamics import (
     INERTIA_BOUNDS,
@@ -257,7 +257,7 @@ class TaskConfig:
 
 
 def _optional_positive(value, name: str) -> float | None:
-    if value is None:
+    if value is None or (value is False and name == "arrival_radius"):  # False: off (TOML has no null)
         return None
     try:
         return positive_number(value, name, hi=MAX_LIMIT)

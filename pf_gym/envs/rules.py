@@ -24,6 +24,11 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from types import MappingProxyType
 
+#: the default ``arrival_radius`` (m): reaching θf farther than this from ``p_d(θ)`` is a failure ("finished off
+#: the path"), so a policy cannot race θ to the end and leave the body behind. Every episode of the paper's
+#: studies arrives within 1e-3 m, so their outcomes are unchanged; ``arrival_radius=None`` (or ``False``, as a
+#: TOML scenario file writes it: ``arrival_radius = false``) turns the check off.
+DEFAULT_ARRIVAL_RADIUS = 1.0
 #: the reward's default weights (the env docstring's reward table)
 DEFAULT_REWARD_WEIGHTS = {"progress": 1.0, "position": 1.0, "attitude": 0.5, "effort": 0.01}
 
@@ -40,7 +45,8 @@ class EpisodeRules:
         θ is at its end once ``θ ≥ θf − theta_tolerance`` (:meth:`theta_end`).
     arrival_radius : float or None
         Reaching the end of θ counts as arriving only within this Cartesian error (m); farther away it
-        ends the episode as a failure. ``None``: reaching the end of θ is arriving.
+        ends the episode as a failure ("finished off the path"). Default :data:`DEFAULT_ARRIVAL_RADIUS`;
+        ``None``: reaching the end of θ is arriving.
     tube_radius : float or None
         A contour error (distance to the path) above it ends the episode as a failure (m).
     max_position_error, max_speed, max_angular_speed : float
@@ -51,7 +57,7 @@ class EpisodeRules:
 
     max_time: float = 120.0
     theta_tolerance: float = 1e-3
-    arrival_radius: float | None = None
+    arrival_radius: float | None = DEFAULT_ARRIVAL_RADIUS
     tube_radius: float | None = None
     max_position_error: float = 1e3
     max_speed: float = 1e3

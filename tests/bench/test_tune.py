@@ -155,6 +155,7 @@ name = "line"
 reference = "line"
 dt = 1e-2
 max_time = 20.0
+arrival_radius = false  # no arrival judgement: the composite score alone (the env's default would judge it)
 [run]
 convergence_threshold = 1e-2
 [[starts]]

@@ -88,7 +88,7 @@ def test_an_episode_ends_where_the_rules_say_theta_is_at_its_end():
 def test_the_moved_plant_attributes_read_from_the_rules_with_a_warning():
     env = gym.make("pf_gym/PoseFollowing-v0", max_time=9.0, tube_radius=0.4)
     plant = plant_of(env)
-    for name, value in (("max_time", 9.0), ("tube_radius", 0.4), ("theta_tolerance", 1e-3), ("arrival_radius", None)):
+    for name, value in (("max_time", 9.0), ("tube_radius", 0.4), ("theta_tolerance", 1e-3), ("arrival_radius", 1.0)):
         with pytest.warns(DeprecationWarning, match=f"rules_of\\(env\\).{name}"):
             assert getattr(plant, name) == value
     assert "max_time" not in repr(plant)

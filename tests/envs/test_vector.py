@@ -45,7 +45,9 @@ OPTIONS = dict(
     disturbances=[*NOISY, dist.ModelMismatch(), dist.RandomWind(std=20.0, time_scale=0.05, harmonics=4)],
 )
 # pose-tracking on a fast clock: episodes end by reaching θf (T = 0.1 s)
-TRACK = dict(reference="sine", dt=5e-3, timing_law=0.1, max_time=1.0, disturbances=NOISY[:2], table_nodes=257)
+TRACK = dict(
+    reference="sine", dt=5e-3, timing_law=0.1, max_time=1.0, disturbances=NOISY[:2], table_nodes=257, arrival_radius=None
+)
 
 
 def same(a, b, path="") -> None:

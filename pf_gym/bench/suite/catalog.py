@@ -23,9 +23,11 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 from importlib import resources
+from pathlib import Path
 
 from pf_gym.bench.run import schema as tables
-from pf_gym.bench.run.scenario import Scenario, from_dict, read_toml
+from pf_gym.bench.run.scenario import Scenario, anchor_paths, from_dict, read_toml
+from pf_gym.envs.config import DEFAULT_ARRIVAL_RADIUS
 
 try:  # Python >= 3.11
     import tomllib
@@ -156,6 +158,8 @@ def load_task(name_or_path) -> Task:
         return name_or_path
     s = os.fspath(name_or_path)
     data, source = read_toml(s, [resources.files("pf_gym.bench.suite") / "tasks"], task_names(), "task", "a task .toml file")
+    if s not in task_names():  # a task file: its relative paths are taken from its folder
+        data = anchor_paths(data, Path(source).resolve().parent)
     task = task_from_dict(data, source)
     if source == f"{s}.toml" and task.name != s:
         raise ValueError(f"{source}: name {task.name!r} differs from the file name")
@@ -201,7 +205,8 @@ def describe_env(sc: Scenario) -> str:
         counts = {k: dist.count(k) for k in dict.fromkeys(dist)}
         parts.append(", ".join(f"{k}" + (f" ×{n}" if n > 1 else "") for k, n in counts.items()))
     parts.append(f"tube {_num(e['tube_radius'])} m" if e.get("tube_radius") is not None else "no tube")
-    parts.append(f"arrival {_num(e['arrival_radius'])} m" if e.get("arrival_radius") is not None else "no arrival radius")
+    arrival = e.get("arrival_radius", DEFAULT_ARRIVAL_RADIUS)  # a task file that sets none has the env's default
+    parts.append(f"arrival {_num(arrival)} m" if arrival is not None else "no arrival radius")
     starts = []
     for s in sc.starts:
         kind = "random" if "random_start" in s.spec else "fixed"

@@ -135,9 +135,10 @@ def seed_range(text, what: str, default_start: int = 0) -> range:
 
 
 def tuning_scenario(sc: Scenario) -> Scenario:
-    """:func:`pf_gym.bench.tune.sections.tuning_of` with ``arrival_radius`` = ``[run] convergence_threshold`` unless the scenario sets one."""
+    """:func:`pf_gym.bench.tune.sections.tuning_of` with ``arrival_radius`` = ``[run] convergence_threshold`` unless the
+    scenario sets one (``arrival_radius = false``, no judgement, is replaced too: a tuner must not be raced)."""
     t = tuning_of(sc)
-    if t.env.get("arrival_radius") is not None:
+    if t.env.get("arrival_radius") not in (None, False):
         return t
     d = t.to_dict()
     d["env"]["arrival_radius"] = t.run.convergence_threshold
