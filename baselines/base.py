@@ -33,7 +33,7 @@ import math
 import numba as nb
 import numpy as np
 
-from baselines.profiles import LAW_WIDTH, MODE_CLOCK, MODE_EXTERNAL, Profile, law_row, make_profile
+from baselines.profiles import LAW_WIDTH, MODE_CLOCK, MODE_EXTERNAL, Profile, law_row, make_profile, task_pace
 from pf_gym._validate import finite_number, float_array, shown
 from pf_gym._validate import positive_number as positive
 from pf_gym.algebra.compiled import NJIT
@@ -128,7 +128,7 @@ class CompiledController(abc.ABC):
     #: whether the controller drives θ with the env's timing law instead of a profile
     uses_clock = False
 
-    def __init__(self, env, profile="fast", k_theta: float = 1.0, theta_law=None):
+    def __init__(self, env, profile=None, k_theta: float = 1.0, theta_law=None):
         self.plant: Plant = plant_of(env)
         self.k_theta = positive(k_theta, "k_theta")
         self.theta_law = theta_law
@@ -140,7 +140,7 @@ class CompiledController(abc.ABC):
         elif theta_law is not None:
             self._law = law_row(MODE_EXTERNAL)
         else:
-            self.profile = make_profile(profile)
+            self.profile = make_profile(task_pace(env) if profile is None else profile)
             row = self.profile.kernel_row()
             self._law = row if row is not None else law_row(MODE_EXTERNAL)
         self._uzero = np.zeros(1)

@@ -100,15 +100,15 @@ class DecoupledPD(CompiledController):
     """Separate position and attitude PD loops (module docstring).
 
     Parameters: ``kp``, ``kv`` as for :class:`~baselines.pose_following.PoseFollowing`
-    (rotational and translational gains; default 3); ``k_theta``; ``profile`` or
-    ``theta_law`` for θ -- ignored when the env has a ``timing_law``, which then
+    (rotational and translational gains; default 3); ``k_theta``; ``profile`` (default: the task's pace,
+    :func:`baselines.profiles.task_pace`) or ``theta_law`` for θ -- ignored when the env has a ``timing_law``, which then
     drives θ; ``lambda_switch``.
     """
 
     #: the search space of a tuner: the gains
     tunable = {"kp": (0.1, 100.0, "log"), "kv": (0.1, 100.0, "log")}
 
-    def __init__(self, env, kp=3.0, kv=3.0, k_theta: float = 1.0, profile="fast", theta_law=None, lambda_switch: bool = True):
+    def __init__(self, env, kp=3.0, kv=3.0, k_theta: float = 1.0, profile=None, theta_law=None, lambda_switch: bool = True):
         if plant_of(env).timing_law is not None:
             profile, theta_law = None, None
         super().__init__(env, profile=profile, k_theta=k_theta, theta_law=theta_law)

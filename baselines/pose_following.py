@@ -221,7 +221,8 @@ class PoseFollowing(CompiledController):
     profile: preset name (``slow``, ``fast``, ``sinusoidal``, ``progressive``,
         ``medium``, ``conservative``), a number (constant ``θ_vd``), a
         :class:`~baselines.profiles.Profile` or a callable ``θ ↦ θ_vd``.
-        Default ``"fast"``.
+        Default ``None``: the task's pace, the env's ``pace`` setting
+        (:func:`baselines.profiles.task_pace`), and ``"fast"`` where the env sets none.
     theta_law: optional callable ``state (15,) -> θ̈`` overriding the profile
         (Theorem 1: it must keep ``θ̇ > 0``).
     lambda_switch: the λ switch of eq. (10). ``False`` is the paper's ablation
@@ -245,7 +246,7 @@ class PoseFollowing(CompiledController):
         kp=3.0,
         kv=3.0,
         k_theta: float = 1.0,
-        profile="fast",
+        profile=None,
         theta_law=None,
         lambda_switch: bool = True,
         lookahead: float = 0.0,

@@ -236,6 +236,9 @@ class CallableProfile(Profile):
         return (self.value(a + self.step) - self.value(a - self.step)) / (2 * self.step)
 
 
+#: the pace of a built-in given no ``profile`` when the env sets none (``pace``): the paper's study-2 pace
+DEFAULT_PACE = "fast"
+
 PRESETS = {
     "slow": lambda: Constant(0.075 / 4),
     "fast": lambda: Constant(0.075),
@@ -259,3 +262,24 @@ def make_profile(spec) -> Profile:
     if callable(spec):
         return CallableProfile(spec)
     raise ValueError(f"profile must be a preset name {sorted(PRESETS)}, a number, a Profile or a callable, got {spec!r}")
+
+
+def task_pace(env):
+    """The task's pace (``pace`` of the env's :class:`~pf_gym.envs.config.TaskConfig`), or :data:`DEFAULT_PACE`.
+
+    The built-in laws run at it when they are given no ``profile``; any controller can read the same setting from
+    ``env.unwrapped.config.settings()``. ``env`` may be an env, a wrapper, the native vector env or a
+    ``SyncVectorEnv`` (its first sub-env); an object without a config (a bare
+    :class:`~pf_gym.model.plant.Plant`) has no pace.
+    """
+    from pf_gym.envs.config import TaskConfig
+
+    candidates = [env, getattr(env, "unwrapped", None)]
+    subs = getattr(env, "envs", None)
+    if subs:
+        candidates += [subs[0], getattr(subs[0], "unwrapped", None)]
+    for c in candidates:
+        cfg = getattr(c, "config", None) if c is not None else None
+        if isinstance(cfg, TaskConfig):
+            return DEFAULT_PACE if cfg.pace is None else cfg.pace
+    return DEFAULT_PACE

@@ -67,6 +67,23 @@ MAX_TIME = 1e9
 MAX_LIMIT = 1e12
 #: the shortest ``timing_law`` ``T`` (s): ``θ̇ = 1/T`` stays ≤ 1e9
 MIN_TIMING_LAW = 1e-9
+#: the named paces a task may set (``pace``): the presets of ``baselines.profiles.PRESETS`` (checked by a test)
+PACE_PRESETS = ("slow", "fast", "sinusoidal", "progressive", "medium", "conservative")
+#: the keywords that are task settings, read by every controller alike (:meth:`TaskConfig.settings`)
+SETTING_KEYS = (
+    "pace",
+    "timing_law",
+    "force_limit",
+    "torque_limit",
+    "theta_ddot_limit",
+    "force_norm_limit",
+    "torque_norm_limit",
+    "gravity",
+    "action_delay",
+    "tube_radius",
+    "arrival_radius",
+    "max_time",
+)
 
 
 @dataclass
@@ -96,6 +113,7 @@ class TaskConfig:
     torque_norm_limit: float | None = None
     arrival_radius: float | None = None
     tube_radius: float | None = None
+    pace: object = None
     plant: Plant = field(init=False, repr=False)
 
     def __post_init__(self):
@@ -126,6 +144,7 @@ class TaskConfig:
         for name in OPTIONAL_LIMITS:
             setattr(self, name, _optional_positive(getattr(self, name), name))
         self._check_hover()
+        self.pace = pace_value(self.pace)
         self.plant = Plant(
             mass=self.mass,
             inertia=self.inertia,
@@ -194,6 +213,21 @@ class TaskConfig:
         """The constructor keywords, in order (the env's keywords besides ``render_mode``)."""
         return tuple(f.name for f in dataclasses.fields(cls) if f.init)
 
+    def settings(self) -> dict:
+        """The task settings every controller may read alike (:data:`SETTING_KEYS`): the pace, the timing law,
+        the limits, gravity, the delay, the radii and the time limit, as plain Python values.
+
+        ``pace`` is the task's progress pace ``θ_vd`` (a preset name or a positive number, ``None``: not set);
+        the built-in laws run at it when they are given no ``profile``
+        (:func:`baselines.profiles.task_pace`), and a user's controller reads the same value here
+        (``env.unwrapped.config.settings()["pace"]``). It changes nothing in the plant or the episode.
+        """
+        out = {}
+        for key in SETTING_KEYS:
+            v = getattr(self, key)
+            out[key] = v.tolist() if isinstance(v, np.ndarray) else v
+        return out
+
     @property
     def table(self):
         """The reference's interpolation table that the kernels evaluate (``plant.table``)."""
@@ -252,6 +286,22 @@ def _optional_positive(value, name: str) -> float | None:
         return positive_number(value, name, hi=MAX_LIMIT)
     except ValueError:
         raise ValueError(f"{name} must be None or a positive finite number <= {MAX_LIMIT:g}, got {shown(value)}") from None
+
+
+def pace_value(value):
+    """``pace`` in canonical form: ``None``, a preset name of :data:`PACE_PRESETS` or a positive finite ``float`` (1/s)."""
+    if value is None:
+        return None
+    if isinstance(value, str):
+        if value not in PACE_PRESETS:
+            raise ValueError(f"pace must be None, a positive number or one of {list(PACE_PRESETS)}, got {value!r}")
+        return value
+    try:
+        return positive_number(value, "pace", hi=MAX_LIMIT, why=" (θ_vd, 1/s)")
+    except ValueError:
+        raise ValueError(
+            f"pace must be None, a positive number (θ_vd, 1/s) or one of {list(PACE_PRESETS)}, got {shown(value)}"
+        ) from None
 
 
 def _or_inf(value) -> float:

@@ -236,6 +236,7 @@ class PoseFollowingEnv(PlantShortcuts, gym.Env):
     | `torque_norm_limit`  | `None`               | `‖τ‖ ≤ T` (N·m) on top of the box (`None`: box only) |
     | `arrival_radius`     | `None`               | reaching θf counts as arriving only with `‖p − p_d(θ)‖` ≤ it (m); else failure |
     | `tube_radius`        | `None`               | a contour error (distance to the path) above it is a failure (m) |
+    | `pace`               | `None`               | the task's progress pace θ_vd: a profile preset name or a number (1/s); a setting controllers read (`config.settings()`), the plant ignores it |
     | `render_mode`        | `None`               | `"rgb_array"`, `"human"` or `None` |
 
     An unknown keyword is a ``TypeError`` naming it and listing the accepted
@@ -278,6 +279,7 @@ class PoseFollowingEnv(PlantShortcuts, gym.Env):
         torque_norm_limit: float | None = None,
         arrival_radius: float | None = None,
         tube_radius: float | None = None,
+        pace=None,
         render_mode: str | None = None,
         **unknown_keywords,
     ):
