@@ -46,7 +46,7 @@ def theta_env_kwargs(task) -> dict:
     out = {k: env[k] for k in OWN if k in env}
     out.setdefault("disturbances", [])
     out["random_start"] = dict(spec["random_start"]) if "random_start" in spec else False
-    out["plant_options"] = {k: v for k, v in env.items() if k not in OWN}
+    out["plant_options"] = {k: v for k, v in env.items() if k not in OWN and k != "pace"}  # pace: a setting, not the plant
     return out
 
 
