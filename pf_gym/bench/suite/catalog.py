@@ -11,9 +11,11 @@ A task is a scenario file (the format of :mod:`pf_gym.bench.run.scenario`) in
 
 The two ranges are disjoint; the ``[run]`` table sets no ``seeds``/``seed`` (the
 split does) and a start the seed does not change runs once (``seeds = 1`` in its
-``[[starts]]`` table). The variants of a task are the built-in controllers as
-the task configures them (pose-tracking's ``timing_law`` T, the pace of the
-others); :mod:`pf_gym.bench.suite.compare` selects among them or adds others.
+``[[starts]]`` table). The task's pace is a setting of its ``[env]`` (``pace``,
+:meth:`pf_gym.envs.config.TaskConfig.settings`): the built-ins that drive θ run at it
+when given no ``profile``, and any controller can read it from its env. The
+variants of a task are the built-in controllers as the task configures them
+(pose-tracking's ``timing_law`` T); :mod:`pf_gym.bench.suite.compare` selects among them or adds others.
 :func:`load_task` takes a built-in name or a path; every key is validated on
 load (a ``ValueError`` naming the file, the table and the key).
 """
@@ -186,6 +188,8 @@ def describe_env(sc: Scenario) -> str:
     ref = e.get("reference", "spatial")
     parts = [f"`{ref if isinstance(ref, str) else ref.get('type', 'table')}`", f"Δt {_num(1e3 * e.get('dt', 1e-3))} ms"]
     parts.append(f"max_time {_num(e.get('max_time', 120.0))} s")
+    if e.get("pace") is not None:
+        parts.append(f"pace {e['pace'] if isinstance(e['pace'], str) else _num(e['pace'])}")
     lim = f"box ±{_num(e.get('force_limit', 100.0))} N / ±{_num(e.get('torque_limit', 10.0))} N·m"
     if e.get("force_norm_limit") is not None:
         lim += f", ‖f‖ ≤ {_num(e['force_norm_limit'])} N"

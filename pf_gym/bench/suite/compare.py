@@ -335,6 +335,17 @@ def _options(options, keywords: dict) -> RunOptions:
         raise TypeError(f"unknown keyword(s) {sorted(set(keywords) - set(RunOptions.__dataclass_fields__))}: {e}") from None
 
 
+def task_settings(env: dict) -> dict:
+    """The task settings of a task's ``[env]`` table (:meth:`pf_gym.envs.config.TaskConfig.settings`), defaults filled in:
+    the pace, the limits, gravity, the delay, the radii and the time limit every controller of the task meets."""
+    import dataclasses
+
+    from pf_gym.envs.config import SETTING_KEYS, TaskConfig
+
+    defaults = {f.name: f.default for f in dataclasses.fields(TaskConfig) if f.init}
+    return {k: env.get(k, defaults[k]) for k in SETTING_KEYS}
+
+
 def board_of(result: SuiteResult, prepared: list, argv=None, wall_time: float | None = None) -> dict:
     """The leaderboard data of the tasks run so far (:func:`pf_gym.bench.suite.leaderboard.leaderboard`)."""
     entries = []
@@ -353,6 +364,7 @@ def board_of(result: SuiteResult, prepared: list, argv=None, wall_time: float | 
                     v.name: {k: x for k, x in dict(v.env).items() if isinstance(x, (int, float, str, bool))} for v in sc.variants
                 },
                 "controllers": tr.run.controllers,
+                "task_settings": task_settings(sc.env),
                 "modified": next((p.modified for p in prepared if p.task.name == tr.task.name), {}),
             }
         )

@@ -124,7 +124,7 @@ def leaderboard(entries: list, *, meta: dict | None = None) -> dict:
             res["controller"] = {k: prov[k] for k in ("spec", "params", "tuned_from") if k in prov}
             if e.get("envs", {}).get(v):
                 res["controller"]["env"] = e["envs"][v]
-            res["settings"] = settings_text(res["controller"])
+            res["settings"] = settings_text(res["controller"], e.get("task_settings"))
             results[v] = res
             if v not in names:
                 names.append(v)
@@ -133,6 +133,8 @@ def leaderboard(entries: list, *, meta: dict | None = None) -> dict:
             results[v]["rank"] = rk[v]
             overall.setdefault(v, {})[e["task"]] = rk[v]
         tasks[e["task"]] = {"time_optimal_bound": e["bound"]["time_optimal_bound"], "results": results}
+        if e.get("task_settings"):
+            tasks[e["task"]]["settings"] = dict(e["task_settings"])
         checks[e["task"]] = {
             "bound": e["bound"],
             "arrival_vs_bound": e["check"],
@@ -150,11 +152,19 @@ def leaderboard(entries: list, *, meta: dict | None = None) -> dict:
     }
 
 
-def settings_text(controller: dict) -> str:
-    """The settings a row ran with, in one cell: the spec, its parameters and env overrides, tuned or not."""
+#: the built-ins that run at the task's pace (``pace``) when given no ``profile`` (:func:`baselines.profiles.task_pace`)
+PACE_READERS = ("pose-following", "pose-following-local", "decoupled-pd")
+
+
+def settings_text(controller: dict, task: dict | None = None) -> str:
+    """The settings a row ran with, in one cell: the spec, its parameters and env overrides, tuned or not; for a
+    built-in that reads the task's pace and was given no profile, ``profile=PACE (task pace)``."""
     parts = [str(controller.get("spec", "?"))]
-    params = controller.get("params") or {}
+    params = dict(controller.get("params") or {})
     env = {k: v for k, v in (controller.get("env") or {}).items() if not str(k).startswith("_")}
+    pace = (task or {}).get("pace")
+    if controller.get("spec") in PACE_READERS and params.get("profile") is None and "timing_law" not in env:
+        params["profile"] = f"{_short(pace) if pace is not None else 'fast'} (task pace)"
     if params:
         parts.append(", ".join(f"{k}={_short(v)}" for k, v in sorted(params.items())))
     if env:
@@ -212,6 +222,8 @@ def task_table(board: dict) -> str:
     for task, t in board["tasks"].items():
         bound = t["time_optimal_bound"]
         tname = f"`{task}` ({_f(bound)} s)" if bound is not None else f"`{task}` (no bound)"
+        if t.get("settings"):
+            tname += f"<br>{task_settings_text(t['settings'])}"
         for res in sorted(t["results"].values(), key=lambda r: r["rank"]):
             ice = res["summary"]["int_contour_error"]["mean"]
             lines.append(
@@ -220,6 +232,21 @@ def task_table(board: dict) -> str:
             )
             tname = ""
     return "\n".join(lines)
+
+
+def task_settings_text(settings: dict) -> str:
+    """A task's settings in one cell: the pace, the boxes and norm limits, gravity, the delay (what every row meets)."""
+    s = settings
+    parts = [f"pace {_short(s['pace'])}" if s.get("pace") is not None else "pace unset"]
+    parts.append(f"±{_short(s['force_limit'])} N / ±{_short(s['torque_limit'])} N·m")
+    for key, unit, sym in (("force_norm_limit", "N", "‖f‖"), ("torque_norm_limit", "N·m", "‖τ‖")):
+        if s.get(key) is not None:
+            parts.append(f"{sym} ≤ {_short(s[key])} {unit}")
+    if s.get("gravity") is not None:
+        parts.append(f"g {_short(s['gravity'])}")
+    if s.get("action_delay"):
+        parts.append(f"delay {s['action_delay']}")
+    return ", ".join(parts)
 
 
 def overall_table(board: dict) -> str:

@@ -92,7 +92,8 @@ def _num(v) -> str:
 
 
 def _params(p: dict, keys) -> str:
-    return ", ".join(f"{k} = {_num(p[k])}" for k in keys if k in p) or "-"
+    # a built-in's profile None is the task's pace (the env's ``pace`` setting, baselines.profiles.task_pace)
+    return ", ".join(f"{k} = {'the task pace' if k == 'profile' and p[k] is None else _num(p[k])}" for k in keys if k in p) or "-"
 
 
 def _ci(ev: dict | None) -> str:
