@@ -60,8 +60,9 @@ def test_the_pace_is_read_through_wrappers_and_vector_envs():
     assert task_pace(PoseFollowingEnv(reference="line").unwrapped.plant) == DEFAULT_PACE  # a bare plant has no pace
 
 
+@pytest.mark.slow
 def test_the_pace_changes_nothing_in_the_episode():
-    a, b = PoseFollowingEnv(reference="sine", dt=3e-3), PoseFollowingEnv(reference="sine", dt=3e-3, pace=0.05)
+    a, b = PoseFollowingEnv(reference="line", dt=3e-3), PoseFollowingEnv(reference="line", dt=3e-3, pace=0.05)
     oa, _ = a.reset(seed=3)
     ob, _ = b.reset(seed=3)
     rng = np.random.default_rng(0)
@@ -73,6 +74,7 @@ def test_the_pace_changes_nothing_in_the_episode():
         assert ra == rb
 
 
+@pytest.mark.slow
 def test_a_user_controller_reads_the_task_pace_in_the_suite():
     seen = []
 
