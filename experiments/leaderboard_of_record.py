@@ -61,7 +61,18 @@ def main(argv=None) -> int:
     total += _run(["suite", "--controllers", BUILTINS, *w, "--out", f"{out}/defaults"])
     for task, model in LEARNED.items():
         total += _run(
-            ["suite", "--tasks", task, "--tuned", tuned, "--controllers", f"learned-theta:{model}", *w, "--out", f"{out}/learned-{task}"]
+            [
+                "suite",
+                "--tasks",
+                task,
+                "--tuned",
+                tuned,
+                "--controllers",
+                f"learned-theta:{model}",
+                *w,
+                "--out",
+                f"{out}/learned-{task}",
+            ]
         )
     if a.mpc:
         total += _run(["suite", "--controllers", "mpcc,dq-mpcc", *w, "--out", f"{out}/mpc"])

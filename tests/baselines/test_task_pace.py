@@ -48,7 +48,9 @@ def test_a_builtin_without_profile_runs_at_the_env_pace(name, pace):
     # a profile given explicitly wins over the task's pace
     np.testing.assert_array_equal(baselines.make(name, env, profile="fast")._law, make_profile("fast").kernel_row())
     # without a pace in the env: the preset "fast", as before
-    np.testing.assert_array_equal(baselines.make(name, PoseFollowingEnv(reference="line"))._law, make_profile(DEFAULT_PACE).kernel_row())
+    np.testing.assert_array_equal(
+        baselines.make(name, PoseFollowingEnv(reference="line"))._law, make_profile(DEFAULT_PACE).kernel_row()
+    )
 
 
 def test_the_pace_is_read_through_wrappers_and_vector_envs():
