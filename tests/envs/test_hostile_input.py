@@ -83,7 +83,7 @@ def _assert_all(problems):
 
 # --- the env's keywords ---------------------------------------------------------------------
 #: keywords for which None is a valid value
-NONE_OK = {"timing_law", "table_nodes", "gravity", "reward_weights", "disturbances", *OPTIONAL_LIMITS}
+NONE_OK = {"timing_law", "table_nodes", "gravity", "reward_weights", "disturbances", "pace", *OPTIONAL_LIMITS}
 
 
 @pytest.mark.parametrize("keyword", TaskConfig.keywords())
