@@ -97,3 +97,22 @@ def test_the_row_says_which_pace_it_ran_with():
     assert "task pace" not in settings_text({"spec": "pose-following", "params": {"profile": "slow"}}, task)
     assert "task pace" not in settings_text({"spec": "pose-tracking", "params": {}, "env": {"timing_law": 20.0}}, task)
     assert "task pace" not in settings_text({"spec": "my_law.py:MyLaw", "params": {}}, task)
+
+
+def test_the_leaderboard_records_each_tasks_settings_with_defaults_filled_in():
+    import tomllib
+    from importlib import resources
+
+    from pf_gym.bench.suite.compare import task_settings
+    from pf_gym.bench.suite.leaderboard import task_settings_text
+
+    def env_of(name):  # the task file's [env] table, read without building the task
+        return tomllib.loads((resources.files("pf_gym.bench.suite") / "tasks" / f"{name}.toml").read_text(encoding="utf-8"))[
+            "env"
+        ]
+
+    sat = task_settings(env_of("saturated-track"))
+    assert sat["pace"] == 0.05 and sat["force_limit"] == 1.5 and sat["torque_limit"] == 0.08
+    sine = task_settings(env_of("paper-sine"))
+    assert sine["pace"] == "progressive" and sine["force_limit"] == 100.0 and sine["gravity"] is None  # the paper's plant
+    assert task_settings_text(sat) == "pace 0.05, ±1.5 N / ±0.08 N·m"
