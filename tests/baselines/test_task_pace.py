@@ -100,8 +100,9 @@ def test_the_row_says_which_pace_it_ran_with():
 
 
 def test_the_leaderboard_records_each_tasks_settings_with_defaults_filled_in():
-    import tomllib
     from importlib import resources
+
+    import tomllib
 
     from pf_gym.bench.suite.compare import task_settings
     from pf_gym.bench.suite.leaderboard import task_settings_text
