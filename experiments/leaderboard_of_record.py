@@ -68,7 +68,7 @@ def main(argv=None) -> int:
                 "--tuned",
                 tuned,
                 "--controllers",
-                f"learned-theta:{model}",
+                f"learned-theta=learned-theta:{model}",
                 *w,
                 "--out",
                 f"{out}/learned-{task}",
