@@ -8,7 +8,7 @@ the integrated contour error, the failures and the saturation; ranks per task an
                                          "completion_time": [per episode, null if not arrived],
                                          "saturation_fraction": [per episode],
                                          "arrival_ratio": [...], "int_contour_error": [...], ...}}}},
-     "overall": {NAME: {"mean_rank", "ranks": {TASK: rank}}}, "checks": {...}, ...}
+     "overall": {NAME: {"mean_rank", "ranks": {TASK: rank}}}, "checks": {...}, "settings": {TASK: the task settings}, ...}
 
 Per task the controllers are ranked by mean score (lower is better; ties share
 the mean of their places); a controller with episodes that raised ranks after
@@ -108,7 +108,7 @@ def ranks(means: dict, errors: dict | None = None) -> dict:
 def leaderboard(entries: list, *, meta: dict | None = None) -> dict:
     """The leaderboard of ``entries``: per task ``{"task", "bound" (TaskBound record), "rows", "bounds", "check",
     "variants": [names in order], "labels", "controllers": {name: provenance}, "modified": {...}}``."""
-    tasks, overall, checks = {}, {}, {}
+    tasks, overall, checks, settings = {}, {}, {}, {}
     names: list = []
     for e in entries:
         by = {}
@@ -134,7 +134,7 @@ def leaderboard(entries: list, *, meta: dict | None = None) -> dict:
             overall.setdefault(v, {})[e["task"]] = rk[v]
         tasks[e["task"]] = {"time_optimal_bound": e["bound"]["time_optimal_bound"], "results": results}
         if e.get("task_settings"):
-            tasks[e["task"]]["settings"] = dict(e["task_settings"])
+            settings[e["task"]] = dict(e["task_settings"])
         checks[e["task"]] = {
             "bound": e["bound"],
             "arrival_vs_bound": e["check"],
@@ -147,6 +147,7 @@ def leaderboard(entries: list, *, meta: dict | None = None) -> dict:
         "tasks": tasks,
         "overall": {v: over[v] for v in order},
         "checks": checks,
+        **({"settings": settings} if settings else {}),
         "record": record.statistics(tasks, split=meta.get("split", "test")) if tasks else {},
         **meta,
     }
@@ -222,8 +223,8 @@ def task_table(board: dict) -> str:
     for task, t in board["tasks"].items():
         bound = t["time_optimal_bound"]
         tname = f"`{task}` ({_f(bound)} s)" if bound is not None else f"`{task}` (no bound)"
-        if t.get("settings"):
-            tname += f"<br>{task_settings_text(t['settings'])}"
+        if board.get("settings", {}).get(task):
+            tname += f"<br>{task_settings_text(board['settings'][task])}"
         for res in sorted(t["results"].values(), key=lambda r: r["rank"]):
             ice = res["summary"]["int_contour_error"]["mean"]
             lines.append(
