@@ -236,6 +236,9 @@ class CallableProfile(Profile):
         return (self.value(a + self.step) - self.value(a - self.step)) / (2 * self.step)
 
 
+#: the pace of a built-in given no ``profile`` when the env sets none (``pace``): the paper's study-2 pace
+DEFAULT_PACE = "fast"
+
 PRESETS = {
     "slow": lambda: Constant(0.075 / 4),
     "fast": lambda: Constant(0.075),
@@ -259,3 +262,20 @@ def make_profile(spec) -> Profile:
     if callable(spec):
         return CallableProfile(spec)
     raise ValueError(f"profile must be a preset name {sorted(PRESETS)}, a number, a Profile or a callable, got {spec!r}")
+
+
+def task_pace(env):
+    """The task's pace (``pace`` of the env's :class:`~pf_gym.envs.rules.EpisodeRules`), or :data:`DEFAULT_PACE`.
+
+    The built-in laws run at it when they are given no ``profile``; any controller can read the same setting
+    (``pf_gym.envs.rules_of(env).pace``, also in ``env.unwrapped.config.settings()``). ``env`` may be an env, a
+    wrapper, the native vector env or a ``SyncVectorEnv`` (its first sub-env); an object without rules (a bare
+    :class:`~pf_gym.model.plant.Plant`) has no pace.
+    """
+    from pf_gym.envs import rules_of
+
+    try:
+        pace = rules_of(env).pace
+    except ValueError:  # not an env of this package (a bare plant): no task, no pace
+        return DEFAULT_PACE
+    return DEFAULT_PACE if pace is None else pace

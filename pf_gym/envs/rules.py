@@ -53,6 +53,10 @@ class EpisodeRules:
         Divergence bounds (m, m/s, rad/s): beyond any of them the episode ends as a failure.
     reward_weights : Mapping[str, float]
         Weights of the reward's ``progress``, ``position``, ``attitude`` and ``effort`` terms (read-only).
+    pace : str, float or None
+        The task's progress pace ``θ_vd``: a profile preset name or a positive number (1/s); ``None``: not
+        set. It changes nothing in the plant or in how the episode is judged: it is the setting every
+        controller may read alike (the built-in laws run at it when given no ``profile``).
     """
 
     max_time: float = 120.0
@@ -63,6 +67,7 @@ class EpisodeRules:
     max_speed: float = 1e3
     max_angular_speed: float = 1e4
     reward_weights: Mapping = field(default_factory=lambda: dict(DEFAULT_REWARD_WEIGHTS))
+    pace: object = None
 
     def __post_init__(self):
         object.__setattr__(self, "reward_weights", MappingProxyType(dict(self.reward_weights)))
@@ -80,5 +85,5 @@ class EpisodeRules:
             f"EpisodeRules(max_time={self.max_time:g}, theta_tolerance={self.theta_tolerance:g}, "
             f"arrival_radius={self.arrival_radius}, tube_radius={self.tube_radius}, "
             f"max_position_error={self.max_position_error:g}, max_speed={self.max_speed:g}, "
-            f"max_angular_speed={self.max_angular_speed:g}, reward_weights={dict(self.reward_weights)})"
+            f"max_angular_speed={self.max_angular_speed:g}, reward_weights={dict(self.reward_weights)}, pace={self.pace!r})"
         )

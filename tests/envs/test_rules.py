@@ -29,6 +29,7 @@ PLANT_KEYWORDS = {
     "torque_norm_limit",
 }
 RULE_KEYWORDS = {
+    "pace",
     "max_time",
     "theta_tolerance",
     "arrival_radius",
@@ -53,13 +54,13 @@ def test_every_plant_or_episode_keyword_is_stored_in_exactly_one_of_the_two_valu
 
 
 def test_the_rules_hold_the_keywords_given_and_are_found_through_wrappers_and_vector_envs():
-    kw = dict(max_time=7.5, theta_tolerance=0.02, tube_radius=0.3, arrival_radius=0.2, reward_weights={"effort": 0.5})
+    kw = dict(max_time=7.5, theta_tolerance=0.02, tube_radius=0.3, arrival_radius=0.2, reward_weights={"effort": 0.5}, pace=0.05)
     env = gym.wrappers.RecordEpisodeStatistics(gym.make("pf_gym/PoseFollowing-v0", **kw))
     vec = PoseFollowingVectorEnv(3, **kw)
     sync = gym.vector.SyncVectorEnv([lambda: gym.make("pf_gym/PoseFollowing-v0", **kw)] * 2)
     for e in (env, vec, sync):
         r = rules_of(e)
-        assert (r.max_time, r.theta_tolerance, r.tube_radius, r.arrival_radius) == (7.5, 0.02, 0.3, 0.2)
+        assert (r.max_time, r.theta_tolerance, r.tube_radius, r.arrival_radius, r.pace) == (7.5, 0.02, 0.3, 0.2, 0.05)
         assert r.reward_weights["effort"] == 0.5 and r.reward_weights["progress"] == 1.0  # the others keep their defaults
         assert r.theta_end(plant_of(e).reference) == pytest.approx(plant_of(e).reference.thetaf - 0.02)
     with pytest.raises(TypeError):
