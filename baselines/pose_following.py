@@ -220,7 +220,10 @@ class PoseFollowing(CompiledController):
         "kp": (0.1, 100.0, "log"),
         "kv": (0.1, 100.0, "log"),
         "k_theta": (0.1, 30.0, "log"),
-        "profile": ["slow", "fast", "sinusoidal", "progressive", "medium", "conservative"],
+        # None: the task's pace (rules_of(env).pace), the setting the other built-ins run at: without it a tuner
+        # could only pick a preset, and on a task whose pace is none of them (saturated-track: 0.05) do worse
+        # than the defaults
+        "profile": [None, "slow", "fast", "sinusoidal", "progressive", "medium", "conservative"],
     }
 
     def __init__(

@@ -270,7 +270,8 @@ def test_space_parsing_and_fixed_parameters_leave_the_space():
     space = TS.controller_space("pf", "pose-following", {"profile": "progressive"})
     assert set(space) == {"k_theta", "kp", "kv"}
     pts = TS.probe_points(TS.controller_space("pf", "pose-following", {}))
-    assert {p["profile"] for p in pts} == {"slow", "fast", "sinusoidal", "progressive", "medium", "conservative"}
+    # every preset, and None: the task's pace (what the other built-ins run at)
+    assert {p["profile"] for p in pts} == {None, "slow", "fast", "sinusoidal", "progressive", "medium", "conservative"}
     assert sorted({p["kp"] for p in pts}) == pytest.approx([0.1, np.sqrt(0.1 * 100.0), 100.0])  # ends and geometric middle
 
 
