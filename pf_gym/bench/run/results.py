@@ -117,7 +117,9 @@ def _save_run(result, out_dir, *, figures, writers, argv, extra, json_rows) -> d
     paths = {}
     rows = result.rows
     small = len(rows) <= SMALL_RUN if json_rows is None else bool(json_rows)
-    table = tables.to_table(rows)  # the metric list from the columns' types: one pass over the rows, not one per column
+    table = _journaled_table(result, rows)
+    if table is None:
+        table = tables.to_table(rows)  # the metric list from the columns' types: one pass over the rows, not one per column
     metrics = tables.metrics(table)
     paths[tables.FILE] = tables.write_table(out / tables.FILE, table)
     if small:
@@ -165,6 +167,17 @@ def _save_run(result, out_dir, *, figures, writers, argv, extra, json_rows) -> d
 
         remove(journal)
     return paths
+
+
+def _journaled_table(result, rows: list):
+    """The run's table from the columns its journal converted chunk by chunk while it ran
+    (:func:`pf_gym.bench.run.journal.table_of`), or ``None``: then the rows are converted here."""
+    journal = getattr(result, "journal", None)
+    if journal is None:
+        return None
+    from pf_gym.bench.run.journal import table_of
+
+    return table_of(journal, rows)
 
 
 # ----------------------------------------------------------------------------------------------------

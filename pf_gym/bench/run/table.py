@@ -24,10 +24,13 @@ directly (``docs/scale-out-data.md``); :func:`read_rows` / :func:`pf_gym.bench.l
 from __future__ import annotations
 
 import json
+import math
 import os
 import secrets
 from operator import itemgetter, methodcaller
 from pathlib import Path
+
+import numpy as np
 
 #: the file of a results folder holding its episodes
 FILE = "episodes.parquet"
@@ -101,7 +104,8 @@ SAMPLE = 256
 
 
 def _fast_columns(pa, rows: list, cols: list):
-    """The columns of :func:`to_table` in one conversion of the rows to an arrow struct array, or ``None``.
+    """The columns of :func:`to_table` in one conversion of the rows (the dicts themselves) to an arrow struct array,
+    or ``None``.
 
     The types come from :func:`_column` on a sample of the rows; a column null in the sample is a float when
     :data:`~pf_gym.bench.run.results.INFO` catalogues it (a metric) -- otherwise, or when a value does not fit
@@ -119,25 +123,29 @@ def _fast_columns(pa, rows: list, cols: list):
         if is_json or (arr.type == pa.null() and k not in INFO):
             return None
         types.append(pa.float64() if arr.type == pa.null() else arr.type)
-    get = itemgetter(*cols)
-    n = len(cols)
-    tuples = [get(r) if len(r) == n and "trajectory" not in r else tuple(r.get(k) for k in cols) for r in rows]
-    try:
-        struct = pa.array(tuples, type=pa.struct([pa.field(k, t) for k, t in zip(cols, types)]), from_pandas=True)
-    except (pa.ArrowInvalid, pa.ArrowTypeError, OverflowError, TypeError, ValueError):
+    try:  # arrow reads each dict by the struct's field names: a missing key is null, other keys are left out
+        struct = pa.array(rows, type=pa.struct([pa.field(k, t) for k, t in zip(cols, types)]), from_pandas=True)
+    except (pa.ArrowInvalid, pa.ArrowTypeError, OverflowError, TypeError, ValueError, KeyError):
         return None
     import pyarrow.compute as pc
 
     out = []
     for k, t, arr in zip(cols, types, struct.flatten()):
-        if t in (pa.int64(), pa.bool_()):
+        if t in (pa.int64(), pa.bool_()):  # arrow would take 1.5 for an integer (as 1) and True for a float
             want = int if t == pa.int64() else bool
             if not set(map(type, map(methodcaller("get", k), rows))) <= {want, type(None)}:
                 return None
-        if t == pa.float64() and arr.null_count < len(arr):
+        if t == pa.float64() and arr.null_count < len(arr) and _may_hold_inf(arr):
             arr = pc.if_else(pc.is_finite(arr), arr, pa.scalar(None, pa.float64()))
         out.append(arr)
     return out
+
+
+def _may_hold_inf(arr) -> bool:
+    """Whether a float64 array (NaN already null) may hold ±inf: its value buffer read as it is, without a compute
+    call per column (a null slot's bytes may be anything: then the exact check runs)."""
+    values = np.frombuffer(arr.buffers()[1], dtype=np.float64, count=len(arr) + arr.offset)[arr.offset :]
+    return bool(np.isinf(values).any())
 
 
 def metrics_of(names: list) -> list[dict]:
@@ -169,6 +177,18 @@ def to_table(rows: list, metrics: list | None = None):
             arrays.append(arr)
             if is_json:
                 json_cols.add(k)
+    ncols = len(cols)
+    absent = None
+    sizes = [len(r) - ("trajectory" in r) for r in rows]
+    if any(n != ncols for n in sizes):
+        absent = pa.array(
+            [None if n == ncols else ",".join(k for k in cols if k not in r) or None for n, r in zip(sizes, rows)], pa.string()
+        )
+    return _assemble(pa, cols, arrays, json_cols, absent, metrics)
+
+
+def _assemble(pa, cols: list, arrays: list, json_cols: set, absent, metrics: list | None):
+    """The table of :func:`to_table` from its columns: field metadata, the :data:`ABSENT` column, the schema's."""
     if metrics is None:
         numeric = (pa.bool_(), pa.int64(), pa.float64())
         metrics = metrics_of([k for k, a in zip(cols, arrays) if a.type in numeric])
@@ -183,14 +203,51 @@ def to_table(rows: list, metrics: list | None = None):
         if k in json_cols:
             meta["encoding"] = "json"
         fields.append(pa.field(k, arr.type, metadata=meta or None))
-    ncols = len(cols)
-    if any(len(r) != ncols for r in rows):
-        absent = [None if len(r) == ncols else ",".join(k for k in cols if k not in r) or None for r in rows]
-        if any(a is not None for a in absent):
-            arrays.append(pa.array(absent, pa.string()))
-            fields.append(pa.field(ABSENT, pa.string()))
+    arrays = list(arrays)
+    if absent is not None and absent.null_count < len(absent):
+        arrays.append(absent)
+        fields.append(pa.field(ABSENT, pa.string()))
     meta = {META_KEY: json.dumps({"format": FORMAT, "metrics": metrics}, ensure_ascii=False).encode("utf-8")}
     return pa.Table.from_arrays(arrays, schema=pa.schema(fields, metadata=meta))
+
+
+def combine(chunks: list):
+    """The tables of one run's chunks (each made by :func:`to_table`, in the order their rows should come) as one
+    table, typed and described as :func:`to_table` of all their rows would be; ``None`` when the chunks' columns
+    differ in names, order or kind (a chunk of error rows has no metrics; a JSON column): then convert the rows.
+
+    A column of nothing but nulls in one chunk takes the others' type; integers beside floats become floats (as
+    ``to_table`` types a column holding both). No row is copied into Python objects: the columns are concatenated.
+    """
+    pa = _pa()
+    if not chunks:
+        return None
+    names = [n for n in chunks[0].column_names if n != ABSENT]
+    types: dict = {}
+    for t in chunks:
+        if [n for n in t.column_names if n != ABSENT] != names:
+            return None
+        for n in names:
+            f = t.schema.field(n)
+            if (f.metadata or {}).get(b"encoding") == b"json":
+                return None
+            prev = types.get(n)
+            if prev is None or prev == pa.null():
+                types[n] = f.type
+            elif f.type not in (pa.null(), prev):
+                if {prev, f.type} != {pa.int64(), pa.float64()}:
+                    return None
+                types[n] = pa.float64()
+    arrays = [pa.chunked_array([a for t in chunks for a in t.column(n).cast(types[n]).chunks], types[n]) for n in names]
+    absent = pa.chunked_array(
+        [
+            a
+            for t in chunks
+            for a in (t.column(ABSENT).chunks if ABSENT in t.column_names else [pa.nulls(t.num_rows, pa.string())])
+        ],
+        pa.string(),
+    )
+    return _assemble(pa, names, arrays, set(), absent, None)
 
 
 def metrics(table) -> list[dict]:
@@ -198,28 +255,54 @@ def metrics(table) -> list[dict]:
     return json.loads((table.schema.metadata or {}).get(META_KEY, b"{}")).get("metrics", [])
 
 
-def _write_options(table) -> dict:
+#: the largest dictionary of a float column (bytes; Parquet's default dictionary page: a larger one falls back to plain)
+DICTIONARY_LIMIT = 1 << 20
+
+
+def _dictionary_pays(col) -> bool:
+    """A float column is dictionary-encoded when its dictionary (8 bytes a distinct value) and the bit-packed indices
+    take less than the ≈ 7 bytes a full-precision double costs after byte-stream-split and zstd: an episode's duration
+    (a whole number of periods), θ̇ at the end, a constant. Measured by ``experiments/bench_rows.py``."""
+    import pyarrow.compute as pc
+
+    n = len(col) - col.null_count
+    d = pc.count_distinct(col).as_py() if n else 0
+    if not n or 8 * d > DICTIONARY_LIMIT:
+        return False
+    return 8 * d + n * max(1, math.ceil(math.log2(d + 1))) / 8 < 6 * n
+
+
+def _write_options(table, dictionary: bool = True) -> dict:
+    """Per column: text and few-valued floats dictionary-encoded; other floats byte-stream-split (their bytes grouped
+    by significance, which zstd compresses better than interleaved doubles); integers delta-encoded (the index and
+    the seeds of a run climb by one: almost nothing on disk)."""
     pa = _pa()
-    floats = [f.name for f in table.schema if pa.types.is_floating(f.type)]
     text = [f.name for f in table.schema if f.type == pa.string()]
+    floats = [f.name for f in table.schema if pa.types.is_floating(f.type)]
+    few = [k for k in floats if dictionary and _dictionary_pays(table.column(k))]
+    encoding = {k: "BYTE_STREAM_SPLIT" for k in floats if k not in few}
+    encoding.update({f.name: "DELTA_BINARY_PACKED" for f in table.schema if pa.types.is_integer(f.type)})
     return {
         "compression": COMPRESSION,
         "compression_level": COMPRESSION_LEVEL,
-        "use_dictionary": text or False,
-        "use_byte_stream_split": floats or False,
+        "use_dictionary": text + few or False,
+        **({"column_encoding": encoding} if encoding else {}),
         "write_statistics": True,
     }
 
 
-def write_table(path, table) -> Path:
-    """``table`` as a Parquet file at ``path``, written to a temporary name in its folder and renamed over it."""
+def write_table(path, table, dictionary: bool = True) -> Path:
+    """``table`` as a Parquet file at ``path``, written to a temporary name in its folder and renamed over it.
+
+    ``dictionary=False``: no float column dictionary-encoded (no count of their distinct values: the journal's parts,
+    which live until the run is saved)."""
     import pyarrow.parquet as pq
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.parent / f".{path.name}.{secrets.token_hex(6)}.tmp"
     try:
-        pq.write_table(table, tmp, **_write_options(table))
+        pq.write_table(table, tmp, **_write_options(table, dictionary))
         with open(tmp, "rb") as f:
             os.fsync(f.fileno())
         os.replace(tmp, path)
@@ -269,10 +352,15 @@ def table_rows(table) -> list[dict]:
         f = table.schema.field(n)
         vals = table.column(n).to_pylist()
         if (f.metadata or {}).get(b"encoding") == b"json":
-            vals = [None if v is None else json.loads(v) for v in vals]
+            try:
+                vals = [None if v is None else json.loads(v) for v in vals]
+            except (TypeError, ValueError) as e:
+                raise ValueError(f"column {n!r} is marked JSON but holds a value that is not: {e}") from None
         cols[n] = vals
     rows = [dict(zip(names, vs)) for vs in zip(*(cols[n] for n in names))] if names else [{} for _ in range(table.num_rows)]
     if ABSENT in table.column_names:
+        if table.schema.field(ABSENT).type != _pa().string():
+            raise ValueError(f"column {ABSENT!r} must be text (the names a row lacks), got {table.schema.field(ABSENT).type}")
         for r, a in zip(rows, table.column(ABSENT).to_pylist()):
             if a:
                 for k in a.split(","):
@@ -281,8 +369,14 @@ def table_rows(table) -> list[dict]:
 
 
 def read_rows(path) -> list[dict]:
-    """The rows of the Parquet file at ``path`` (or of folder ``path``'s :data:`FILE`) as dicts."""
-    return table_rows(read_table(path))
+    """The rows of the Parquet file at ``path`` (or of folder ``path``'s :data:`FILE`) as dicts; ``ValueError``
+    naming the file and the column when it is not a table :func:`to_table` wrote."""
+    path = Path(path)
+    table = read_table(path)
+    try:
+        return table_rows(table)
+    except ValueError as e:
+        raise ValueError(f"{str(path / FILE if path.is_dir() else path)!r}: {e}") from None
 
 
 def concat(tables: list):
