@@ -1,105 +1,148 @@
 """The episodes table at scale: bytes per episode on disk, seconds to write 10⁶ rows, seconds for the basin map.
 
-Synthetic rows shaped like ``pf-gym montecarlo``'s (the labels, ``start_*``, every metric of
-:data:`pf_gym.bench.run.results.INFO` a montecarlo row carries, random full-precision floats: the hard case for
-compression), then optionally a real montecarlo run's folder (``--real OUT``: its ``episodes.parquet`` and its
-``results.json``, and the basin map from its rows).
+Synthetic rows shaped like ``pf-gym montecarlo``'s (:func:`pf_gym.bench.speed.storage.synthetic_rows`: its labels,
+``start_*`` and every metric a montecarlo row carries, random full-precision floats: the hard case for compression),
+written the two ways a run can write them:
 
-    PYTHONPATH=$PWD NUMBA_NUM_THREADS=1 python experiments/bench_rows.py --rows 1000000
-    PYTHONPATH=$PWD NUMBA_NUM_THREADS=1 python experiments/bench_rows.py --rows 100000 --real runs/mc10k
+* from the rows alone: every dict converted at the end (:func:`pf_gym.bench.run.table.to_table`), then Parquet;
+* the way a CLI run does: the journal converts and writes each chunk as it arrives
+  (:class:`pf_gym.bench.run.journal.Journal`, chunks of 1000 rows), and at the end ``save_run`` concatenates the
+  chunks' columns (:func:`pf_gym.bench.run.journal.table_of`) and writes ``episodes.parquet``.
 
-Prints one line per measure; run it with ``taskset -c 0`` for "one core".
+Then optionally a real montecarlo run's folder (``--real OUT``): its ``episodes.parquet`` as stored and as today's
+code writes it, the run's files against the same run in the format before the table (results.json holding every row),
+and the basin map from its rows.
+
+    PYTHONPATH=$PWD NUMBA_NUM_THREADS=1 taskset -c 0 python experiments/bench_rows.py --rows 1000000
+    PYTHONPATH=$PWD NUMBA_NUM_THREADS=1 taskset -c 0 python experiments/bench_rows.py --rows 100000 --real runs/mc20k
+
+Prints one line per measure; ``taskset -c 0`` for "one core".
 """
 
 from __future__ import annotations
 
 import argparse
+import io
 import json
-import math
 import os
 import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
 
-#: the metric columns of a montecarlo row without disturbances (the windowed ones are null there)
-NULL_WITHOUT_DISTURBANCE = ("_disturbed", "_window", "_after", "window_duration")
-
-
-def synthetic_rows(n: int, seed: int = 0) -> list[dict]:
-    from pf_gym.bench.run.results import INFO
-
-    rng = np.random.default_rng(seed)
-    metrics = [k for k in INFO if k not in ("index", "seed", "failed", "arrived") and not k.startswith("start_")]
-    nulls = [k for k in metrics if any(s in k for s in NULL_WITHOUT_DISTURBANCE)]
-    values = rng.random((n, len(metrics))) * 10.0
-    start = rng.random((n, 4))
-    ok = rng.random(n) < 0.97
-    rows = []
-    for i in range(n):
-        v = values[i].tolist()
-        r = {
-            "index": i,
-            "scenario": "montecarlo",
-            "variant": "pose-following",
-            "start": "random",
-            "seed": 1_000_000 + i,
-            "status": "converged" if ok[i] else "timeout",
-            "failed": not ok[i],
-            "arrived": False,
-            "failure": None if ok[i] else "timeout",
-            "start_theta": float(start[i, 0]),
-            "start_position_error": float(start[i, 1]),
-            "start_attitude_error": float(start[i, 2] * math.pi),
-            "start_qe_scalar": float(start[i, 3] * 2 - 1),
-            "start_distance": float(start[i, 1] * 3.0),
-        }
-        r.update(zip(metrics, v))
-        for k in nulls:
-            r[k] = None
-        rows.append(r)
-    return rows
+def cpu() -> float:
+    return time.process_time()
 
 
-def measure_table(rows: list, folder: Path, label: str) -> None:
+def measure_from_rows(rows: list, folder: Path, label: str) -> None:
     from pf_gym.bench.run import table as T
 
     n = len(rows)
-    T.to_table(rows[:10])  # imports pyarrow (not counted)
-    t0, c0 = time.perf_counter(), time.process_time()
-    tab = T.to_table(rows)  # what save_run does: rows -> arrow (the metric list from the columns' types) -> parquet
-    t1, c1 = time.perf_counter(), time.process_time()
+    T.to_table(rows[:2000])  # imports pyarrow, first conversion (not counted)
+    t0, c0 = time.perf_counter(), cpu()
+    tab = T.to_table(rows)
+    c1 = cpu()
     path = T.write_table(folder / T.FILE, tab)
-    t2, c2 = time.perf_counter(), time.process_time()
+    t2, c2 = time.perf_counter(), cpu()
     size = path.stat().st_size
-    print(f"{label}: {n} rows x {tab.num_columns} columns")
-    print(f"{label}: on disk {size} bytes = {size / n:.1f} bytes/episode (target <= 200)")
+    print(f"{label}: {n} rows x {tab.num_columns} columns; on disk {size / n:.1f} bytes/episode (target <= 200)")
     print(
-        f"{label}: write {c2 - c0:.2f} s CPU, {t2 - t0:.2f} s wall (rows->arrow {c1 - c0:.2f} s CPU, parquet {c2 - c1:.2f} s CPU); "
-        f"{(c2 - c0) / n * 1e6:.2f} us CPU/row (target: 10^6 rows <= 5 s on one core)"
+        f"{label}, from the rows alone: {c2 - c0:.2f} s CPU, {t2 - t0:.2f} s wall "
+        f"(dicts -> arrow {c1 - c0:.2f} s, Parquet {c2 - c1:.2f} s); {(c2 - c0) / n * 1e6:.2f} us CPU/row"
     )
-    t0 = time.perf_counter()
-    back = T.read_table(path)
-    t1 = time.perf_counter()
-    print(f"{label}: read back as arrow {t1 - t0:.2f} s; {back.num_rows} rows")
+    float32_size(tab, label)
     js = json.dumps(rows[: min(n, 20000)], indent=2)
     print(f"{label}: the same rows as results.json's indented JSON: {len(js) / min(n, 20000):.0f} bytes/episode")
 
 
-def measure_basin(rows_or_table, label: str, radius: float = 3.0) -> None:
+def measure_journal(rows: list, folder: Path, label: str, chunk: int = 1000) -> None:
+    from pf_gym.bench.run import journal as J
+    from pf_gym.bench.run import table as T
+    from pf_gym.bench.speed.storage import SyntheticChunk
+
+    n = len(rows)
+    t0, c0 = time.perf_counter(), cpu()
+    log = J.Journal(folder / J.FILE, {})
+    for k, lo in enumerate(range(0, n, chunk)):
+        log.append(SyntheticChunk(k, rows[lo : lo + chunk]))
+    log.close()
+    t1, c1 = time.perf_counter(), cpu()
+    tab = J.table_of(folder / J.FILE, rows)
+    c2 = cpu()
+    path = T.write_table(folder / "journaled.parquet", tab)
+    t3, c3 = time.perf_counter(), cpu()
+    print(
+        f"{label}, journal while running: {c1 - c0:.2f} s CPU, {t1 - t0:.2f} s wall for {n // chunk} chunks "
+        f"({(c1 - c0) / n * 1e6:.2f} us CPU/row: dicts -> arrow -> part file, synced)"
+    )
+    print(
+        f"{label}, end of run from the journal's columns: {c3 - c1:.2f} s CPU, {t3 - t1:.2f} s wall "
+        f"(checks + concatenation {c2 - c1:.2f} s, Parquet {c3 - c2:.2f} s) (target: 10^6 rows <= 5 s on one core); "
+        f"{path.stat().st_size / n:.1f} bytes/episode"
+    )
+    print(f"{label}, head-node CPU in all (journal + end): {(c1 - c0) + (c3 - c1):.2f} s")
+
+
+def float32_size(tab, label: str) -> None:
+    """What the floats would take as float32: not written, since ``pf-gym rerun`` compares every number bit for bit."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from pf_gym.bench.run import table as T
+
+    cols = [c.cast(pa.float32()) if pa.types.is_floating(c.type) else c for c in tab.columns]
+    t32 = pa.Table.from_arrays(cols, names=tab.column_names)
+    buf = io.BytesIO()
+    pq.write_table(t32, buf, **T._write_options(t32))
+    print(
+        f"{label}: the floats as float32 would take {len(buf.getvalue()) / tab.num_rows:.1f} bytes/episode "
+        "(not done: rerun compares every number bit for bit)"
+    )
+
+
+def measure_basin(table, label: str, radius: float = 3.0) -> None:
     from pf_gym.bench.montecarlo.basin import bin_map
 
-    if "start_distance" not in getattr(rows_or_table, "column_names", ()):
+    if "start_distance" not in table.column_names:
         print(f"{label}: the rows hold no start_distance: the map would draw every start again (about 0.7 ms each)")
         return
-    t0, c0 = time.perf_counter(), time.process_time()
-    data = bin_map(rows_or_table, radius=radius)
-    t1, c1 = time.perf_counter(), time.process_time()
+    t0, c0 = time.perf_counter(), cpu()
+    data = bin_map(table, radius=radius)
+    t1, c1 = time.perf_counter(), cpu()
     print(
         f"{label}: basin map of {data['starts']} starts binned in {c1 - c0:.2f} s CPU, {t1 - t0:.2f} s wall "
         "(target: 10^6 starts <= 10 s)"
     )
+
+
+def measure_real(folder: Path) -> None:
+    """A real run's files today against the same run before the table (results.json with every row, indented)."""
+    from pf_gym.bench.run import files as fio
+    from pf_gym.bench.run import table as T
+    from pf_gym.bench.run.results import write_results_json
+
+    rows = T.load_rows(folder)
+    n = len(rows)
+    stored = (folder / T.FILE).stat().st_size
+    doc = json.loads((folder / "results.json").read_text(encoding="utf-8"))
+    others = sum(p.stat().st_size for p in folder.rglob("*") if p.is_file() and p.name not in (T.FILE, "results.json"))
+    with tempfile.TemporaryDirectory() as d:
+        d = Path(d)
+        measure_from_rows(rows, d, "real")
+        today = (d / T.FILE).stat().st_size
+        header = write_results_json(d / "results.json", doc).read_bytes()  # as save_run writes it today
+        old = json.dumps(fio.jsonable({**doc, "rows": rows}), indent=2, ensure_ascii=False) + "\n"  # io.write_json
+    new_files = today + len(header) + others
+    old_files = len(old.encode()) + others
+    print(f"real: {n} rows; {T.FILE} as stored {stored / n:.1f} bytes/episode, as written today {today / n:.1f}")
+    print(
+        f"real: the run's files {new_files / 1e6:.2f} MB ({new_files / n:.0f} bytes/episode: the table, results.json "
+        f"{len(header) / 1e3:.0f} kB, the rest {others / 1e3:.0f} kB); before the table (every row in "
+        f"results.json) {old_files / 1e6:.2f} MB ({old_files / n:.0f} bytes/episode): {old_files / new_files:.1f}x smaller "
+        "(target >= 10x)"
+    )
+    print(f"real: against the issue's 2.9 kB/episode of results.json: {2900 * n / new_files:.1f}x smaller")
+    measure_basin(T.read_table(folder / T.FILE), "real")
 
 
 def main() -> None:
@@ -108,24 +151,21 @@ def main() -> None:
     ap.add_argument("--real", type=Path, help="a montecarlo results folder to measure too")
     args = ap.parse_args()
     print(f"load average {os.getloadavg()[0]:.2f} (1 min) on {os.cpu_count()} CPUs; affinity {sorted(os.sched_getaffinity(0))}")
-    t0 = time.perf_counter()
-    rows = synthetic_rows(args.rows)
-    print(f"synthetic: {args.rows} rows made in {time.perf_counter() - t0:.2f} s (not counted)")
-    with tempfile.TemporaryDirectory() as d:
-        measure_table(rows, Path(d), "synthetic")
-        from pf_gym.bench.run import table as T
+    from pf_gym.bench.run import table as T
+    from pf_gym.bench.speed.storage import synthetic_rows
 
-        measure_basin(T.read_table(Path(d) / T.FILE), "synthetic")
-    if args.real:
-        from pf_gym.bench.run import table as T
-
-        real = T.load_rows(args.real)
-        size = (args.real / T.FILE).stat().st_size
-        js = (args.real / "results.json").stat().st_size
-        print(f"real: {len(real)} rows; {T.FILE} {size} bytes = {size / len(real):.1f} bytes/episode; results.json {js} bytes")
+    if args.rows:
+        t0 = time.perf_counter()
+        rows = synthetic_rows(args.rows)
+        print(f"synthetic: {args.rows} rows made in {time.perf_counter() - t0:.2f} s (not counted)")
         with tempfile.TemporaryDirectory() as d:
-            measure_table(real, Path(d), "real")
-        measure_basin(T.read_table(args.real / T.FILE), "real")
+            measure_from_rows(rows, Path(d), "synthetic")
+            measure_journal(rows, Path(d), "synthetic")
+            measure_basin(T.read_table(Path(d) / T.FILE), "synthetic")
+        del rows
+    if args.real:
+        measure_real(args.real)
+    print(f"load average {os.getloadavg()[0]:.2f} (1 min) at the end")
 
 
 if __name__ == "__main__":

@@ -20,6 +20,7 @@ re-runnable, and every file is written.
 
 from __future__ import annotations
 
+import re
 import warnings
 from pathlib import Path
 
@@ -150,7 +151,7 @@ def _save_run(result, out_dir, *, figures, writers, argv, extra, json_rows) -> d
     }
     if extra:
         doc.update(extra)
-    paths["results.json"] = io.write_json(out / "results.json", doc)
+    paths["results.json"] = write_results_json(out / "results.json", doc)
     paths["metrics.md"] = io.atomic_write_text(out / "metrics.md", metrics_markdown(result))
     if result.trajectories:
         paths["trajectories.npz"] = io.write_trajectories(out / "trajectories.npz", result.trajectories)
@@ -167,6 +168,25 @@ def _save_run(result, out_dir, *, figures, writers, argv, extra, json_rows) -> d
 
         remove(journal)
     return paths
+
+
+#: a JSON array of integers laid out one per line (json.dumps(indent=2)); a raw newline is never inside a JSON string
+_INT_ARRAY = re.compile(r"\[\s*-?\d+(?:,\s*-?\d+)*\s*\]")
+
+
+def _one_line(m) -> str:
+    text = m.group(0)
+    if "\n" not in text:
+        return text
+    return "[" + ", ".join(x.strip() for x in text[1:-1].split(",")) + "]"
+
+
+def write_results_json(path, doc: dict) -> Path:
+    """``results.json``: indented JSON, an array of integers (the seeds: one per episode) on one line."""
+    import json
+
+    text = json.dumps(io.jsonable(doc), indent=2, ensure_ascii=False) + "\n"
+    return io.atomic_write_text(path, _INT_ARRAY.sub(_one_line, text))
 
 
 def _journaled_table(result, rows: list):

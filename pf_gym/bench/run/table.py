@@ -99,7 +99,8 @@ def _transpose(rows: list, cols: list) -> list:
     return [list(c) for c in zip(*tuples)] if tuples else [[] for _ in cols]
 
 
-#: rows at the start and at the end of a run whose types :func:`_fast_columns` takes for the whole column
+#: rows at the start and at the end of a run (at most; a sixteenth of a smaller one) whose types
+#: :func:`_fast_columns` takes for the whole column
 SAMPLE = 256
 
 
@@ -114,15 +115,27 @@ def _fast_columns(pa, rows: list, cols: list):
     """
     from pf_gym.bench.run.results import INFO
 
-    if len(rows) <= 2 * SAMPLE or len(cols) < 2:
+    m = min(SAMPLE, max(32, len(rows) // 16))  # a journal's chunk of 1000 rows: 62 at each end
+    if len(rows) <= 2 * m or len(cols) < 2:
         return None
-    sample = rows[:SAMPLE] + rows[-SAMPLE:]
+    sample = rows[:m] + rows[-m:]
     types = []
     for k, values in zip(cols, _transpose(sample, cols)):
-        arr, is_json = _column(pa, values)
-        if is_json or (arr.type == pa.null() and k not in INFO):
+        try:  # the type alone, as _column would give it (no compute call per column)
+            t = pa.array(values, from_pandas=True).type
+        except (pa.ArrowInvalid, pa.ArrowTypeError, OverflowError):
             return None
-        types.append(pa.float64() if arr.type == pa.null() else arr.type)
+        if pa.types.is_floating(t):
+            t = pa.float64()
+        elif pa.types.is_integer(t):
+            t = pa.int64()
+        elif pa.types.is_large_string(t):
+            t = pa.string()
+        elif t == pa.null() and k in INFO:
+            t = pa.float64()
+        elif t not in (pa.bool_(), pa.string()):
+            return None  # a JSON column (lists, dicts), or a column null in the sample that is not a metric
+        types.append(t)
     try:  # arrow reads each dict by the struct's field names: a missing key is null, other keys are left out
         struct = pa.array(rows, type=pa.struct([pa.field(k, t) for k, t in zip(cols, types)]), from_pandas=True)
     except (pa.ArrowInvalid, pa.ArrowTypeError, OverflowError, TypeError, ValueError, KeyError):

@@ -18,7 +18,8 @@ counts them):
   the controller's own ``predict`` (target ≤ 5 µs), the batched built-in in the
   harness, and the extra cost of a Python disturbance callable;
 
-the cost of one body-step by phase (:mod:`pf_gym.bench.speed.throughput`: RK4,
+the episodes table at scale (:mod:`pf_gym.bench.speed.storage`: bytes per episode, seconds to write 10⁶ rows
+while a run goes and at its end, against the targets); the cost of one body-step by phase (:mod:`pf_gym.bench.speed.throughput`: RK4,
 reference table, error, the rest of the step, vector-env bookkeeping, metrics,
 controller) and its ratio to RK4 alone; and each rate divided by
 Pendulum-v1's, with the project's speed targets. Every
@@ -79,6 +80,8 @@ class Args:
     """exit with status 1 if a target is missed"""
     quick: bool = False
     """a fast smoke run: only the sizes <= 1024; 0.25 s blocks; 2 repeats"""
+    storage_rows: int | None = None
+    """rows of the episodes-table rows (:mod:`pf_gym.bench.speed.storage`); None: 10⁶, 10⁵ for a smoke run; 0: skip"""
 
 
 @dataclass
@@ -115,6 +118,12 @@ def parse_args(argv=None) -> Args:
     ap.add_argument("--json", default=None, help="write the results to this JSON file")
     ap.add_argument("--check", action="store_true", help="exit with status 1 if a target is missed")
     ap.add_argument("--quick", action="store_true", help="smoke run: sizes <= 1024 only, 0.25 s blocks, 2 repeats")
+    ap.add_argument(
+        "--storage-rows",
+        type=int,
+        default=None,
+        help="rows the episodes table is written with (default 10^6; 10^5 with --quick or blocks under 0.25 s; 0 skips it)",
+    )
     ns = ap.parse_args(argv)
     try:
         sizes = tuple(int(s) for s in ns.sizes.split(",") if s.strip())
@@ -128,6 +137,8 @@ def parse_args(argv=None) -> Args:
         ap.error("--sizes must be integers >= 1")
     if not 0 < seconds <= MAX_SECONDS:
         ap.error(f"--seconds must be a number in (0, {MAX_SECONDS:g}] (timed seconds per block), got {ns.seconds!r}")
+    if ns.storage_rows is not None and not 0 <= ns.storage_rows <= 10_000_000:
+        ap.error(f"--storage-rows must be an integer in [0, 10^7], got {ns.storage_rows}")
     if repeats < 1 or (ns.steps is not None and ns.steps < 1) or ns.threads < 1:
         ap.error(f"--repeats, --steps and --threads must be >= 1, got {repeats}, {ns.steps} and {ns.threads}")
     _check_names(ap, ns)
@@ -142,6 +153,7 @@ def parse_args(argv=None) -> Args:
         json=ns.json,
         check=ns.check,
         quick=ns.quick,
+        storage_rows=ns.storage_rows if ns.storage_rows is not None else (100_000 if ns.quick or seconds < 0.25 else 1_000_000),
     )
 
 
@@ -358,6 +370,14 @@ def run(args: Args, out=None) -> tuple[dict, list[Row]]:
     phases = phase_rows(n_phase, repeats=args.repeats, reference=args.reference)
     print_phases(phases, out, n_phase)
     info["phases"] = {"n": n_phase, "rows": [asdict(r) for r in phases]}
+
+    n_rows = 1_000_000 if args.storage_rows is None else args.storage_rows
+    if n_rows:
+        from pf_gym.bench.speed.storage import print_storage, storage_rows
+
+        storage = storage_rows(n_rows, dict_rows=min(20_000, max(1_000, n_rows // 10)))
+        print_storage(storage, out, n_rows)
+        info["storage"] = {"rows": n_rows, "measures": [asdict(r) for r in storage]}
     return info, rows
 
 
@@ -366,12 +386,13 @@ def main(argv=None) -> int:
     args = parse_args(argv)
     info, rows = run(args)
     missed = [r for r in rows if r.ok is False] + [Row(h["case"], h["n"], 0.0) for h in info["harness"] if h["ok"] is False]
+    missed += [Row(m["measure"], None, 0.0) for m in info.get("storage", {}).get("measures", []) if m["ok"] is False]
     if args.json:
         from pf_gym.bench.run.files import write_json
 
         write_json(args.json, {"machine": info, "args": asdict(args), "rows": [asdict(r) for r in rows]})
     if missed:
-        print(f"{len(missed)} target(s) missed: " + "; ".join(f"{r.case} N={r.n}" for r in missed))
+        print(f"{len(missed)} target(s) missed: " + "; ".join(r.case + ("" if r.n is None else f" N={r.n}") for r in missed))
     return 1 if (args.check and missed) else 0
 
 
