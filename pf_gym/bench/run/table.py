@@ -268,21 +268,25 @@ def metrics(table) -> list[dict]:
     return json.loads((table.schema.metadata or {}).get(META_KEY, b"{}")).get("metrics", [])
 
 
-#: the largest dictionary of a float column (bytes; Parquet's default dictionary page: a larger one falls back to plain)
-DICTIONARY_LIMIT = 1 << 20
+#: values at the start of a float column whose distinct count decides its encoding (:func:`_dictionary_pays`)
+PROBE = 4096
 
 
 def _dictionary_pays(col) -> bool:
     """A float column is dictionary-encoded when its dictionary (8 bytes a distinct value) and the bit-packed indices
     take less than the ≈ 7 bytes a full-precision double costs after byte-stream-split and zstd: an episode's duration
-    (a whole number of periods), θ̇ at the end, a constant. Measured by ``experiments/bench_rows.py``."""
+    (a whole number of periods), θ̇ at the end, a constant. Judged on the column's first :data:`PROBE` values (a
+    count of a whole column of 10⁶ doubles would cost more than writing it); a column that turns out to have more
+    distinct values than a dictionary page holds falls back to plain encoding there (Parquet's rule): larger, never
+    wrong. Measured by ``experiments/bench_rows.py``."""
     import pyarrow.compute as pc
 
-    n = len(col) - col.null_count
-    d = pc.count_distinct(col).as_py() if n else 0
-    if not n or 8 * d > DICTIONARY_LIMIT:
+    head = col.slice(0, PROBE)
+    m = len(head) - head.null_count
+    if not m:
         return False
-    return 8 * d + n * max(1, math.ceil(math.log2(d + 1))) / 8 < 6 * n
+    d = pc.count_distinct(head).as_py()
+    return 8 * d + m * max(1, math.ceil(math.log2(d + 1))) / 8 < 6 * m
 
 
 def _write_options(table, dictionary: bool = True) -> dict:
