@@ -251,7 +251,13 @@ def combine(chunks: list):
                 if {prev, f.type} != {pa.int64(), pa.float64()}:
                     return None
                 types[n] = pa.float64()
-    arrays = [pa.chunked_array([a for t in chunks for a in t.column(n).cast(types[n]).chunks], types[n]) for n in names]
+
+    def pieces(n):
+        for t in chunks:
+            col = t.column(n)
+            yield from (col if col.type == types[n] else col.cast(types[n])).chunks
+
+    arrays = [pa.chunked_array(list(pieces(n)), types[n]) for n in names]
     absent = pa.chunked_array(
         [
             a
