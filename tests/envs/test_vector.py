@@ -315,7 +315,21 @@ def test_speed_benchmark_reports_every_row(tmp_path, capsys):
     from pf_gym.bench.speed import throughput as speed
 
     out = tmp_path / "speed.json"
-    assert speed.main(["--sizes", "1,3", "--seconds", "0.02", "--repeats", "1", "--reference", "sine", "--json", str(out)]) == 0
+    argv = [
+        "--sizes",
+        "1,3",
+        "--seconds",
+        "0.02",
+        "--repeats",
+        "1",
+        "--reference",
+        "sine",
+        "--storage-rows",
+        "0",
+        "--json",
+        str(out),
+    ]
+    assert speed.main(argv) == 0
     rows = json.loads(out.read_text())["rows"]
     cases = [(r["case"], r["n"]) for r in rows]
     assert cases == [
