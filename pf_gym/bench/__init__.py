@@ -22,8 +22,8 @@ imports its own study. The studies that own sections of a scenario file (the pap
 """
 
 from pf_gym.bench import paper, tune  # noqa: F401 - they register their scenario-file sections with the core
+from pf_gym.bench.run.journal import load_rows
 from pf_gym.bench.run.runner import run_scenario
 from pf_gym.bench.run.scenario import Scenario, load_scenario
-from pf_gym.bench.run.table import load_rows
 
 __all__ = ["Scenario", "load_rows", "load_scenario", "run_scenario"]

@@ -39,6 +39,8 @@ from pathlib import Path
 from pf_gym.bench.run import files as io
 from pf_gym.bench.run import signals
 from pf_gym.bench.run import table as tables
+from pf_gym.bench.run.columns import ROW_FIELDS
+from pf_gym.bench.run.table import check_doc
 
 FILE = "episodes.jsonl"
 #: the folder of the chunks' Parquet files, next to :data:`FILE`
@@ -224,8 +226,6 @@ def _check_chunk(c: dict, where: str) -> None:
 
 
 def _check_rows(rows: list, where: str) -> None:
-    from pf_gym.bench.run.rerun import ROW_FIELDS
-
     for i, r in enumerate(rows):
         for k, kind in ROW_FIELDS.items():
             v = r.get(k)
@@ -250,8 +250,6 @@ def read(path) -> dict:
     docstring). A row index met twice keeps the first (never happens in a journal pf_gym wrote: each chunk is
     delivered once).
     """
-    from pf_gym.bench.run.rerun import check_doc
-
     path = Path(path)
     if path.is_dir():
         path = path / FILE
@@ -288,3 +286,26 @@ def read(path) -> dict:
         doc["montecarlo"] = {"criteria": {"pose_tolerance": pos, "theta_dot_tolerance": td, "before": "theta_f"}}
     check_doc(doc, str(path))  # the scenario's variants, and every row's variant among them
     return doc
+
+
+def load_rows(out) -> list[dict]:
+    """The per-episode rows of a run (as dicts, in index order), given its results folder or a file in it.
+
+    ``out``: a results folder, its ``results.json``, its ``episodes.parquet``; a folder whose run stopped before
+    saving (only its journal) gives the journal's rows. ``ValueError`` naming the
+    path when there are no rows to read there.
+    """
+    p = Path(out)
+    if p.is_dir():
+        if (p / tables.FILE).is_file():
+            return tables.read_rows(p / tables.FILE)
+        if (p / "results.json").is_file():
+            return tables.load_document(p / "results.json")["rows"]
+        if find(p) is not None:
+            return read(p)["rows"]
+        raise ValueError(f"{str(p)!r} holds no {tables.FILE}, results.json or journal: not a pf_gym results folder")
+    if p.suffix == ".parquet":
+        return tables.read_rows(p)
+    if p.name == FILE:
+        return read(p)["rows"]
+    return tables.load_document(p)["rows"]

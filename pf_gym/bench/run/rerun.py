@@ -31,9 +31,13 @@ from pathlib import Path
 
 from pf_gym.bench.run import files as io
 from pf_gym.bench.run import journal
+from pf_gym.bench.run.columns import (
+    ROW_FIELDS,  # noqa: F401 - also read from here
+    TIMING_COLUMNS,
+)
 from pf_gym.bench.run.provenance import changed_sources, not_rerunnable, strip_sources
-from pf_gym.bench.run.results import TIMING_COLUMNS
-from pf_gym.bench.run.table import load_document
+from pf_gym.bench.run.results import markdown_table, save_run
+from pf_gym.bench.run.table import check_doc, load_document
 
 SKIP = ("traceback", "index", *TIMING_COLUMNS)  # wall-clock columns differ from run to run by nature
 
@@ -53,8 +57,6 @@ class RerunReport:
         return not self.differences and not self.changed and not self.not_rerunnable and self.compared > 0
 
     def text(self) -> str:
-        from pf_gym.bench.run.results import markdown_table
-
         out = []
         if self.differences:
             rows = [[i, v, s, seed, k, _fmt(a), _fmt(b)] for i, v, s, seed, k, a, b in self.differences]
@@ -88,41 +90,6 @@ def load(results_json) -> dict:
     doc = load_document(path)  # the header, and the rows from results.json or the episodes table it names
     check_doc(doc, str(path))
     return doc
-
-
-#: the fields every recorded row needs to be re-run and compared, with their types
-ROW_FIELDS = {"index": int, "variant": str, "start": str, "seed": int}
-
-
-def check_doc(doc, where: str = "results.json") -> None:
-    """``ValueError`` naming ``where`` and the field unless ``doc`` has the shape of a results.json rerun reads."""
-    if not isinstance(doc, dict):
-        raise ValueError(f"{where}: expected a JSON object (a pf_gym results file), got {type(doc).__name__}")
-    for key, kind in (("scenario", dict), ("rows", list)):
-        if key not in doc:
-            raise ValueError(f"{where}: no {key!r}: not a pf_gym results file")
-        if not isinstance(doc[key], kind):
-            raise ValueError(
-                f"{where}: {key!r} must be a JSON {'object' if kind is dict else 'array'}, got {type(doc[key]).__name__}"
-            )
-    if not isinstance(doc["scenario"].get("variants"), list) or not all(
-        isinstance(v, dict) and isinstance(v.get("name"), str) for v in doc["scenario"]["variants"]
-    ):
-        raise ValueError(f"{where}: 'scenario.variants' must be an array of objects with a string 'name'")
-    names = {v["name"] for v in doc["scenario"]["variants"]}
-    for i, r in enumerate(doc["rows"]):
-        if not isinstance(r, dict):
-            raise ValueError(f"{where}: rows[{i}] must be an object, got {type(r).__name__}")
-        for k, kind in ROW_FIELDS.items():
-            v = r.get(k)
-            if isinstance(v, bool) or not isinstance(v, kind):
-                raise ValueError(f"{where}: rows[{i}].{k} must be {'an integer' if kind is int else 'a string'}, got {v!r}")
-        if r["variant"] not in names:
-            raise ValueError(
-                f"{where}: rows[{i}].variant {r['variant']!r} is not a variant of the recorded scenario {sorted(names)}"
-            )
-    if not isinstance(doc.get("resolved", {}), dict):
-        raise ValueError(f"{where}: 'resolved' must be a JSON object")
 
 
 def _file_spec(prov: dict) -> str | None:
@@ -312,7 +279,6 @@ def recover(folder, argv=None) -> dict:
     The rows are the journal's, unchanged; results.json records ``run.recovered_from`` and (as for any
     stopped run) ``run.interrupted``. ``ValueError`` if the folder has no journal or already has a results.json.
     """
-    from pf_gym.bench.run.results import save_run
     from pf_gym.bench.run.runner import RunResult
 
     folder = Path(folder)

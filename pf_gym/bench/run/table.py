@@ -5,14 +5,14 @@ One row per episode, one column per field of the harness's rows (the labels ``in
 
 * a column whose values are all ``bool`` -> ``bool``; all integers -> ``int64``; numbers -> ``float64``
   (NaN and ±inf stored as null, as ``results.json`` stores them); text -> ``string``; a column of nothing but
-  nulls -> ``float64`` for a metric (:data:`pf_gym.bench.run.results.INFO`), else ``null``; any other value (a list, a dict) -> ``string`` holding its JSON, with field metadata
+  nulls -> ``float64`` for a metric (:data:`pf_gym.bench.run.columns.INFO`), else ``null``; any other value (a list, a dict) -> ``string`` holding its JSON, with field metadata
   ``encoding: json``;
 * a row without a field the table has (an error row has no metrics) lists it in the column ``_absent``
   (``string``: the names joined by ``,``; null for a complete row), so :func:`read_rows` gives back the rows
   exactly as they were written; the column is there only when some row lacks a field.
 
 Metadata: every metric column's field metadata holds ``unit``, ``invariant`` (``"true"``/``"false"``: frame
-invariance, :data:`pf_gym.bench.run.results.INFO`) and ``description``; the schema's metadata key ``pf_gym``
+invariance, :data:`pf_gym.bench.run.columns.INFO`) and ``description``; the schema's metadata key ``pf_gym``
 holds ``{"format": FORMAT, "metrics": [...]}`` (the list ``results.json`` carries under ``"metrics"``).
 
 Files are written zstd-compressed, floats with the byte-stream-split encoding (their bytes grouped by
@@ -31,6 +31,8 @@ from operator import itemgetter, methodcaller
 from pathlib import Path
 
 import numpy as np
+
+from pf_gym.bench.run.columns import INFO, ROW_FIELDS, metric_info
 
 #: the file of a results folder holding its episodes
 FILE = "episodes.parquet"
@@ -109,12 +111,10 @@ def _fast_columns(pa, rows: list, cols: list):
     or ``None``.
 
     The types come from :func:`_column` on a sample of the rows; a column null in the sample is a float when
-    :data:`~pf_gym.bench.run.results.INFO` catalogues it (a metric) -- otherwise, or when a value does not fit
+    :data:`~pf_gym.bench.run.columns.INFO` catalogues it (a metric) -- otherwise, or when a value does not fit
     its type, or a column is JSON, ``None`` (the caller converts column by column). The integer and boolean
     columns are checked to hold nothing else, so the types are those of the column-by-column conversion.
     """
-    from pf_gym.bench.run.results import INFO
-
     m = min(SAMPLE, max(32, len(rows) // 16))  # a journal's chunk of 1000 rows: 62 at each end
     if len(rows) <= 2 * m or len(cols) < 2:
         return None
@@ -163,9 +163,7 @@ def _may_hold_inf(arr) -> bool:
 
 def metrics_of(names: list) -> list[dict]:
     """``[{"name", "unit", "invariant", "description"}]`` of the numeric columns ``names``
-    (:data:`pf_gym.bench.run.results.INFO`; a column it does not catalogue is listed with ``invariant: false``)."""
-    from pf_gym.bench.run.results import metric_info
-
+    (:data:`pf_gym.bench.run.columns.INFO`; a column it does not catalogue is listed with ``invariant: false``)."""
     return [metric_info(k) for k in names]
 
 
@@ -176,8 +174,6 @@ def to_table(rows: list, metrics: list | None = None):
     of a numeric type (``bool``, ``int64``, ``float64``), in column order (:func:`metrics_of`). The list is in the
     schema metadata; :func:`metrics` reads it back.
     """
-    from pf_gym.bench.run.results import INFO
-
     pa = _pa()
     cols = columns_of(rows)
     arrays, json_cols = _fast_columns(pa, rows, cols), set()
@@ -434,26 +430,47 @@ def load_document(path) -> dict:
     return doc
 
 
-def load_rows(out) -> list[dict]:
-    """The per-episode rows of a run (as dicts, in index order), given its results folder or a file in it.
+def check_doc(doc, where: str = "results.json") -> None:
+    """``ValueError`` naming ``where`` and the field unless ``doc`` has the shape of a results.json rerun reads."""
+    if not isinstance(doc, dict):
+        raise ValueError(f"{where}: expected a JSON object (a pf_gym results file), got {type(doc).__name__}")
+    for key, kind in (("scenario", dict), ("rows", list)):
+        if key not in doc:
+            raise ValueError(f"{where}: no {key!r}: not a pf_gym results file")
+        if not isinstance(doc[key], kind):
+            raise ValueError(
+                f"{where}: {key!r} must be a JSON {'object' if kind is dict else 'array'}, got {type(doc[key]).__name__}"
+            )
+    if not isinstance(doc["scenario"].get("variants"), list) or not all(
+        isinstance(v, dict) and isinstance(v.get("name"), str) for v in doc["scenario"]["variants"]
+    ):
+        raise ValueError(f"{where}: 'scenario.variants' must be an array of objects with a string 'name'")
+    names = {v["name"] for v in doc["scenario"]["variants"]}
+    for i, r in enumerate(doc["rows"]):
+        if not isinstance(r, dict):
+            raise ValueError(f"{where}: rows[{i}] must be an object, got {type(r).__name__}")
+        for k, kind in ROW_FIELDS.items():
+            v = r.get(k)
+            if isinstance(v, bool) or not isinstance(v, kind):
+                raise ValueError(f"{where}: rows[{i}].{k} must be {'an integer' if kind is int else 'a string'}, got {v!r}")
+        if r["variant"] not in names:
+            raise ValueError(
+                f"{where}: rows[{i}].variant {r['variant']!r} is not a variant of the recorded scenario {sorted(names)}"
+            )
+    if not isinstance(doc.get("resolved", {}), dict):
+        raise ValueError(f"{where}: 'resolved' must be a JSON object")
 
-    ``out``: a results folder, its ``results.json``, its ``episodes.parquet``; a folder whose run stopped before
-    saving (only its journal, :mod:`pf_gym.bench.run.journal`) gives the journal's rows. ``ValueError`` naming the
-    path when there are no rows to read there.
-    """
-    from pf_gym.bench.run import journal
 
-    p = Path(out)
-    if p.is_dir():
-        if (p / FILE).is_file():
-            return read_rows(p / FILE)
-        if (p / "results.json").is_file():
-            return load_document(p / "results.json")["rows"]
-        if journal.find(p) is not None:
-            return journal.read(p)["rows"]
-        raise ValueError(f"{str(p)!r} holds no {FILE}, results.json or journal: not a pf_gym results folder")
-    if p.suffix == ".parquet":
-        return read_rows(p)
-    if p.name == journal.FILE:
-        return journal.read(p)["rows"]
-    return load_document(p)["rows"]
+def __getattr__(name):  # load_rows moved to the journal (0.x): still importable from here, with a warning
+    if name == "load_rows":
+        import warnings
+
+        from pf_gym.bench.run import journal
+
+        warnings.warn(
+            "pf_gym.bench.run.table.load_rows moved to pf_gym.bench.run.journal.load_rows (also pf_gym.bench.load_rows)",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return journal.load_rows
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
