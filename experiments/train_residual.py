@@ -3,7 +3,10 @@
     python experiments/train_residual.py --task model-mismatch --seed 0
 
 Hyperparameters come from ``experiments/hyperparams_residual.yml`` (rl_zoo3's layout: env id -> settings);
-command-line values override them. ``--task`` puts the env on a suite task's plant, disturbances and start
+command-line values override them; two keys of the YAML are the script's: ``zero_init: true`` zeroes the
+policy's output layer (the untrained policy is the base controller exactly) and ``normalize`` (rl_zoo3's key)
+wraps the training env in SB3's ``VecNormalize`` for the reward only (``vecnormalize.pkl`` is saved with the
+run; the observation is not normalised, so evaluation needs no statistics). ``--task`` puts the env on a suite task's plant, disturbances and start
 (:func:`pf_gym.bench.suite.theta.theta_env_kwargs`) and draws every training episode from the task's
 **training** seeds (``episode_seeds``: each episode is the harness's episode of a training seed). The
 episodes of ``n_envs`` rows run in one batch (:class:`pf_gym.rl.residual.ResidualBatch`). Every
@@ -77,6 +80,31 @@ def task_settings(task: str, eval_seed: int, eval_episodes: int) -> tuple[dict, 
     return kw, seeds
 
 
+def normalized(venv, spec, gamma: float):
+    """``venv`` in SB3's ``VecNormalize`` when the YAML's ``normalize`` asks for it (rl_zoo3's key: ``true`` or a dict
+    of ``VecNormalize`` keywords). Only the reward may be normalised: the harness controller feeds the policy the raw
+    (already scaled and clipped) features, so ``norm_obs`` must be false."""
+    if not spec:
+        return venv
+    kw = {"norm_obs": True, "norm_reward": True} if spec is True else dict(spec)
+    if kw.get("norm_obs", True):
+        raise ValueError("normalize: norm_obs must be false (the residual controller sees the raw features)")
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    return VecNormalize(venv, gamma=gamma, **kw)
+
+
+def zero_last_layer(model) -> None:
+    """Zero the weights and bias of the policy's output layer (the action mean): the untrained policy's deterministic
+    correction is exactly 0, so it starts as the base controller, period for period."""
+    import torch
+
+    net = model.policy.action_net if hasattr(model.policy, "action_net") else model.policy.actor.mu
+    with torch.no_grad():
+        net.weight.zero_()
+        net.bias.zero_()
+
+
 def main(argv=None) -> str:
     import torch
 
@@ -115,7 +143,12 @@ def main(argv=None) -> str:
     if meta["policy_config"]["base"]["spec"] is None:
         raise ValueError("the base controller must be named by a spec string to be stored with the model")
     venv = sb3_vec_env(n_envs, args.seed, env_kwargs, core=ResidualBatch)
-    model = training.build_model(args.algo, venv, hyper, args.seed, os.path.join(out, "tb") if args.tensorboard else None)
+    script_keys = {"zero_init", "normalize"}
+    venv = normalized(venv, hyper.get("normalize"), float(hyper.get("gamma", 0.99)))
+    model_hyper = {k: v for k, v in hyper.items() if k not in script_keys}
+    model = training.build_model(args.algo, venv, model_hyper, args.seed, os.path.join(out, "tb") if args.tensorboard else None)
+    if hyper.get("zero_init", False):
+        zero_last_layer(model)
     selection = range(args.eval_seed, args.eval_seed + args.eval_episodes)
     history: list = []
     callbacks = [
@@ -133,6 +166,8 @@ def main(argv=None) -> str:
     t0 = time.time()
     model.learn(total_timesteps=total, callback=callbacks)
     wall = time.time() - t0
+    if hasattr(venv, "save"):
+        venv.save(os.path.join(out, "vecnormalize.pkl"))
     venv.close()
     command = "python " + " ".join([os.path.relpath(__file__)] + list(sys.argv[1:] if argv is None else argv))
     config = {

@@ -1,0 +1,86 @@
+"""The residual training's starting point and reward normalisation, and the seed statistics of the residual study."""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import sys
+
+import numpy as np
+import pytest
+
+EXPERIMENTS = os.path.join(os.path.dirname(__file__), "..", "..", "experiments")
+
+
+def _script(name):
+    spec = importlib.util.spec_from_file_location(name, os.path.join(EXPERIMENTS, f"{name}.py"))
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod  # dataclasses look their module up
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _env_kwargs():
+    return {"decision_period": 0.03, "max_time": 0.3, "random_start": False, "force_bound": 1.0, "torque_bound": 0.01}
+
+
+@pytest.mark.slow  # imports SB3 and torch (seconds under load)
+def test_zero_initialised_policy_is_the_base_controller_and_a_random_one_is_not():
+    """zero_last_layer: the untrained deterministic policy scores exactly as the zero correction (the base law);
+    the same policy without it does not (the check can fail)."""
+    pytest.importorskip("stable_baselines3")
+    import torch
+    from stable_baselines3 import PPO
+
+    from pf_gym.rl.residual import ResidualBatch, evaluate_residual
+    from pf_gym.rl.vec_env import sb3_vec_env
+
+    torch.set_num_threads(1)
+    train = _script("train_residual")
+    seeds = _script("residual_seeds")
+    kw = _env_kwargs()
+    venv = sb3_vec_env(1, 0, kw, core=ResidualBatch)
+    base = evaluate_residual(seeds.ZeroCorrection(6), kw, [0, 1])["scores"]
+    model = PPO("MlpPolicy", venv, seed=0, device="cpu", n_steps=16, batch_size=16, policy_kwargs={"net_arch": [8]})
+    with torch.no_grad():  # a policy far from zero, so that the check below can fail
+        model.policy.action_net.bias.fill_(0.8)
+    assert evaluate_residual(model, kw, [0, 1])["scores"] != base
+    train.zero_last_layer(model)
+    obs = np.random.default_rng(0).uniform(-3, 3, (5, venv.observation_space.shape[0])).astype(np.float32)
+    assert np.all(model.predict(obs, deterministic=True)[0] == 0.0)
+    assert evaluate_residual(model, kw, [0, 1])["scores"] == base
+    venv.close()
+
+
+@pytest.mark.slow  # imports SB3 and torch (seconds under load)
+def test_normalisation_is_reward_only():
+    pytest.importorskip("stable_baselines3")
+    from pf_gym.rl.residual import ResidualBatch
+    from pf_gym.rl.vec_env import sb3_vec_env
+
+    train = _script("train_residual")
+    venv = sb3_vec_env(2, 0, _env_kwargs(), core=ResidualBatch)
+    assert train.normalized(venv, None, 0.98) is venv
+    for bad in (True, {"norm_reward": True}, {"norm_obs": True}):
+        with pytest.raises(ValueError, match="norm_obs"):
+            train.normalized(venv, bad, 0.98)
+    wrapped = train.normalized(venv, {"norm_obs": False, "norm_reward": True}, 0.98)
+    obs = wrapped.reset()
+    raw = wrapped.get_original_obs()
+    assert np.array_equal(obs, raw)  # the policy sees the raw features, as the harness controller gives them
+    wrapped.step_async(np.zeros((2, 6)))
+    _, r, _, _ = wrapped.step_wait()
+    assert np.all(np.isfinite(r)) and wrapped.gamma == 0.98
+    assert not np.allclose(r, wrapped.get_original_reward())  # the reward is scaled by the running return std
+    wrapped.close()
+
+
+def test_seed_bootstrap_interval_brackets_the_mean_and_lies_within_the_seeds():
+    seeds = _script("residual_seeds")
+    v = [1.0, 2.0, 4.0]
+    s = seeds.seed_bootstrap(v)
+    assert s["mean"] == pytest.approx(7 / 3) and s["n"] == 3
+    assert min(v) <= s["ci95_low"] < s["mean"] < s["ci95_high"] <= max(v)
+    assert seeds.seed_bootstrap([2.0, 2.0]) == {"mean": 2.0, "ci95_low": 2.0, "ci95_high": 2.0, "n": 2}
+    with pytest.raises(ValueError, match="values"):
+        seeds.seed_bootstrap([])
