@@ -38,6 +38,10 @@ class Args:
     task: str = field(default="model-mismatch", metadata={"help": "a suite task"})
     png: str | None = field(default=None, metadata={"help": "write the learning curves to this PNG"})
     json: str | None = field(default=None, metadata={"help": "write the comparison to this JSON file"})
+    tuned: str | None = field(
+        default=None,
+        metadata={"help": "a tuned.json of pf-gym tune --task: also compare with its tuned controllers on the task"},
+    )
 
 
 def seed_bootstrap(values, reps: int = 10_000, seed: int = 0) -> dict:
@@ -110,11 +114,30 @@ def plot_curves(runs, base_score: float, path: str, title: str) -> None:
     plt.close(fig)
 
 
+def tuned_rows(path: str, task: str) -> dict:
+    """``{"tuned LABEL": (spec, params, rows)}``: the task's tuned controllers of a ``pf-gym tune --task`` file, run in
+    the harness on the task's test seeds (the same seeds, hence the same mass and inertia draws, as the residual's)."""
+    from pf_gym.bench.suite.catalog import load_task
+    from pf_gym.bench.suite.theta import run_variants
+    from pf_gym.bench.tune.tuned import load_task_tuned
+
+    t = load_task(task)
+    entries = load_task_tuned(path, {task: (t.train.first, t.train.stop, list(range(t.test.first, t.test.stop)))})[task]
+    for label, e in entries.items():
+        if e["env"]:
+            raise ValueError(f"--tuned: {label!r} was tuned with env overrides {e['env']}; compare it with pf-gym suite --tuned")
+    variants = {f"tuned {label}": (e["spec"], e["params"]) for label, e in entries.items()}
+    rows = run_variants(task, variants, split="test")
+    return {n: (variants[n][0], variants[n][1], rows[n]) for n in variants}
+
+
 def main(argv=None) -> dict:
     sys.path.insert(0, HERE)
     import eval_residual
 
+    from pf_gym.bench.suite.theta import paired_summary
     from pf_gym.rl.training import parse_dataclass
+    from pf_gym.stats import summarize
 
     args = parse_dataclass(Args, argv)
     if not args.runs:
@@ -123,6 +146,7 @@ def main(argv=None) -> dict:
         if not os.path.isfile(os.path.join(r, "best_model.zip")):
             raise SystemExit(f"--runs: {r!r} has no best_model.zip")
     t0 = time.time()
+    tuned = tuned_rows(args.tuned, args.task) if args.tuned else {}
     per_seed = []
     for r in args.runs:
         cmp = eval_residual.main(["--model", os.path.join(r, "best_model.zip"), "--task", args.task])
@@ -144,6 +168,20 @@ def main(argv=None) -> dict:
                 "decoupled_pd_minus_residual": cmp["paired_other_minus_residual"]["decoupled-pd"],
             }
         )
+        for n, (spec, params, rows) in tuned.items():
+            if [r["seed"] for r in rows] != cmp["seeds"]:
+                raise RuntimeError(f"{n}: its episodes ran on other seeds than the residual's")
+            sc = [r["score"] for r in rows]
+            per_seed[-1][f"{n} − residual"] = paired_summary(sc, cmp["controllers"]["residual"]["scores"])
+            s = summarize(sc)
+            per_seed[-1][n] = {
+                "spec": spec,
+                "params": params,
+                "mean": s["mean"],
+                "ci95_low": s["ci95_low"],
+                "ci95_high": s["ci95_high"],
+                "failures": int(sum(bool(r["failed"]) for r in rows)),
+            }
     out = {
         "task": args.task,
         "per_seed": per_seed,
@@ -161,11 +199,22 @@ def main(argv=None) -> dict:
             f"{s['mean']:.2f} [{s['ci95_low']:.2f}, {s['ci95_high']:.2f}] | {p['residual_failures']}/32 | "
             f"{d['mean']:.2f} [{d['ci95_low']:.2f}, {d['ci95_high']:.2f}]"
         )
+        for n in tuned:
+            t, d = p[n], p[f"{n} − residual"]
+            print(
+                f"   {n} ({t['params']}): {t['mean']:.2f} [{t['ci95_low']:.2f}, {t['ci95_high']:.2f}], "
+                f"{t['failures']}/32 failures; {n} − residual {d['mean']:.2f} [{d['ci95_low']:.2f}, {d['ci95_high']:.2f}]"
+            )
+    for n in tuned:
+        out["over_seeds"][f"{n} − residual"] = seed_bootstrap([p[f"{n} − residual"]["mean"] for p in per_seed])
     a, d = out["over_seeds"]["residual"], out["over_seeds"]["base_minus_residual"]
     print(
         f"over {a['n']} training seeds (bootstrap over seeds): residual {a['mean']:.2f} [{a['ci95_low']:.2f}, "
         f"{a['ci95_high']:.2f}], base − residual {d['mean']:.2f} [{d['ci95_low']:.2f}, {d['ci95_high']:.2f}]"
     )
+    for n in tuned:
+        d = out["over_seeds"][f"{n} − residual"]
+        print(f"   {n} − residual {d['mean']:.2f} [{d['ci95_low']:.2f}, {d['ci95_high']:.2f}]")
     if args.png:
         base = base_selection_score(args.runs[0])
         out["base_selection_score"] = base
