@@ -84,3 +84,24 @@ def test_seed_bootstrap_interval_brackets_the_mean_and_lies_within_the_seeds():
     assert seeds.seed_bootstrap([2.0, 2.0]) == {"mean": 2.0, "ci95_low": 2.0, "ci95_high": 2.0, "n": 2}
     with pytest.raises(ValueError, match="values"):
         seeds.seed_bootstrap([])
+
+
+@pytest.mark.slow  # imports matplotlib (seconds under load)
+def test_learning_curves_read_the_periodic_evaluations_and_plot(tmp_path):
+    import json
+
+    seeds = _script("residual_seeds")
+    runs = []
+    for k, scores in enumerate(([20.0, 18.0, 17.0], [21.0, 19.0, 16.0])):
+        d = tmp_path / f"run{k}"
+        d.mkdir()
+        hist = [{"timesteps": 100 * (i + 1), "mean_score": s} for i, s in enumerate(scores)]
+        hist.append({"timesteps": 301, "final": True, "mean_score": 99.0})  # the final evaluation is not on the curve
+        (d / "evaluation.json").write_text(json.dumps({"eval_seeds": [900, 915], "history": hist}))
+        runs.append(str(d))
+    cs = seeds.curves(runs)
+    assert [t.tolist() for t, _ in cs] == [[100, 200, 300]] * 2
+    assert cs[1][1].tolist() == [21.0, 19.0, 16.0]
+    png = tmp_path / "c.png"
+    seeds.plot_curves(runs, 20.5, str(png), "test")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
