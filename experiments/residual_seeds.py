@@ -105,8 +105,8 @@ def plot_curves(runs, base_score: float, path: str, title: str) -> None:
     ax.set_xlabel("training steps (decisions)")
     ax.set_ylabel("selection score (training seeds), lower is better")
     lo, hi = float(np.min(y)), float(np.max(y))
-    span = max(hi, base_score) - min(lo, base_score)
-    ax.set_ylim(min(lo, base_score) - 0.1 * span, min(hi, base_score + 2 * span) + 0.1 * span)
+    span = max(hi, base_score) - min(lo, base_score) or 1.0
+    ax.set_ylim(min(lo, base_score) - 0.1 * span, max(hi, base_score) + 0.1 * span)
     ax.set_title(title)
     ax.legend(fontsize=7)
     fig.tight_layout()
