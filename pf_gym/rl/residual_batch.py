@@ -81,6 +81,9 @@ class ResidualBatch:
             raise ValueError(f"plant_options: give {clash} as Residual-v0 keywords, not in plant_options")
         if disturbances is None:
             disturbances = default_disturbances()
+        # the task as first defined: no arrival judgement unless plant_options sets one (as ThetaPolicy-v0; a suite
+        # task's options set theirs)
+        plant_options = {"arrival_radius": None, **plant_options}
         self.inner = PoseFollowingEnv(
             reference=reference, dt=dt, disturbances=disturbances, max_time=max_time, mass=mass, inertia=inertia, **plant_options
         )
