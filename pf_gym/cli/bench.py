@@ -42,6 +42,12 @@ def add_parser(sub) -> None:
         "without --scenario on the scenario and test seeds they were tuned on, where the test scores must be reproduced "
         "(exit status 1 if not)",
     )
+    b.add_argument(
+        "--allow-changed",
+        action="store_true",
+        help="with --tuned: run a controller file or model even if its sha256 differs from the one tuned.json recorded "
+        "(loading it runs code; refused by default)",
+    )
     add_compare_options(b)
     add_common(b)
 
@@ -105,7 +111,7 @@ def _with_tuned(sc, args, params):
     own = sc is None
     if own:
         sc = tuned_file.tuned_scenario(args.tuned)
-    variants, origin = tuned_file.tuned_variants(args.tuned, sc, from_file=own)
+    variants, origin = tuned_file.tuned_variants(args.tuned, sc, from_file=own, allow_changed=args.allow_changed)
     bad = sorted(set(params) & set(origin))
     if bad:
         raise ValueError(f"--param: {bad} are tuned; their parameters come from {args.tuned} (bench the spec to change them)")

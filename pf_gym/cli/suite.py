@@ -42,6 +42,12 @@ def add_parser(sub) -> None:
         help="a tuned.json (pf-gym tune): run its controllers with its parameters; a file of pf-gym tune --task is read "
         "per task (checked: format, completeness, the task's seeds); --param TASK:NAME.key=value applies on TASK only",
     )
+    s.add_argument(
+        "--allow-changed",
+        action="store_true",
+        help="with --tuned: run a controller file or model even if its sha256 differs from the one tuned.json recorded "
+        "(loading it runs code; refused by default)",
+    )
     s.add_argument("--no-figures", action="store_true", help="skip the figures")
     add_compare_options(s)
     add_common(s)
@@ -75,6 +81,7 @@ def run_command(args) -> int:
             seeds=args.seeds,
             split=args.split,
             max_time=args.max_time,
+            allow_changed=args.allow_changed,
         )
     except ValueError as e:
         raise UsageError(str(e)) from None

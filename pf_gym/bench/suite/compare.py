@@ -155,9 +155,11 @@ def prepare(
     seeds: int | None = None,
     split: str = "test",
     max_time: float | None = None,
+    allow_changed: bool = False,
 ) -> list[Prepared]:
     """Validate everything before any episode runs: the tasks, the controllers (each loaded and constructed once
-    per task), the tuned file, the seeds. A ``ValueError`` names the problem."""
+    per task), the tuned file, the seeds. A ``ValueError`` names the problem. A tuned file's controller file or model
+    whose recorded sha256 differs is refused unless ``allow_changed`` (:func:`pf_gym.bench.tune.tuned.check_source`)."""
     from pf_gym.bench.run.runner import check_starts
     from pf_gym.bench.tune.tuned import load_tuned
 
@@ -166,8 +168,8 @@ def prepare(
     task_list = load_tasks(tasks)
     by_task = None
     if tuned is not None and not isinstance(tuned, dict):
-        by_task = load_tuned_tasks(tuned, task_list)
-        tuned = None if by_task is not None else load_tuned(tuned)
+        by_task = load_tuned_tasks(tuned, task_list, allow_changed)
+        tuned = None if by_task is not None else load_tuned(tuned, allow_changed)
     scoped, params = split_params(params, [t.name for t in task_list])
     out = []
     for t in task_list:
@@ -209,7 +211,7 @@ def split_params(params: dict | None, tasks: list) -> tuple[dict, dict]:
     return scoped, plain
 
 
-def load_tuned_tasks(path, tasks: list) -> dict | None:
+def load_tuned_tasks(path, tasks: list, allow_changed: bool = False) -> dict | None:
     """``{task: tuned controllers}`` of a per-task tuned file (``pf-gym tune --task``), checked against ``tasks``;
     ``None`` for a file of another kind (a single study's ``tuned.json``)."""
     from pf_gym.bench.tune.tuned import check_complete, is_task_file, load_task_tuned
@@ -217,7 +219,7 @@ def load_tuned_tasks(path, tasks: list) -> dict | None:
     if not is_task_file(path):
         check_complete(path)
         return None
-    return load_task_tuned(path, {t.name: (t.train.first, t.train.stop, t.seeds("test")) for t in tasks})
+    return load_task_tuned(path, {t.name: (t.train.first, t.train.stop, t.seeds("test")) for t in tasks}, allow_changed)
 
 
 def run_prepared(
@@ -312,6 +314,7 @@ def run_suite(
     seeds: int | None = None,
     split: str = "test",
     max_time: float | None = None,
+    allow_changed: bool = False,
     options: RunOptions | None = None,
     out=None,
     figures: bool = True,
@@ -324,7 +327,9 @@ def run_suite(
     How it runs: ``options`` (:class:`~pf_gym.bench.run.runner.RunOptions`) or its fields as keywords
     (``workers``, ``backend``, ``address``, ``retries``, ``progress``)."""
     options = _options(options, run_options)  # checked before any task is prepared
-    prepared = prepare(tasks, controllers, params=params, tuned=tuned, seeds=seeds, split=split, max_time=max_time)
+    prepared = prepare(
+        tasks, controllers, params=params, tuned=tuned, seeds=seeds, split=split, max_time=max_time, allow_changed=allow_changed
+    )
     return run_prepared(prepared, options=options, out=out, figures=figures, argv=argv, on_task=on_task)
 
 

@@ -15,11 +15,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from pf_gym.bench.run import controllers as ctrl_specs
 from pf_gym.bench.run import files as io
 from pf_gym.bench.run import provenance as prov
 from pf_gym.bench.run.plotting import COLORS, figure, save
 from pf_gym.bench.tune.study import OBJECTIVE, SAMPLER, ControllerResult, TuneResult
-from pf_gym.bench.tune.tuned import FORMAT
+from pf_gym.bench.tune.tuned import CHECKED_KINDS, FORMAT
 
 #: what summary.md and pf-gym tune say of a scenario whose episodes a seed does not change
 NOT_SEEDED = (
@@ -28,12 +29,25 @@ NOT_SEEDED = (
 )
 
 
+def _source(spec) -> dict | None:
+    """The recorded file of a controller file or model spec (kind, path, sha256), checked when the file is read back
+    (:func:`pf_gym.bench.tune.tuned.check_source`); ``None`` for the other kinds."""
+    if not isinstance(spec, str):
+        return None
+    try:
+        d = ctrl_specs.describe(spec)
+    except (ValueError, ImportError):
+        return None
+    return {"kind": d["kind"], **d["source"]} if d["kind"] in CHECKED_KINDS and d.get("source") else None
+
+
 def _controller(res: ControllerResult) -> dict:
     t = res.target
     best = res.best or {}
     return {
         "label": t.label or t.name,
         "spec": t.spec,
+        "source": _source(t.spec),
         "fixed_params": prov.plain(t.fixed),
         "env": prov.plain(t.env),
         "space": t.space,

@@ -40,6 +40,7 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
+from pf_gym import _plugins
 from pf_gym.model.score import control_effort, tuning_score
 from pf_gym.stats import summarize
 
@@ -47,11 +48,35 @@ FORMAT = "pf_gym.tuned/1"
 CONTROLLER_KEYS = ("spec", "fixed_params", "space", "best_params", "params", "best_train_score", "test_score", "history")
 
 
-def load_tuned(path) -> dict:
+#: the controller kinds whose recorded file a tuned.json checks before it is loaded: user code and pickled models
+CHECKED_KINDS = ("file", "sb3", "learned-theta", "residual")
+
+
+def check_source(entry: dict, where: str, allow_changed: bool) -> None:
+    """Refuse (``ValueError`` naming ``where``) a tuned controller whose recorded file -- a controller file or a
+    model, which loading runs (a pickle) -- is gone or differs from the recorded sha256, unless ``allow_changed``.
+
+    The parameters were tuned for that file; a file received from someone else, or edited since, must not run
+    unasked. Entries without a recorded ``source`` (the built-ins, files written before it was recorded) pass.
+    """
+    src = entry.get("source")
+    if not isinstance(src, dict) or src.get("kind") not in CHECKED_KINDS or not src.get("path"):
+        return
+    changed = _plugins.changed_sources(src)
+    if changed and not allow_changed:
+        raise ValueError(
+            f"{where}: {'; '.join(changed)}: not loaded (loading a controller file or a model runs code, and the parameters "
+            "were tuned for the recorded one); give --allow-changed to run it anyway"
+        )
+
+
+def load_tuned(path, allow_changed: bool = False) -> dict:
     """``{label: {"spec", "params", "env", "tuned_from": {"path", "sha256", "label"}}}`` of a ``tuned.json``.
 
     ``env`` is the env overrides the controller was tuned with (``{}`` if the
     file records none; pose-tracking on study 1: the scenario's timing law).
+    A controller file or model whose recorded sha256 no longer matches is refused
+    unless ``allow_changed`` (:func:`check_source`).
 
     A missing file, a file that is not JSON, or one without this format's keys
     is a ``ValueError`` naming the file and what is wrong.
@@ -79,6 +104,7 @@ def load_tuned(path) -> dict:
             raise ValueError(f"--tuned: {str(p)!r}: controller {label!r} lacks {missing}")
         if not isinstance(entry["spec"], str) or not isinstance(entry["params"], dict):
             raise ValueError(f"--tuned: {str(p)!r}: controller {label!r} needs a spec string and a params table")
+        check_source(entry, f"--tuned: {str(p)!r}: controller {label!r}", allow_changed)
         env = entry.get("env")
         out[label] = {
             "spec": entry["spec"],
@@ -107,7 +133,7 @@ def tuned_scenario(path):
     from pf_gym.bench.run.provenance import strip_sources
     from pf_gym.bench.run.scenario import from_dict
 
-    load_tuned(path)
+    load_tuned(path, allow_changed=True)  # the format only: nothing is loaded here
     doc = _document(path)
     d = doc.get("scenario_resolved")
     seeds = doc.get("test_seeds")
@@ -122,7 +148,7 @@ def tuned_scenario(path):
     return from_dict(d, f"{path} (scenario_resolved)")
 
 
-def tuned_variants(path, sc, from_file: bool) -> tuple[list, dict]:
+def tuned_variants(path, sc, from_file: bool, allow_changed: bool = False) -> tuple[list, dict]:
     """The variant tables ``tuned:LABEL`` of a ``tuned.json`` on scenario ``sc``, and ``{name: tuned_from}``.
 
     A variant takes its env overrides from the file (``from_file``: ``sc`` is
@@ -131,7 +157,7 @@ def tuned_variants(path, sc, from_file: bool) -> tuple[list, dict]:
     """
     from pf_gym.bench.run.scenario import scenario_env
 
-    tuned = load_tuned(path)
+    tuned = load_tuned(path, allow_changed)
     variants, origin = [], {}
     for label, t in tuned.items():
         env = t["env"] if from_file else scenario_env(sc, t["spec"])
@@ -145,7 +171,7 @@ def tuned_variants(path, sc, from_file: bool) -> tuple[list, dict]:
 
 def recorded_test_scores(path) -> dict:
     """``{tuned:LABEL: test_score}`` of a ``tuned.json`` (what ``bench --tuned`` on its own scenario reproduces)."""
-    load_tuned(path)
+    load_tuned(path, allow_changed=True)  # the format only: nothing is loaded here
     doc = _document(path)
     return {PREFIX + label: c.get("test_score") for label, c in doc["controllers"].items()}
 
@@ -248,7 +274,7 @@ def is_task_file(path) -> bool:
     return isinstance(doc, dict) and (str(doc.get("format", "")).startswith("pf_gym.tuned-tasks/") or "tasks" in doc)
 
 
-def load_task_tuned(path, expected: dict) -> dict:
+def load_task_tuned(path, expected: dict, allow_changed: bool = False) -> dict:
     """``{task: {label: {"spec", "params", "env", "tuned_from"}}}`` of a per-task file, for the tasks of ``expected``.
 
     ``expected``: ``{task: (first training seed, stop of the training range, [test seeds])}``. Refused with a
@@ -293,6 +319,7 @@ def load_task_tuned(path, expected: dict) -> dict:
         for label, entry in ctrls.items():
             if not isinstance(entry, dict) or not isinstance(entry.get("spec"), str) or not isinstance(entry.get("params"), dict):
                 raise ValueError(f"{where}: field 'tasks.{task}.controllers.{label}' needs a spec string and a params table")
+            check_source(entry, f"{where}: tasks.{task}.controllers.{label}", allow_changed)
             env = entry.get("env")
             out[task][label] = {
                 "spec": entry["spec"],
