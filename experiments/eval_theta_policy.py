@@ -64,6 +64,9 @@ class Args:
     task: str | None = field(default=None, metadata={"help": "a suite task: compare on its test seeds (module docstring)"})
     episodes: int | None = field(default=None, metadata={"help": "test seeds of the task (default: all of them)"})
     train_episodes: int = field(default=16, metadata={"help": "training seeds of the task for the sweeps"})
+    sweep_points: int | None = field(
+        default=None, metadata={"help": "coarse values of each sweep, and half as many fine ones (default 20+10 and 15+8)"}
+    )
     json: str | None = field(default=None, metadata={"help": "write the results here (JSON)"})
 
 
@@ -172,7 +175,12 @@ def main_task(args: Args) -> dict:
 
     t0 = time.time()
     model = args.model or rl.shipped_model_path(args.task)
-    res = compare(args.task, model, episodes=args.episodes, train_episodes=args.train_episodes)
+    sweeps = (
+        None
+        if args.sweep_points is None
+        else {k: (args.sweep_points, args.sweep_points // 2) for k in ("best-constant", "curvature-aware")}
+    )
+    res = compare(args.task, model, episodes=args.episodes, train_episodes=args.train_episodes, sweeps=sweeps)
     print(task_table(res))
     c = next(iter(res["controllers"].values()))
     sw = res["sweeps"]

@@ -307,7 +307,8 @@ def test_controllers_from_python_are_recorded_honestly_and_never_substituted(ins
 def test_tunable_spaces_of_the_built_ins_and_of_a_plug_in(files):
     ctrl, _ = files
     pf = CT.tunable_of("pose-following")
-    assert set(pf) == {"kp", "kv", "k_theta", "profile"} and sorted(pf["profile"]) == sorted(baselines.PRESETS)
+    # the profile: every preset, or None (the task's pace)
+    assert set(pf) == {"kp", "kv", "k_theta", "profile"} and set(pf["profile"]) == {None, *baselines.PRESETS}
     assert set(CT.tunable_of("pose-tracking")) == {"kp", "kv"}  # T stays the scenario's
     assert set(CT.tunable_of("decoupled-pd")) == {"kp", "kv"}
     for name in baselines.REGISTRY:

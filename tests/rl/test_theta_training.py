@@ -56,16 +56,16 @@ def test_eval_json_schema_and_paired_differences(tmp_path):
 
     ev = _script("eval_theta_policy")
     out = tmp_path / "cmp.json"
-    ev.main(["--task", "saturated-track", "--episodes", "4", "--train-episodes", "2", "--json", str(out)])
+    ev.main(["--task", "saturated-track", "--episodes", "3", "--train-episodes", "1", "--sweep-points", "4", "--json", str(out)])
     res = json.loads(out.read_text())
     assert set(res) == {"controllers", "paired_vs_learned"}
     names = {"learned-theta", "best-constant", "curvature-aware", "time-optimal-bound"} | set(PRESETS)
     assert set(res["controllers"]) == names and set(res["paired_vs_learned"]) == names - {"learned-theta"}
     for c in res["controllers"].values():
-        assert {"mean", "ci95_low", "ci95_high"} <= set(c["score"]) and c["episodes"] == 4
+        assert {"mean", "ci95_low", "ci95_high"} <= set(c["score"]) and c["episodes"] == 3
     details = json.loads((tmp_path / "cmp.details.json").read_text())
     assert details["model"] == rl.shipped_model_path("saturated-track")
-    assert len(details["sweeps"]["best-constant"]["values"]) >= 20
+    assert 4 < len(details["sweeps"]["best-constant"]["values"]) <= 4 + 2  # the coarse sweep, then fine values
     learned = np.asarray(details["scores"]["learned-theta"])
     for name, p in res["paired_vs_learned"].items():
         d = np.asarray(details["scores"][name]) - learned

@@ -158,9 +158,16 @@ def refine(task, make, lo: float, hi: float, n: int, n_fine: int, seeds: int) ->
     return best, dict(sorted(means.items()))
 
 
-def compare(task, model_path, episodes: int | None = None, train_episodes: int = 16, v_range=None) -> dict:
+#: the sweeps' sizes (coarse values, then fine values around the best) of the two hand-tuned baselines
+SWEEPS = {"best-constant": (20, 10), "curvature-aware": (15, 8)}
+
+
+def compare(
+    task, model_path, episodes: int | None = None, train_episodes: int = 16, v_range=None, sweeps: dict | None = None
+) -> dict:
     """The comparison of ``experiments/eval_theta_policy.py`` (its docstring): the learned θ-policy, every built-in
     profile, the best constant speed and the curvature-aware hand law on the same test seeds, and the time-optimal bound.
+    ``sweeps``: ``{name: (coarse, fine)}`` sizes of the two sweeps on the training seeds (default :data:`SWEEPS`).
 
     Returns ``{"controllers": {...}, "paired_vs_learned": {...}, "sweeps": {...}, "rows": {...}}``.
     """
@@ -170,8 +177,18 @@ def compare(task, model_path, episodes: int | None = None, train_episodes: int =
     t = task if isinstance(task, Task) else load_task(task)
     meta = read_meta(model_path)
     lo, hi = v_range or meta["policy_config"]["v_range"]
-    const_best, const_means = refine(t, lambda v: ("pose-following", {"profile": v}), lo, hi, 20, 10, train_episodes)
-    fac_best, fac_means = refine(t, lambda c: (curvature_aware, {"factor": c, "v_floor": lo}), 0.3, 1.5, 15, 8, train_episodes)
+    sizes = {**SWEEPS, **(sweeps or {})}
+    for name, (n, n_fine) in sizes.items():
+        if name not in SWEEPS or isinstance(n, bool) or isinstance(n_fine, bool) or int(n) != n or int(n_fine) != n_fine:
+            raise ValueError(f"sweeps[{name!r}] must be (coarse, fine) counts of {sorted(SWEEPS)}, got {(n, n_fine)!r}")
+        if n < 2 or n_fine < 0:
+            raise ValueError(f"sweeps[{name!r}]: need at least 2 coarse values and 0 or more fine ones, got {(n, n_fine)!r}")
+    const_best, const_means = refine(
+        t, lambda v: ("pose-following", {"profile": v}), lo, hi, *sizes["best-constant"], train_episodes
+    )
+    fac_best, fac_means = refine(
+        t, lambda c: (curvature_aware, {"factor": c, "v_floor": lo}), 0.3, 1.5, *sizes["curvature-aware"], train_episodes
+    )
     variants = {LEARNED: (f"learned-theta:{model_path}", {})}
     variants.update({p: ("pose-following", {"profile": p}) for p in BUILTIN_PROFILES})
     variants[BEST_CONSTANT] = ("pose-following", {"profile": const_best})
