@@ -4,13 +4,12 @@ correction and reproduces the env's episode; training episodes come from the tas
 
 from __future__ import annotations
 
-import importlib.util
 import os
-import sys
 
 import gymnasium as gym
 import numpy as np
 import pytest
+from _experiments import load_script
 
 import baselines
 import pf_gym  # noqa: F401  (registers the env ids)
@@ -18,8 +17,6 @@ from pf_gym.bench.suite.theta import theta_env_kwargs
 from pf_gym.model.dynamics import THETA
 from pf_gym.rl.residual import OBS_DIM, ResidualBatch, ResidualEnv
 
-HERE = os.path.dirname(os.path.abspath(__file__))
-EXPERIMENTS = os.path.join(HERE, "..", "..", "experiments")
 ENV_ID = "pf_gym/Residual-v0"
 
 
@@ -143,12 +140,6 @@ def test_batch_equals_single_envs_and_draws_training_seeds_only():
 
 
 # ----------------------------------------------------------------------------- training and the controller
-def _script(name):
-    spec = importlib.util.spec_from_file_location(name, os.path.join(EXPERIMENTS, f"{name}.py"))
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod  # dataclasses look their module up
-    spec.loader.exec_module(mod)
-    return mod
 
 
 TINY = ["--timesteps", "128", "--n-envs", "2", "--eval-freq", "100000", "--eval-episodes", "1", "--no-progress"]
@@ -167,7 +158,7 @@ def trained(tmp_path_factory):
         "pf_gym/Residual-v0:\n  n_timesteps: 128\n  n_envs: 2\n  n_steps: 64\n  batch_size: 64\n  n_epochs: 2\n"
         "  policy_kwargs: {net_arch: [16, 16]}\n  env_kwargs: {decision_period: 0.02}\n"
     )
-    train = _script("train_residual")
+    train = load_script("train_residual")
     argv = TINY + TINY_ENV + ["--hyperparams", str(hyper), "--run-dir", str(tmp)]
     outs = [train.main(argv + ["--name", f"r{k}", "--seed", "3"]) for k in range(2)]
     other = train.main(argv + ["--name", "s4", "--seed", "4"])

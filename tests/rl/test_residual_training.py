@@ -2,22 +2,9 @@
 
 from __future__ import annotations
 
-import importlib.util
-import os
-import sys
-
 import numpy as np
 import pytest
-
-EXPERIMENTS = os.path.join(os.path.dirname(__file__), "..", "..", "experiments")
-
-
-def _script(name):
-    spec = importlib.util.spec_from_file_location(name, os.path.join(EXPERIMENTS, f"{name}.py"))
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod  # dataclasses look their module up
-    spec.loader.exec_module(mod)
-    return mod
+from _experiments import load_script
 
 
 def _env_kwargs():
@@ -36,8 +23,8 @@ def test_zero_initialised_policy_is_the_base_controller_and_a_random_one_is_not(
     from pf_gym.rl.vec_env import sb3_vec_env
 
     torch.set_num_threads(1)
-    train = _script("train_residual")
-    seeds = _script("residual_seeds")
+    train = load_script("train_residual")
+    seeds = load_script("residual_seeds")
     kw = _env_kwargs()
     venv = sb3_vec_env(1, 0, kw, core=ResidualBatch)
     base = evaluate_residual(seeds.ZeroCorrection(6), kw, [0, 1])["scores"]
@@ -58,7 +45,7 @@ def test_normalisation_is_reward_only():
     from pf_gym.rl.residual import ResidualBatch
     from pf_gym.rl.vec_env import sb3_vec_env
 
-    train = _script("train_residual")
+    train = load_script("train_residual")
     venv = sb3_vec_env(2, 0, _env_kwargs(), core=ResidualBatch)
     assert train.normalized(venv, None, 0.98) is venv
     for bad in (True, {"norm_reward": True}, {"norm_obs": True}):
@@ -76,7 +63,7 @@ def test_normalisation_is_reward_only():
 
 
 def test_seed_bootstrap_interval_brackets_the_mean_and_lies_within_the_seeds():
-    seeds = _script("residual_seeds")
+    seeds = load_script("residual_seeds")
     v = [1.0, 2.0, 4.0]
     s = seeds.seed_bootstrap(v)
     assert s["mean"] == pytest.approx(7 / 3) and s["n"] == 3
@@ -90,7 +77,7 @@ def test_seed_bootstrap_interval_brackets_the_mean_and_lies_within_the_seeds():
 def test_learning_curves_read_the_periodic_evaluations_and_plot(tmp_path):
     import json
 
-    seeds = _script("residual_seeds")
+    seeds = load_script("residual_seeds")
     runs = []
     for k, scores in enumerate(([20.0, 18.0, 17.0], [21.0, 19.0, 16.0])):
         d = tmp_path / f"run{k}"

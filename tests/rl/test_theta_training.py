@@ -4,30 +4,18 @@ reward cannot be gamed by racing θ."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
-import sys
 
 import gymnasium as gym
 import numpy as np
 import pytest
+from _experiments import load_script
 
 import baselines
 from baselines.profiles import PRESETS
 from pf_gym.model.dynamics import THETA, THETA_DOT
 from pf_gym.rl.full_action import LEFT_TUBE, TubeReward
-
-HERE = os.path.dirname(os.path.abspath(__file__))
-EXPERIMENTS = os.path.join(HERE, "..", "..", "experiments")
-
-
-def _script(name):
-    spec = importlib.util.spec_from_file_location(name, os.path.join(EXPERIMENTS, f"{name}.py"))
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod  # dataclasses look their module up
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def test_training_twice_with_one_seed_gives_the_same_model(tmp_path):
@@ -37,7 +25,7 @@ def test_training_twice_with_one_seed_gives_the_same_model(tmp_path):
     torch.set_num_threads(1)
     from pf_gym.rl import load_model
 
-    train = _script("train_theta_policy")
+    train = load_script("train_theta_policy")
     argv = ["--timesteps", "1024", "--n-envs", "4", "--eval-freq", "100000", "--eval-episodes", "1", "--no-progress"]
     outs = [train.main(argv + ["--run-dir", str(tmp_path), "--name", f"r{k}", "--seed", "3"]) for k in range(2)]
     other = train.main(argv + ["--run-dir", str(tmp_path), "--name", "s4", "--seed", "4"])
@@ -54,7 +42,7 @@ def test_eval_json_schema_and_paired_differences(tmp_path):
     stats = pytest.importorskip("scipy.stats")
     from pf_gym import rl
 
-    ev = _script("eval_theta_policy")
+    ev = load_script("eval_theta_policy")
     out = tmp_path / "cmp.json"
     ev.main(["--task", "saturated-track", "--episodes", "3", "--train-episodes", "1", "--sweep-points", "4", "--json", str(out)])
     res = json.loads(out.read_text())
