@@ -550,7 +550,7 @@ def test_kernels_cached_tells_a_cold_cache(tmp_path, capsys):
     assert run([*QUICK, "--out", tmp_path / "o", "--no-figures"], capsys)[0] == 0
     assert kernels_cached()  # this process has just compiled or loaded them
     code = "from pf_gym.bench.run.runner import kernels_cached; print(kernels_cached())"
-    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "empty-cache")}
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "empty-cache"), "PF_GYM_CACHE_DIR": str(tmp_path / "empty-cache")}
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, env=env)
     assert r.stdout.strip() == "False", r.stderr
 
