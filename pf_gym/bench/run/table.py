@@ -18,7 +18,7 @@ holds ``{"format": FORMAT, "metrics": [...]}`` (the list ``results.json`` carrie
 Files are written zstd-compressed, floats with the byte-stream-split encoding (their bytes grouped by
 significance, which zstd compresses far better than interleaved doubles), text dictionary-encoded.
 :func:`write_table` writes atomically (temporary name, then rename). pandas, polars and DuckDB read the file
-directly (``docs/scale-out-data.md``); :func:`read_rows` / :func:`pf_gym.bench.load_rows` give the rows as dicts.
+directly (``docs/scale-out-data.md``); :func:`read_rows` / :func:`pf_gym.bench.load_rows` (:func:`pf_gym.bench.run.journal.load_rows`) give the rows as dicts.
 """
 
 from __future__ import annotations
@@ -459,18 +459,3 @@ def check_doc(doc, where: str = "results.json") -> None:
             )
     if not isinstance(doc.get("resolved", {}), dict):
         raise ValueError(f"{where}: 'resolved' must be a JSON object")
-
-
-def __getattr__(name):  # load_rows moved to the journal (0.x): still importable from here, with a warning
-    if name == "load_rows":
-        import warnings
-
-        from pf_gym.bench.run import journal
-
-        warnings.warn(
-            "pf_gym.bench.run.table.load_rows moved to pf_gym.bench.run.journal.load_rows (also pf_gym.bench.load_rows)",
-            DeprecationWarning,
-            stacklevel=2,
-        )
-        return journal.load_rows
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

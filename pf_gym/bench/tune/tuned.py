@@ -81,16 +81,7 @@ def load_tuned(path, allow_changed: bool = False) -> dict:
     A missing file, a file that is not JSON, or one without this format's keys
     is a ``ValueError`` naming the file and what is wrong.
     """
-    p = Path(path)
-    if p.is_dir():
-        p = p / "tuned.json"
-    if not p.is_file():
-        raise ValueError(f"--tuned: no tuned.json at {str(path)!r}")
-    raw = p.read_bytes()
-    try:
-        doc = json.loads(raw.decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise ValueError(f"--tuned: {str(p)!r} is not a JSON file ({e})") from None
+    p, raw, doc = _read_json(path)
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         raise ValueError(f"--tuned: {str(p)!r} is not a tuned.json of format {FORMAT!r} (written by pf-gym tune)")
     ctrls = doc.get("controllers")
