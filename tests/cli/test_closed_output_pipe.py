@@ -40,7 +40,8 @@ def test_closed_stdout_stops_the_run_with_141_and_records_no_error(tmp_path, wor
     cmd = [sys.executable, "-m", "pf_gym", "bench", "--scenario", "stability", "--controllers", "chatty.py:Chatty"]
     cmd += ["--max-time", "5", "--out", str(out), "--workers", str(workers), "--quiet", "--no-figures"]
     proc = subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    assert proc.stdout.readline() == b"step\n"
+    first = proc.stdout.readline()  # two workers may interleave their "step" and "\n" writes on the shared pipe
+    assert first.endswith(b"\n") and first[:-1].replace(b"step", b"") == b"" and first.startswith(b"step"), first
     proc.stdout.close()  # as `| head -1` does
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 141, err.decode()
