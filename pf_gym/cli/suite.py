@@ -38,9 +38,12 @@ def add_parser(sub) -> None:
     s.add_argument("--split", choices=("test", "train"), default="test", help="which fixed seeds to run (default test)")
     s.add_argument(
         "--tuned",
+        action="append",
         default=None,
         help="a tuned.json (pf-gym tune): run its controllers with its parameters; a file of pf-gym tune --task is read "
-        "per task (checked: format, completeness, the task's seeds); --param TASK:NAME.key=value applies on TASK only",
+        "per task (checked: format, completeness, the task's seeds); repeat it to put controllers tuned in separate runs "
+        "on one board (refused unless tuned at equal effort: trials, sampler, training seeds, effort weight); "
+        "--param TASK:NAME.key=value applies on TASK only",
     )
     s.add_argument(
         "--allow-changed",

@@ -134,3 +134,59 @@ def test_a_single_study_partial_file_is_refused_by_the_suite(tmp_path, capsys):
     partial.write_text(json.dumps(doc))
     code = main(["suite", "--tasks", str(line_task(tmp_path)), "--tuned", str(partial), "--out", str(tmp_path / "o"), "--quiet"])
     assert code == 2 and "field 'complete'" in capsys.readouterr().err
+
+
+def _tune_one(tmp_path, monkeypatch, controller, out, trials=12):
+    monkeypatch.setattr(study, "evaluate", _planted([]))
+    space = {controller: {"kp": {"low": 0.5, "high": 10.0, "log": False}}}
+    plans = per_task.prepare([line_task(tmp_path)], controller, {}, space, train_seeds=4)
+    per_task.tune_tasks(plans, trials, 0, out=out, effort_weight=0.0, progress=False, warm_up=False)
+    return out / "tuned.json"
+
+
+def test_files_tuned_in_separate_runs_at_equal_effort_share_one_board(tmp_path, monkeypatch, capsys):
+    from pf_gym.bench.suite.compare import prepare
+
+    a = _tune_one(tmp_path, monkeypatch, "pose-following", tmp_path / "a")
+    b = _tune_one(tmp_path, monkeypatch, "decoupled-pd", tmp_path / "b")
+    (p,) = prepare([line_task(tmp_path)], None, tuned=[a, b])
+    for name, path in (("pose-following", a), ("decoupled-pd", b)):
+        want = json.loads(path.read_text())["tasks"]["line"]["controllers"][name]["params"]["kp"]
+        assert p.scenario.variant(name).params["kp"] == want  # each from its own file
+        assert p.tuned_from[name]["path"] == str(path.resolve())
+    # the same label in two files, and a file tuned with fewer trials, are refused before anything runs
+    with pytest.raises(ValueError, match="'pose-following' is in both"):
+        prepare([line_task(tmp_path)], None, tuned=[a, a])
+    c = _tune_one(tmp_path, monkeypatch, "pose-tracking", tmp_path / "c", trials=6)
+    code = main(
+        [
+            "suite",
+            "--tasks",
+            str(line_task(tmp_path)),
+            "--tuned",
+            str(a),
+            "--tuned",
+            str(c),
+            "--out",
+            str(tmp_path / "o"),
+            "--quiet",
+        ]
+    )
+    err = capsys.readouterr().err
+    assert code == 2 and "field 'trials' is 6 but" in err and not (tmp_path / "o" / "leaderboard.json").exists()
+
+
+def test_files_tuned_on_other_training_seeds_are_refused(tmp_path, monkeypatch):
+    from pf_gym.bench.suite.compare import prepare
+
+    a = _tune_one(tmp_path, monkeypatch, "pose-following", tmp_path / "a")
+    b = _tune_one(tmp_path, monkeypatch, "decoupled-pd", tmp_path / "b")
+    doc = json.loads(b.read_text())
+    doc["tasks"]["line"]["train_seeds"] = [4, 5, 6, 7]  # the same count, other seeds of the training range
+    b.write_text(json.dumps(doc))
+    with pytest.raises(ValueError, match=r"field 'tasks.line.train_seeds'.*other seeds"):
+        prepare([line_task(tmp_path)], None, tuned=[a, b])
+    doc.update(effort_weight=0.1)
+    b.write_text(json.dumps(doc))
+    with pytest.raises(ValueError, match=r"field 'effort_weight' is 0.1 but .* has 0.0: controllers tuned at unequal effort"):
+        prepare([line_task(tmp_path)], None, tuned=[a, b])

@@ -22,7 +22,8 @@ a list of entries: a task variant's name (``pose-tracking``: with the task's
 pair whose controller is a spec, a class, a factory or an object. A controller
 given by spec inherits the env settings (not the parameters) of the task's
 variant with the same spec, so ``tracking-stiff=pose-tracking`` runs with the
-task's T. ``tuned`` (a ``tuned.json`` path, :func:`pf_gym.bench.tune.tuned.load_tuned`)
+task's T. ``tuned`` (a ``tuned.json`` path, :func:`pf_gym.bench.tune.tuned.load_tuned`,
+or a list of them tuned at equal effort: :func:`pf_gym.bench.tune.tuned.check_equal_budgets`)
 adds its controllers under their labels, each with the task's parameters of
 that controller updated by the tuned ones, and replaces an entry of the same
 name; their provenance records ``tuned_from``. ``params`` are
@@ -161,15 +162,19 @@ def prepare(
     per task), the tuned file, the seeds. A ``ValueError`` names the problem. A tuned file's controller file or model
     whose recorded sha256 differs is refused unless ``allow_changed`` (:func:`pf_gym.bench.tune.tuned.check_source`)."""
     from pf_gym.bench.run.runner import check_starts
-    from pf_gym.bench.tune.tuned import load_tuned
+    from pf_gym.bench.tune.tuned import check_equal_budgets, load_tuned, merge_labels
 
     if split not in SPLITS:
         raise ValueError(f"split must be one of {list(SPLITS)}, got {split!r}")
     task_list = load_tasks(tasks)
     by_task = None
     if tuned is not None and not isinstance(tuned, dict):
-        by_task = load_tuned_tasks(tuned, task_list, allow_changed)
-        tuned = None if by_task is not None else load_tuned(tuned, allow_changed)
+        paths = [tuned] if isinstance(tuned, (str, Path)) else list(tuned)
+        if not paths:
+            raise ValueError("--tuned: no file given")
+        check_equal_budgets(paths)
+        by_task = load_tuned_tasks(paths, task_list, allow_changed)
+        tuned = None if by_task is not None else merge_labels([(p, load_tuned(p, allow_changed)) for p in paths])
     scoped, params = split_params(params, [t.name for t in task_list])
     out = []
     for t in task_list:
@@ -212,14 +217,20 @@ def split_params(params: dict | None, tasks: list) -> tuple[dict, dict]:
 
 
 def load_tuned_tasks(path, tasks: list, allow_changed: bool = False) -> dict | None:
-    """``{task: tuned controllers}`` of a per-task tuned file (``pf-gym tune --task``), checked against ``tasks``;
-    ``None`` for a file of another kind (a single study's ``tuned.json``)."""
-    from pf_gym.bench.tune.tuned import check_complete, is_task_file, load_task_tuned
+    """``{task: tuned controllers}`` of a per-task tuned file (``pf-gym tune --task``), or of several merged (a list:
+    one label in two files is refused), checked against ``tasks``; ``None`` for files of another kind (a single
+    study's ``tuned.json``). Whether several files were tuned at equal effort is checked by
+    :func:`pf_gym.bench.tune.tuned.check_equal_budgets`."""
+    from pf_gym.bench.tune.tuned import check_complete, is_task_file, load_task_tuned, merge_labels
 
-    if not is_task_file(path):
-        check_complete(path)
+    paths = [path] if isinstance(path, (str, Path)) else list(path)
+    if not is_task_file(paths[0]):
+        for p in paths:
+            check_complete(p)
         return None
-    return load_task_tuned(path, {t.name: (t.train.first, t.train.stop, t.seeds("test")) for t in tasks}, allow_changed)
+    expected = {t.name: (t.train.first, t.train.stop, t.seeds("test")) for t in tasks}
+    loaded = [(p, load_task_tuned(p, expected, allow_changed)) for p in paths]
+    return {t.name: merge_labels([(p, d[t.name]) for p, d in loaded]) for t in tasks}
 
 
 def run_prepared(

@@ -328,3 +328,59 @@ def check_complete(path) -> None:
     if p.name.endswith(".partial.json") or (isinstance(doc, dict) and doc.get("complete") is False):
         got = doc.get("complete") if isinstance(doc, dict) else None
         raise ValueError(f"--tuned: {str(p)!r}: field 'complete' is {got!r}: an interrupted run's partial file, not a result")
+
+
+# ----------------------------------------------------------------------------------------------------
+# Several tuned files on one board (``pf-gym suite --tuned A --tuned B``): equal effort, or refused.
+
+#: the fields that make a per-task file's tuning budget; files merged on one board must agree on every one
+TASK_BUDGET = ("trials", "sampler", "train_seeds_per_task", "effort_weight")
+#: the same for a single study's file: also what was tuned on, and on which seeds
+STUDY_BUDGET = ("scenario_resolved", "trials", "sampler", "train_seeds", "test_seeds", "effort_weight")
+
+
+def _short(value) -> str:
+    text = json.dumps(value, sort_keys=True, default=str)
+    return text if len(text) <= 80 else text[:77] + "…"
+
+
+def check_equal_budgets(paths: list) -> None:
+    """A ``ValueError`` naming the file and field where the tuned files ``paths`` were not tuned at equal effort.
+
+    Equal effort (:data:`TASK_BUDGET` / :data:`STUDY_BUDGET`): the same number of trials, sampler and seed,
+    training seeds (per task: the same seeds) and effort weight. Mixing a per-task file with a single study's
+    file is refused too. One file always passes.
+    """
+    docs = [(str(p), _read_json(p)[2]) for p in paths]
+    kinds = {is_task_file(p) for p in paths}
+    if len(kinds) > 1:
+        raise ValueError("--tuned: a per-task file (pf-gym tune --task) and a single study's file cannot share one board")
+    fields = TASK_BUDGET if kinds == {True} else STUDY_BUDGET
+    (p0, d0), rest = docs[0], docs[1:]
+    for p, d in rest:
+        for k in fields:
+            if d.get(k) != d0.get(k):
+                raise ValueError(
+                    f"--tuned: {p!r} field {k!r} is {_short(d.get(k))} but {p0!r} has {_short(d0.get(k))}: "
+                    "controllers tuned at unequal effort are not put on one board"
+                )
+        if kinds == {True}:
+            t0, t = d0.get("tasks") or {}, d.get("tasks") or {}
+            for task in sorted(set(t0) & set(t)):
+                a, b = (t0[task] or {}).get("train_seeds"), (t[task] or {}).get("train_seeds")
+                if a != b:
+                    raise ValueError(
+                        f"--tuned: {p!r} field 'tasks.{task}.train_seeds' is {_short(b)} but {p0!r} has {_short(a)}: "
+                        "controllers tuned on other seeds are not put on one board"
+                    )
+
+
+def merge_labels(parts: list) -> dict:
+    """One ``{label: entry}`` from ``[(path, {label: entry}), …]``; a label in two files is a ``ValueError``."""
+    out, seen = {}, {}
+    for path, d in parts:
+        for label, entry in d.items():
+            if label in out:
+                raise ValueError(f"--tuned: controller {label!r} is in both {seen[label]!r} and {str(path)!r}; rename one")
+            out[label], seen[label] = entry, str(path)
+    return out
