@@ -8,6 +8,7 @@ in ``tests/`` itself, which is put on ``sys.path`` here.
 """
 
 import os
+import subprocess
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -16,6 +17,18 @@ for _var in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLA
     os.environ.setdefault(_var, "1")
 
 import pytest  # noqa: E402
+
+
+def pytest_sessionstart(session):
+    """With a cold kernel cache, fill it first with ``pf-gym compile`` (its parts in parallel processes), so that the
+    test workers, the commands the tests start and Ray's worker processes load the kernels instead of each compiling
+    them at once. Under pytest-xdist this runs in the controller, before the workers start."""
+    if hasattr(session.config, "workerinput"):
+        return
+    from pf_gym.bench.run.runner import kernels_cached
+
+    if not kernels_cached():
+        subprocess.run([sys.executable, "-m", "pf_gym", "compile", "--quiet"], check=False)
 
 
 @pytest.fixture(autouse=True, scope="session")

@@ -7,6 +7,7 @@
     pf-gym suite [--tasks T,...|--list] [--controllers SPEC,...] [--split test|train] [--seeds N] [--tuned PATH]
     pf-gym rerun PATH/results.json [--index K] [--recover]
     pf-gym speed ...
+    pf-gym compile [--jobs N]
 
 Common options: ``--out DIR`` (a new or empty folder; default: a new
 ``runs/<UTC time>``), ``--force`` (reuse a previous run's folder, deleting its
@@ -32,7 +33,7 @@ import sys
 
 from pf_gym import __version__
 from pf_gym.bench.run import signals
-from pf_gym.cli import bench, common, montecarlo, reproduce, rerun, speed, suite, tune
+from pf_gym.cli import bench, common, montecarlo, precompile, reproduce, rerun, speed, suite, tune
 from pf_gym.cli.common import UsageError
 
 #: the subcommands, in the order of ``pf-gym --help``: each module has ``add_parser(sub)`` and ``run_command(args)``
@@ -44,6 +45,7 @@ COMMANDS = {
     "rerun": rerun,
     "suite": suite,
     "speed": speed,
+    "compile": precompile,
 }
 
 

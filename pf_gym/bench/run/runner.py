@@ -470,3 +470,65 @@ def warm_up(scenario, success=None, progress: bool = False) -> None:
                 run_batch(env, ctrl, [{}], [0], record_every=1, early_time=run.early_time, success=success)
             except Exception:  # noqa: BLE001 - the run reports what is wrong with its variants
                 pass
+
+
+#: the built-in laws :func:`compile_kernels` compiles, fused with the env (pose-tracking shares the PD law's kernels)
+COMPILED_LAWS = ("pose-following", "pose-following-local", "decoupled-pd")
+
+
+def _compile_units() -> list:
+    """:func:`compile_kernels`'s units of work, each ``(label, CPU-seconds estimate, function)``: a unit's kernels
+    are compiled by one process, so that parallel parts do not compile the same kernel twice."""
+    from baselines import make
+    from baselines.fused import fused_law
+    from pf_gym.algebra.compiled import compile_progress, precompile
+    from pf_gym.bench.run.scenario import cached_reference
+    from pf_gym.envs.pose_following import PoseFollowingEnv
+    from pf_gym.envs.simulator import Batch
+
+    def env():
+        return PoseFollowingEnv(reference=cached_reference("spatial"), max_time=3e-3)
+
+    def fused(name):
+        def unit(progress):
+            e = env()
+            ctrl = make(name, e)
+            law, batch = fused_law(ctrl, e.config), Batch(e.config, 1)
+            precompile(law.kernel_jobs(batch), progress=progress)
+            obs, _ = e.reset(seed=0)
+            with compile_progress(progress=progress):
+                ctrl.predict(obs[None, :])  # its law on a batch of observations (the predict path)
+
+        return unit
+
+    def harness(progress):
+        e = env()
+        precompile(Batch(e.config, 1).kernel_jobs(), progress=progress)
+        with compile_progress(progress=progress):
+            for every in (1, 0):  # with and without a recorded trajectory
+                run_batch(e, _Still(), [{}], [0], record_every=every)
+
+    units = [("env and harness", 20.0, harness)]
+    return units + [(name, cost, fused(name)) for name, cost in zip(COMPILED_LAWS, (17.0, 5.0, 5.0))]
+
+
+def compile_kernels(part: int = 0, parts: int = 1, *, progress: bool = False) -> list:
+    """Compile (or load from the cache) the kernels of the env, the harness and the built-in laws: part ``part`` of
+    ``parts`` (``pf-gym compile --jobs N`` runs the ``N`` parts in parallel processes). Returns the labels of the
+    units this part did.
+
+    The units are dealt out largest first, each to the part with the least work so far, so that the parts take
+    about equally long; no kernel is in two units. Kernels of plug-ins, of the MPC controllers and of a saved
+    model are not among them (a run compiles those itself).
+    """
+    integer(parts, "parts", lo=1)
+    integer(part, "part", lo=0, hi=parts - 1)
+    load = [0.0] * parts
+    mine = []
+    for label, cost, unit in sorted(_compile_units(), key=lambda u: -u[1]):
+        k = min(range(parts), key=lambda i: load[i])
+        load[k] += cost
+        if k == part:
+            unit(progress)
+            mine.append(label)
+    return mine
