@@ -117,11 +117,12 @@ def measure_basin(table, label: str, radius: float = 3.0) -> None:
 
 def measure_real(folder: Path) -> None:
     """A real run's files today against the same run before the table (results.json with every row, indented)."""
+    from pf_gym.bench import load_rows
     from pf_gym.bench.run import files as fio
     from pf_gym.bench.run import table as T
     from pf_gym.bench.run.results import write_results_json
 
-    rows = T.load_rows(folder)
+    rows = load_rows(folder)
     n = len(rows)
     stored = (folder / T.FILE).stat().st_size
     doc = json.loads((folder / "results.json").read_text(encoding="utf-8"))

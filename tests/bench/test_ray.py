@@ -20,6 +20,7 @@ ray = pytest.importorskip("ray")
 
 from _backend_helpers import drawing, killer_file, same_rows, scenario  # noqa: E402
 
+from pf_gym.bench.run.backends.ray_cluster import LOCAL_INIT, LOCAL_SYSTEM  # noqa: E402
 from pf_gym.bench.run.runner import run_scenario  # noqa: E402
 from pf_gym.bench.run.scenario import from_dict  # noqa: E402
 from pf_gym.cli import main  # noqa: E402
@@ -46,9 +47,9 @@ def cluster():
         ray.shutdown()
     ray.init(
         num_cpus=2,
-        include_dashboard=False,
-        log_to_driver=False,
         runtime_env={"env_vars": {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}},
+        **LOCAL_INIT,
+        _system_config=LOCAL_SYSTEM,  # as a local cluster of pf_gym's runs (pf_gym.bench.run.backends.ray_cluster)
     )
     node = ray._private.worker.global_worker.node
     session = os.path.basename(node.get_session_dir_path())

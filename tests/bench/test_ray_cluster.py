@@ -116,7 +116,10 @@ def test_a_sweep_on_a_multi_node_cluster_survives_losing_a_worker_node_mid_chunk
     if ray.is_initialized():
         ray.shutdown()
     env = {"env_vars": {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}}
-    cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 0, "include_dashboard": False})
+    from pf_gym.bench.run.backends.ray_cluster import LOCAL_SYSTEM
+
+    head = {"num_cpus": 0, "include_dashboard": False, "_system_config": LOCAL_SYSTEM}
+    cluster = Cluster(initialize_head=True, head_node_args=head)
     try:
         workers = [cluster.add_node(num_cpus=1) for _ in range(2)]
         cluster.wait_for_nodes()
@@ -165,3 +168,27 @@ def test_a_sweep_on_a_multi_node_cluster_survives_losing_a_worker_node_mid_chunk
         if ray.is_initialized():
             ray.shutdown()
         cluster.shutdown()
+
+
+_NICENESS = """
+import os
+from pf_gym.bench.run.backends.ray_cluster import connect
+ray = connect(None)
+print(os.nice(0), ray.get(ray.remote(lambda: os.nice(0)).options(num_cpus=1).remote()))
+ray.shutdown()
+"""
+
+
+def test_a_local_cluster_runs_its_workers_at_the_drivers_priority():
+    """Ray's default worker niceness (15) starves the run's workers behind any busy process; pf_gym's own local
+    cluster runs them at the driver's priority (pf_gym.bench.run.backends.ray_cluster.LOCAL_SYSTEM)."""
+    import os
+    import subprocess
+    import sys
+
+    pytest.importorskip("ray")
+    env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
+    r = subprocess.run([sys.executable, "-c", _NICENESS], capture_output=True, text=True, timeout=180, env=env)
+    assert r.returncode == 0, r.stderr[-2000:]
+    driver, worker = (int(x) for x in r.stdout.split()[-2:])
+    assert worker == driver, f"Ray worker at niceness {worker}, the driver at {driver}"

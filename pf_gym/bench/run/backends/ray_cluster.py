@@ -32,6 +32,11 @@ from pf_gym.bench.run.backends import Backend, Chunk, Work, execute, failed_chun
 
 #: what a local instance started by pf_gym gets
 LOCAL_INIT = {"include_dashboard": False, "log_to_driver": False}
+#: the system settings of a local cluster this process starts: Ray runs its worker processes at niceness 15 by
+#: default, so that they starve behind any other busy process (a 200-start montecarlo took 81 s on Ray against 4.3 s
+#: in the process pool while two other processes kept the 2 cores busy); here they do the run's work, at the
+#: driver's priority. A cluster joined by address keeps the settings it was started with.
+LOCAL_SYSTEM = {"worker_niceness": 0}
 
 
 def _ray():
@@ -125,7 +130,9 @@ def connect(address: str | None = None):
         env = {"NUMBA_NUM_THREADS": os.environ.get("NUMBA_NUM_THREADS", "1"), "OMP_NUM_THREADS": "1"}
         handlers = {s: signal.getsignal(s) for s in signals.STOP_SIGNALS}
         try:
-            ray.init(address=address, runtime_env={"env_vars": env}, **LOCAL_INIT)
+            local = address is None and not os.environ.get("RAY_ADDRESS")
+            extra = {"_system_config": LOCAL_SYSTEM} if local else {}
+            ray.init(address=address, runtime_env={"env_vars": env}, **LOCAL_INIT, **extra)
         except ConnectionError as e:
             raise ValueError(f"--address {address!r}: cannot connect to a Ray cluster there: {e}") from None
         finally:  # ray.init installs its own SIGTERM handler (exit at once): stops stay pf_gym's (save what finished)
