@@ -201,3 +201,29 @@ def test_bad_task_keywords_are_named():
     with pytest.raises(ValueError, match="no θ-policy is shipped for task 'gusty-figure8'"):
         shipped_model_path("gusty-figure8")
     assert os.path.isfile(shipped_model_path("saturated-track"))
+
+
+@pytest.mark.parametrize("coarse, n_fine", [(5, 0), (3, 1), (4, 3)])
+def test_refine_sweeps_only_new_values_and_keeps_the_lowest_score(monkeypatch, coarse, n_fine):
+    """A convex score with its minimum at a coarse value: the fine values lie within one coarse step of it, none is
+    swept twice, no sweep is of nothing (``n_fine = 0``, or a single fine value equal to the coarse best, used to
+    run an empty scenario), and the best is the lowest score seen."""
+    from pf_gym.bench.suite import theta
+
+    calls = []
+
+    def fake_sweep(task, make, values, seeds):
+        vs = [float(v) for v in values]
+        assert vs, "a sweep of no values"
+        calls.append(vs)
+        means = {v: (v - 0.5) ** 2 for v in vs}
+        return min(vs, key=means.get), means
+
+    monkeypatch.setattr(theta, "sweep", fake_sweep)
+    best, means = theta.refine(None, None, 0.0, 1.0, coarse, n_fine, seeds=1)
+    swept = [v for vs in calls for v in vs]
+    assert len(swept) == len(set(swept)) == len(means) and list(means) == sorted(means)
+    step = 1.0 / (coarse - 1)
+    coarse_best = min(np.linspace(0.0, 1.0, coarse), key=lambda v: (v - 0.5) ** 2)
+    assert all(abs(v - coarse_best) < step for v in swept[coarse:])
+    assert len(swept) <= coarse + n_fine and best == min(means, key=means.get)

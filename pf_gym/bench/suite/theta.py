@@ -152,8 +152,8 @@ def refine(task, make, lo: float, hi: float, n: int, n_fine: int, seeds: int) ->
     best, means = sweep(task, make, coarse, seeds)
     step = coarse[1] - coarse[0]
     fine = [v for v in np.linspace(max(lo, best - step), min(hi, best + step), n_fine + 2)[1:-1] if v not in means]
-    best2, means2 = sweep(task, make, fine, seeds)
-    means.update(means2)
+    if fine:  # none when n_fine is 0, or when every fine value is a coarse one already
+        means.update(sweep(task, make, fine, seeds)[1])
     best = min(means, key=lambda v: means[v])
     return best, dict(sorted(means.items()))
 
