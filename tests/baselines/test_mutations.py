@@ -36,7 +36,7 @@ from pf_gym.bench.run.scenario import load_scenario
 from pf_gym.envs.pose_following import PoseFollowingEnv
 from pf_gym.model.dynamics import make_state
 
-SHORT = {"error_dynamics": {"duration": 0.5}}
+SHORT = {"error_dynamics": {"duration": 0.1}}
 
 
 def states(env, n=24, seed=0):

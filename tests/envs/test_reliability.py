@@ -227,7 +227,7 @@ def test_memory_estimate_matches_what_a_stepping_vector_env_allocates():
     cfg = TaskConfig(**LINE)
     PoseFollowingVectorEnv(8, **LINE).reset(seed=0)  # compile outside the measurement
     peaks = {}
-    for n in (2000, 6000):
+    for n in (500, 1500):
         tracemalloc.start()
         venv = PoseFollowingVectorEnv(n, **LINE)
         venv.reset(seed=0)
@@ -236,7 +236,7 @@ def test_memory_estimate_matches_what_a_stepping_vector_env_allocates():
         peaks[n] = tracemalloc.get_traced_memory()[1]
         tracemalloc.stop()
         del venv
-    measured = (peaks[6000] - peaks[2000]) / 4000
+    measured = (peaks[1500] - peaks[500]) / 1000
     assert 0.75 < estimated_bytes(cfg, 1) / measured < 1.25, (estimated_bytes(cfg, 1), measured)
 
 

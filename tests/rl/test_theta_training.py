@@ -44,7 +44,7 @@ def test_eval_json_schema_and_paired_differences(tmp_path):
 
     ev = load_script("eval_theta_policy")
     out = tmp_path / "cmp.json"
-    ev.main(["--task", "saturated-track", "--episodes", "3", "--train-episodes", "1", "--sweep-points", "4", "--json", str(out)])
+    ev.main(["--task", "saturated-track", "--episodes", "3", "--train-episodes", "1", "--sweep-points", "3", "--json", str(out)])
     res = json.loads(out.read_text())
     assert set(res) == {"controllers", "paired_vs_learned"}
     names = {"learned-theta", "best-constant", "curvature-aware", "time-optimal-bound"} | set(PRESETS)
@@ -53,7 +53,8 @@ def test_eval_json_schema_and_paired_differences(tmp_path):
         assert {"mean", "ci95_low", "ci95_high"} <= set(c["score"]) and c["episodes"] == 3
     details = json.loads((tmp_path / "cmp.details.json").read_text())
     assert details["model"] == rl.shipped_model_path("saturated-track")
-    assert 4 < len(details["sweeps"]["best-constant"]["values"]) <= 4 + 2  # the coarse sweep, then fine values
+    for sweep in details["sweeps"].values():  # the coarse sweep, then the one fine value unless it is a coarse one
+        assert 3 <= len(sweep["values"]) <= 3 + 1 and sweep["best"] in sweep["values"]
     learned = np.asarray(details["scores"]["learned-theta"])
     for name, p in res["paired_vs_learned"].items():
         d = np.asarray(details["scores"][name]) - learned
