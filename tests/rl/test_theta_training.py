@@ -53,7 +53,7 @@ def test_eval_json_schema_and_paired_differences(tmp_path):
         assert {"mean", "ci95_low", "ci95_high"} <= set(c["score"]) and c["episodes"] == 3
     details = json.loads((tmp_path / "cmp.details.json").read_text())
     assert details["model"] == rl.shipped_model_path("saturated-track")
-    for sweep in details["sweeps"].values():  # the coarse sweep, then the one fine value unless it is a coarse one
+    for sweep in (details["sweeps"]["best-constant"], details["sweeps"]["curvature-aware"]):  # the coarse sweep, then the one fine value unless it is a coarse one
         assert 3 <= len(sweep["values"]) <= 3 + 1 and sweep["best"] in sweep["values"]
     learned = np.asarray(details["scores"]["learned-theta"])
     for name, p in res["paired_vs_learned"].items():
