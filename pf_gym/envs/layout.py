@@ -17,6 +17,7 @@ from __future__ import annotations
 from collections import namedtuple
 
 import numpy as np
+from numba import njit
 from numba.core import types
 from numba.experimental import structref
 
@@ -190,10 +191,22 @@ class Bodies(structref.StructRefProxy):
     def __new__(cls, *arrays):
         if len(arrays) != len(BODY_FIELDS):
             raise TypeError(f"Bodies takes the arrays {BODY_FIELDS}, got {len(arrays)}")
-        return structref.StructRefProxy.__new__(cls, *arrays)
+        return _new_bodies(*arrays)
 
 
 structref.define_proxy(Bodies, _BodiesType, list(BODY_FIELDS))
+
+
+@njit(cache=True)
+def _new_bodies(
+    x, t, mass, J, Jinv, timing, pulses, wind, noise, obs_noise, delay, delay_head, obs, aux, reward, terminated, truncated
+):
+    """:class:`Bodies` built in a cached compiled function: numba compiles the constructor that
+    ``StructRefProxy.__new__`` calls from Python afresh in every process (about 0.5 s, uncacheable);
+    built here, it is loaded from the kernel cache like the kernels."""
+    return Bodies(
+        x, t, mass, J, Jinv, timing, pulses, wind, noise, obs_noise, delay, delay_head, obs, aux, reward, terminated, truncated
+    )
 
 
 #: the fields of :class:`Bodies` as a named tuple: what the inner loops of the kernels take. They are
