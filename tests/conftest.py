@@ -53,6 +53,13 @@ RAY_FILES = ("test_ray.py", "test_ray_cluster.py")
 
 
 def pytest_collection_modifyitems(config, items):
+    """The Ray tests form one xdist group. The Ray files, then the files that hold ``slow`` tests, are handed out
+    first, so that the two workers end together on short tests instead of one finishing a long test alone. The
+    sort moves whole files, in their order (a file's module-scoped fixtures are set up once)."""
+    slow_files = set()
     for item in items:
         if item.path.name in RAY_FILES:
             item.add_marker(pytest.mark.xdist_group("ray"))
+        if item.get_closest_marker("slow"):
+            slow_files.add(item.path)
+    items.sort(key=lambda item: 0 if item.path.name in RAY_FILES else 1 if item.path in slow_files else 2)

@@ -143,6 +143,7 @@ def _popen(argv, cwd):
     )
 
 
+@pytest.mark.slow  # a run killed, re-run and recovered
 def test_a_run_killed_outright_keeps_its_finished_chunks_which_rerun_compares_and_recover_saves(tmp_path, capsys):
     out = tmp_path / "run"
     p = _popen(["montecarlo", "--starts", "400", "--workers", "2", "--out", out, "--quiet"], tmp_path)

@@ -259,6 +259,7 @@ def _saved(out: Path) -> dict:
     [(signal.SIGTERM, 2, 143), (signal.SIGHUP, 2, 129), (signal.SIGTERM, 1, 143)],
     ids=["SIGTERM-workers", "SIGHUP-workers", "SIGTERM-single-process"],
 )
+@pytest.mark.slow  # a montecarlo command per signal, stopped mid-run
 def test_a_stop_signal_saves_the_finished_episodes_says_where_and_leaves_no_process(sig, workers, status, tmp_path, proc):
     out = tmp_path / "run"
     p = proc([*LONG, "--workers", workers, "--out", out])
@@ -272,6 +273,7 @@ def test_a_stop_signal_saves_the_finished_episodes_says_where_and_leaves_no_proc
     assert json.loads((out / ".pf-gym-run.json").read_text())["state"] == "interrupted"
 
 
+@pytest.mark.slow  # a montecarlo command with workers, stopped
 def test_ctrl_c_to_the_whole_group_with_workers(tmp_path, proc):
     out = tmp_path / "run"
     p = proc([*LONG, "--workers", 2, "--out", out])

@@ -75,6 +75,7 @@ def test_the_history_holds_real_scores_an_independent_rerun_of_the_winner_gives_
     assert [d["type"] for d in doc["scenario_resolved"]["env"]["disturbances"]] == ["random_pulse"]
 
 
+@pytest.mark.slow  # a study, then its test scores
 def test_bench_tuned_reproduces_the_test_scores_and_records_where_the_parameters_came_from(study1, tmp_path, capsys):
     path = study1[0] / "tuned.json"
     out = tmp_path / "bench"

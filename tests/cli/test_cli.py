@@ -97,6 +97,7 @@ def test_bench_smoke(tmp_path, capsys):
     assert "following, progressive" in stdout and "results in" in stdout
 
 
+@pytest.mark.slow  # both studies, end to end
 def test_reproduce_smoke_each_study_writes_the_claims(tmp_path, capsys):
     out = tmp_path / "all"
     rc, stdout, _ = run(["reproduce", "all", "--max-time", "0.6", "--out", str(out), "--quiet", "--workers", "2"], capsys)

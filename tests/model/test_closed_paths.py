@@ -10,6 +10,7 @@ import math
 
 import gymnasium as gym
 import numpy as np
+import pytest
 
 import baselines
 import pf_gym  # noqa: F401
@@ -58,6 +59,7 @@ def test_a_body_that_stays_at_the_start_of_a_closed_path_while_theta_races_does_
     assert env._batch.aux[0, K.A_THETA_STAR] > 0.99
 
 
+@pytest.mark.slow  # a dense brute-force search
 def test_the_contour_error_across_the_seam_is_the_distance_to_the_path_and_theta_star_is_unwrapped():
     env = make(reference=TRACK, tube_radius=0.5, dt=5e-3)
     p = TRACK.position(0.985) + np.array([0.0, 0.05, 0.1])  # just behind the start, across the seam

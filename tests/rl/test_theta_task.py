@@ -107,6 +107,7 @@ def test_disturbance_estimate_does_not_read_gravity_as_a_disturbance():
     env.close()
 
 
+@pytest.mark.slow  # whole episodes, batched and one by one
 def test_batch_with_preview_equals_single_envs_also_at_episode_ends_within_a_decision():
     n = 3
     kw = dict(SAT, max_time=3.0)

@@ -18,6 +18,7 @@ from pf_gym.model.dynamics import THETA, THETA_DOT
 from pf_gym.rl.full_action import LEFT_TUBE, TubeReward
 
 
+@pytest.mark.slow  # two tiny PPO trainings
 def test_training_twice_with_one_seed_gives_the_same_model(tmp_path):
     pytest.importorskip("stable_baselines3")
     import torch
@@ -37,6 +38,7 @@ def test_training_twice_with_one_seed_gives_the_same_model(tmp_path):
     assert meta["policy_config"]["preview"] is True and meta["env_kwargs"]["reference"] == "track"
 
 
+@pytest.mark.slow  # sweeps and runs of saturated-track
 def test_eval_json_schema_and_paired_differences(tmp_path):
     pytest.importorskip("stable_baselines3")
     stats = pytest.importorskip("scipy.stats")
@@ -53,7 +55,10 @@ def test_eval_json_schema_and_paired_differences(tmp_path):
         assert {"mean", "ci95_low", "ci95_high"} <= set(c["score"]) and c["episodes"] == 3
     details = json.loads((tmp_path / "cmp.details.json").read_text())
     assert details["model"] == rl.shipped_model_path("saturated-track")
-    for sweep in (details["sweeps"]["best-constant"], details["sweeps"]["curvature-aware"]):  # the coarse sweep, then the one fine value unless it is a coarse one
+    for sweep in (
+        details["sweeps"]["best-constant"],
+        details["sweeps"]["curvature-aware"],
+    ):  # the coarse sweep, then the one fine value unless it is a coarse one
         assert 3 <= len(sweep["values"]) <= 3 + 1 and sweep["best"] in sweep["values"]
     learned = np.asarray(details["scores"]["learned-theta"])
     for name, p in res["paired_vs_learned"].items():
