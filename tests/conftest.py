@@ -10,6 +10,7 @@ in ``tests/`` itself, which is put on ``sys.path`` here.
 import os
 import subprocess
 import sys
+import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
@@ -28,7 +29,12 @@ def pytest_sessionstart(session):
     from pf_gym.bench.run.runner import kernels_cached
 
     if not kernels_cached():
+        t0 = time.perf_counter()
         subprocess.run([sys.executable, "-m", "pf_gym", "compile", "--quiet"], check=False)
+        # before pytest's clock starts: say what it took, so that the session's time is not mistaken for the whole
+        line = f"pf-gym compile: kernels ready in {time.perf_counter() - t0:.1f} s (not in pytest's time below)"
+        reporter = session.config.pluginmanager.get_plugin("terminalreporter")
+        reporter.write_line(line) if reporter is not None else print(line, flush=True)
 
 
 @pytest.fixture(autouse=True, scope="session")

@@ -15,7 +15,7 @@ def add_parser(sub) -> None:
     s = sub.add_parser(
         "compile",
         help="compile the kernels into the cache ahead of a run",
-        description="Compile (or find in the cache) the kernels of the env, the harness and the built-in laws "
+        description="Compile (or find in the cache) the kernels of the env, the harness, the learning envs and the built-in laws "
         "(pf_gym.bench.run.runner.compile_kernels), split into --jobs parts that run in parallel processes, so that "
         "a first run, a test session or a container image starts warm. The cache is $PF_GYM_CACHE_DIR or "
         "~/.cache/pf_gym, keyed by the package version and its sources. Exit status 1 if a part failed.",

@@ -508,12 +508,25 @@ def _compile_units() -> list:
             for every in (1, 0):  # with and without a recorded trajectory
                 run_batch(e, _Still(), [{}], [0], record_every=every)
 
-    units = [("env and harness", 20.0, harness)]
+    def learning(progress):  # the θ-policy's batched env (its features with and without preview) and Residual-v0
+        from pf_gym.rl.residual import ResidualEnv
+        from pf_gym.rl.vec_env import ThetaPolicyBatch
+
+        with compile_progress(progress=progress):
+            for preview in (False, True):
+                b = ThetaPolicyBatch(2, preview=preview, max_time=0.05)
+                b.reset_rows([0, 1], [0, 1])
+                b.step(np.zeros((2,) + b.action_space.shape))
+            r = ResidualEnv(max_time=0.05)
+            r.reset(seed=0)
+            r.step(np.zeros(r.action_space.shape))
+
+    units = [("env and harness", 20.0, harness), ("learning envs", 8.0, learning)]
     return units + [(name, cost, fused(name)) for name, cost in zip(COMPILED_LAWS, (17.0, 5.0, 5.0))]
 
 
 def compile_kernels(part: int = 0, parts: int = 1, *, progress: bool = False) -> list:
-    """Compile (or load from the cache) the kernels of the env, the harness and the built-in laws: part ``part`` of
+    """Compile (or load from the cache) the kernels of the env, the harness, the learning envs and the built-in laws: part ``part`` of
     ``parts`` (``pf-gym compile --jobs N`` runs the ``N`` parts in parallel processes). Returns the labels of the
     units this part did.
 
