@@ -223,6 +223,8 @@ def test_sigterm_on_ray_saves_the_finished_chunks_and_frees_the_cluster(cluster,
             "montecarlo",
             "--starts",
             "2000",
+            "--max-time",
+            "2",  # four chunks of 500 starts, each a few seconds (not ~10 s) long
             "--backend",
             "ray",
             "--address",
