@@ -277,3 +277,41 @@ def compile_progress(*, progress: bool = True, file=None):
         return
     with ev.install_listener("numba:compile", _Progress(sys.stderr if file is None else file)):
         yield
+
+
+# --------------------------------------------------------------------------- the compile target
+def machine_info() -> dict:
+    """The CPU a result was computed on: its model, the instruction set the compiled kernels are built for, the cores.
+
+    ``llvm_cpu`` and ``llvm_features`` are what numba compiles for (its host
+    target): kernels built on another CPU type may round differently.
+    """
+    import os
+    import platform
+
+    cpu, flags = platform.processor() or platform.machine(), []
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name") and cpu in ("", platform.machine(), platform.processor()):
+                    cpu = line.split(":", 1)[1].strip()
+                elif line.startswith("flags") and not flags:
+                    flags = line.split(":", 1)[1].split()
+    except OSError:
+        pass
+    out = {"cpu": cpu, "machine": platform.machine(), "cpu_flags": " ".join(flags), "nproc": os.cpu_count()}
+    try:
+        import llvmlite
+        import llvmlite.binding as ll
+        import numba
+
+        feats = ll.get_host_cpu_features()
+        out.update(
+            numba=numba.__version__,
+            llvmlite=llvmlite.__version__,
+            llvm_cpu=ll.get_host_cpu_name(),
+            llvm_features=" ".join(sorted(k for k, on in feats.items() if on)),
+        )
+    except Exception as e:  # noqa: BLE001 - informative only
+        out["llvm_error"] = f"{type(e).__name__}: {e}"
+    return out

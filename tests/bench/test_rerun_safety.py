@@ -126,3 +126,31 @@ def _rows(text, change):
     doc = json.loads(text)
     change(doc["rows"][0])
     return json.dumps(doc).encode()
+
+
+def test_a_rerun_says_on_which_cpus_the_record_and_the_rerun_were_made(saved, capsys):
+    """The record keeps the CPU and the CPU type its kernels were compiled for; a re-run elsewhere says so, and with a
+    difference says why it may differ; a record made before the CPU was kept is named as such."""
+    from pf_gym.algebra.compiled import machine_info
+
+    path = saved / "out" / "results.json"
+    doc = json.loads(path.read_text())
+    here = machine_info()
+    assert (doc["provenance"]["cpu"], doc["provenance"]["llvm_cpu"]) == (here["cpu"], here["llvm_cpu"])
+    rc, out, _ = run(["rerun", path, "--quiet"], capsys)
+    assert rc == 0 and "recorded on" not in out  # the same machine: nothing to say
+    doc["provenance"].update(cpu="Another CPU", llvm_cpu="another-target")
+    path.write_text(json.dumps(doc))
+    rc, out, _ = run(["rerun", path, "--quiet"], capsys)
+    assert rc == 0 and "every number bit for bit" in out  # another CPU is not a difference by itself
+    assert (
+        f"recorded on Another CPU (kernels for another-target), re-run on {here['cpu']} (kernels for {here['llvm_cpu']})" in out
+    )
+    assert "round differently" not in out
+    doc["rows"][0]["int_cartesian_error"] *= 1.001
+    for k in ("cpu", "llvm_cpu"):
+        del doc["provenance"][k]  # as a record made before the CPU was kept
+    path.write_text(json.dumps(doc))
+    rc, out, _ = run(["rerun", path, "--quiet"], capsys)
+    assert rc == 1 and "recorded on a CPU the record does not name, re-run on " in out
+    assert "kernels compiled for another CPU type may round differently" in out

@@ -50,6 +50,8 @@ class RerunReport:
     differences: list = field(default_factory=list)  #: (index, variant, start, seed, field, recorded, now)
     changed: list = field(default_factory=list)  #: what differs in the recorded sources
     not_rerunnable: dict = field(default_factory=dict)  #: variant -> reasons
+    recorded_on: str | None = None  #: the CPU of the record and the CPU type its kernels were compiled for, if recorded
+    rerun_on: str | None = None  #: the same, of this re-run
 
     @property
     def match(self) -> bool:
@@ -65,12 +67,23 @@ class RerunReport:
             out.append(markdown_table(["index", "variant", "start", "seed", "field", "recorded", "now"], rows))
         elif self.compared:
             out.append(f"match: {self.compared} episodes, every number bit for bit")
+        if self.rerun_on and self.recorded_on != self.rerun_on and (self.differences or self.recorded_on):
+            out.append(
+                f"recorded on {self.recorded_on or 'a CPU the record does not name'}, re-run on {self.rerun_on}"
+                + (": kernels compiled for another CPU type may round differently" if self.differences else "")
+            )
         for c in self.changed:
             out.append(f"source changed: {c}")
         for v, reasons in self.not_rerunnable.items():
             for r in reasons:
                 out.append(f"not re-runnable: variant {v!r}: {r}")
         return "\n".join(out)
+
+
+def _cpu_of(prov: dict) -> str | None:
+    """``"AMD EPYC (kernels for znver3)"`` from a provenance record; ``None`` for a record made before the CPU was kept."""
+    cpu, target = prov.get("cpu"), prov.get("llvm_cpu")
+    return None if cpu is None else f"{cpu} (kernels for {target})" if target else str(cpu)
 
 
 def _fmt(x):
@@ -229,7 +242,7 @@ def rerun_run(
     doc = load(results_json)
     if isinstance(results_json, dict):
         check_doc(doc)
-    report = RerunReport()
+    report = RerunReport(recorded_on=_cpu_of(doc.get("provenance") or {}), rerun_on=_cpu_of(io.provenance()))
     sc, skipped, changed = scenario_of(doc, allow_changed=allow_changed)
     report.changed = changed
     rows = doc["rows"]
