@@ -209,3 +209,43 @@ def test_an_address_where_no_cluster_answers_is_a_usage_error_before_any_work(tm
         rc = main(["montecarlo", "--starts", "2", "--backend", "ray", "--address", address, "--out", str(out), "--quiet"])
         assert rc == 2 and says in capsys.readouterr().err
         assert not out.exists()
+
+
+TORCH_CONTROLLER = """
+import torch
+
+import baselines
+
+torch.nn.init.orthogonal_(torch.empty(64, 64))  # a parallel region of torch's, in whichever process imports this file
+
+
+class Mine:
+    def __init__(self, env):
+        torch.nn.init.orthogonal_(torch.empty(64, 64))  # as a saved model's policy initialises its weights when loaded
+        self.inner = baselines.make("pose-following", env)
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        return self.inner.predict(obs)
+"""
+
+
+@pytest.mark.slow  # a command with two workers and torch
+def test_workers_forked_after_torch_ran_in_the_parent_do_not_hang(tmp_path):
+    """torch's OpenMP pool does not survive a fork: a worker forked after the parent ran a parallel region (the
+    controller check imports the controller's file) waited forever in its own first one (seen with a learned
+    controller and ``--workers 2``). torch is multi-threaded here, as it is by default outside the tests."""
+    pytest.importorskip("torch")
+    (tmp_path / "mine.py").write_text(TORCH_CONTROLLER)
+    env = {**os.environ, "OMP_NUM_THREADS": "2", "MKL_NUM_THREADS": "2"}
+    argv = ["bench", "--scenario", "tracking-vs-following", "--controllers", f"mine={tmp_path / 'mine.py'}:Mine",
+            "--seeds", "4", "--workers", "2", "--max-time", "0.2", "--no-figures", "--quiet", "--out", tmp_path / "out"]  # fmt: skip
+    p = subprocess.Popen([sys.executable, "-m", "pf_gym", *map(str, argv)], cwd=tmp_path, env=env,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)  # fmt: skip
+    try:
+        _, err = p.communicate(timeout=120)
+    except subprocess.TimeoutExpired:
+        os.killpg(p.pid, signal.SIGKILL)
+        pytest.fail("the run hung: a forked worker waits for torch's threads")
+    assert p.returncode == 0, err[-2000:]
+    doc = json.loads((tmp_path / "out" / "results.json").read_text())
+    assert doc["run"]["workers"] == 2 and {r["variant"] for r in doc["rows"]} == {"mine"} and not doc["errors"]

@@ -1,7 +1,9 @@
 """The process pool: ``workers`` processes of this machine, each running one task at a time, replaced when one dies.
 
 Workers are forked after the kernels were compiled in this process (they
-inherit them; ``spawn`` where ``fork`` does not exist). Each gets its tasks
+inherit them; ``spawn`` where ``fork`` does not exist), torch single-threaded in
+them if the parent imported it (a forked child of a process whose OpenMP pool ran
+waits forever in its first parallel region otherwise). Each gets its tasks
 one at a time over its own pipe and reports its simulated seconds through a
 shared counter, so the parent notices a worker's death by its process
 sentinel at once: the task it ran is queued again (first in line), at most
@@ -37,6 +39,8 @@ STOP_GRACE = 5.0
 def _main(conn, parent: int, work: Work, counter) -> None:
     """A worker: run the tasks received on ``conn`` until ``None`` (or the parent's death)."""
     signals.worker_init(parent)
+    if "torch" in sys.modules:  # forked after torch ran a parallel region: its OpenMP pool is gone in this process,
+        sys.modules["torch"].set_num_threads(1)  # and the next parallel region would wait for it forever (a hang)
 
     def report(s):
         counter.value += s
