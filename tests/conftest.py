@@ -34,7 +34,10 @@ def pytest_sessionstart(session):
         # before pytest's clock starts: say what it took, so that the session's time is not mistaken for the whole
         line = f"pf-gym compile: kernels ready in {time.perf_counter() - t0:.1f} s (not in pytest's time below)"
         reporter = session.config.pluginmanager.get_plugin("terminalreporter")
-        reporter.write_line(line) if reporter is not None else print(line, flush=True)
+        if reporter is not None:
+            reporter.write_line(line)
+        else:
+            print(line, flush=True)
 
 
 @pytest.fixture(autouse=True, scope="session")

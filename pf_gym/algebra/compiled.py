@@ -280,13 +280,8 @@ def compile_progress(*, progress: bool = True, file=None):
 
 
 # --------------------------------------------------------------------------- the compile target
-def machine_info() -> dict:
-    """The CPU a result was computed on: its model, the instruction set the compiled kernels are built for, the cores.
-
-    ``llvm_cpu`` and ``llvm_features`` are what numba compiles for (its host
-    target): kernels built on another CPU type may round differently.
-    """
-    import os
+def _cpuinfo() -> tuple[str, list]:
+    """The CPU's model name and flags from ``/proc/cpuinfo`` (the platform's processor name where it is absent)."""
     import platform
 
     cpu, flags = platform.processor() or platform.machine(), []
@@ -299,6 +294,31 @@ def machine_info() -> dict:
                     flags = line.split(":", 1)[1].split()
     except OSError:
         pass
+    return cpu, flags
+
+
+def host_cpu() -> dict:
+    """``{"cpu", "llvm_cpu"}``: the CPU's model, and the CPU type numba compiles the kernels for (``None`` if
+    llvmlite cannot tell): kernels built for another CPU type may round differently. What every result records."""
+    try:
+        import llvmlite.binding as ll
+
+        target = ll.get_host_cpu_name()
+    except Exception:  # noqa: BLE001 - informative only
+        target = None
+    return {"cpu": _cpuinfo()[0], "llvm_cpu": target}
+
+
+def machine_info() -> dict:
+    """The CPU a result was computed on: its model, the instruction set the compiled kernels are built for, the cores.
+
+    ``llvm_cpu`` and ``llvm_features`` are what numba compiles for (its host
+    target): kernels built on another CPU type may round differently.
+    """
+    import os
+    import platform
+
+    cpu, flags = _cpuinfo()
     out = {"cpu": cpu, "machine": platform.machine(), "cpu_flags": " ".join(flags), "nproc": os.cpu_count()}
     try:
         import llvmlite

@@ -128,9 +128,8 @@ def provenance(argv=None) -> dict:
     import numba
 
     from pf_gym import __version__
-    from pf_gym.algebra.compiled import machine_info
+    from pf_gym.algebra.compiled import host_cpu
 
-    cpu = machine_info()
     return {
         "pf_gym_version": __version__,
         "git_commit": git_commit(),
@@ -138,8 +137,7 @@ def provenance(argv=None) -> dict:
         "numpy": np.__version__,
         "numba": numba.__version__,
         "platform": platform.platform(),
-        "cpu": cpu["cpu"],
-        "llvm_cpu": cpu.get("llvm_cpu"),  # what the compiled kernels are built for: another CPU type may round differently
+        **host_cpu(),  # cpu, and llvm_cpu: what the compiled kernels are built for (another CPU type may round differently)
         "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         "argv": list(sys.argv if argv is None else argv),
     }

@@ -242,7 +242,9 @@ def rerun_run(
     doc = load(results_json)
     if isinstance(results_json, dict):
         check_doc(doc)
-    report = RerunReport(recorded_on=_cpu_of(doc.get("provenance") or {}), rerun_on=_cpu_of(io.provenance()))
+    from pf_gym.algebra.compiled import host_cpu
+
+    report = RerunReport(recorded_on=_cpu_of(doc.get("provenance") or {}), rerun_on=_cpu_of(host_cpu()))
     sc, skipped, changed = scenario_of(doc, allow_changed=allow_changed)
     report.changed = changed
     rows = doc["rows"]

@@ -216,14 +216,13 @@ def split_params(params: dict | None, tasks: list) -> tuple[dict, dict]:
     return scoped, plain
 
 
-def load_tuned_tasks(path, tasks: list, allow_changed: bool = False) -> dict | None:
-    """``{task: tuned controllers}`` of a per-task tuned file (``pf-gym tune --task``), or of several merged (a list:
-    one label in two files is refused), checked against ``tasks``; ``None`` for files of another kind (a single
-    study's ``tuned.json``). Whether several files were tuned at equal effort is checked by
+def load_tuned_tasks(paths: list, tasks: list, allow_changed: bool = False) -> dict | None:
+    """``{task: tuned controllers}`` of the per-task tuned files ``paths`` (``pf-gym tune --task``) merged (one label
+    in two files is refused), checked against ``tasks``; ``None`` for files of another kind (a single study's
+    ``tuned.json``). Whether several files were tuned at equal effort is checked by
     :func:`pf_gym.bench.tune.tuned.check_equal_budgets`."""
     from pf_gym.bench.tune.tuned import check_complete, is_task_file, load_task_tuned, merge_labels
 
-    paths = [path] if isinstance(path, (str, Path)) else list(path)
     if not is_task_file(paths[0]):
         for p in paths:
             check_complete(p)
