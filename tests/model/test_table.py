@@ -209,3 +209,25 @@ def test_table_resolution_is_checked_when_built(monkeypatch):
         r = make_reference(name)
         pos, att = r.table().interpolation_error(r)
         assert r.table().nodes == DEFAULT_NODES and pos < 1e-6 and att < 1e-5
+
+
+@pytest.mark.parametrize("name", ["helix", "spatial"])
+def test_the_search_samples_the_same_curve_as_its_newton_step_and_the_env(name):
+    """The closest-point search samples positions alone (``_hermite_position``) and refines with the geometry
+    (``_hermite_geometry``): both are the table's interpolant bit for bit (``eval_into``, the curve the env
+    evaluates), and the geometry's derivatives are those of that curve (central differences)."""
+    from pf_gym.model.references.closest import _hermite_geometry, _hermite_position
+
+    tab = make_reference(name).table()
+    data, th0, h = tab.data, tab.theta0, tab.h
+    out = np.empty(T.NCH)
+    eps = 1e-6
+    for th in np.random.default_rng(3).uniform(tab.theta0 + 0.01, tab.thetaf - 0.01, 200):
+        p = np.array(_hermite_position(data, th0, h, th))
+        g, d1, d2 = (np.array(v) for v in _hermite_geometry(data, th0, h, th))
+        T.eval_into(data, th0, h, th, out)
+        np.testing.assert_array_equal(p, out[T.P : T.P + 3])
+        np.testing.assert_array_equal(g, p)
+        plus, minus = (np.array(_hermite_geometry(data, th0, h, th + s * eps)) for s in (1, -1))
+        np.testing.assert_allclose(d1, (plus[0] - minus[0]) / (2 * eps), rtol=1e-5, atol=1e-5 * np.abs(d1).max())
+        np.testing.assert_allclose(d2, (plus[1] - minus[1]) / (2 * eps), rtol=1e-4, atol=1e-4 * np.abs(d2).max())

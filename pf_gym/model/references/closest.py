@@ -22,16 +22,30 @@ _ARGS = (_F8[:, ::1], _F8, _F8, _F8, nb.types.UniTuple(_F8, 3), _F8, _F8, nb.typ
 
 
 @nb.njit(**NJIT_NORC)
+def _vector3(a, b, h00, h10, h01, h11, c):
+    """The three channels ``c, c+1, c+2`` between the nodes ``a``, ``b`` with the weights of :func:`hermite_weights`."""
+    return (
+        h00 * a[c] + h10 * a[NCH + c] + h01 * b[c] + h11 * b[NCH + c],
+        h00 * a[c + 1] + h10 * a[NCH + c + 1] + h01 * b[c + 1] + h11 * b[NCH + c + 1],
+        h00 * a[c + 2] + h10 * a[NCH + c + 2] + h01 * b[c + 2] + h11 * b[NCH + c + 2],
+    )
+
+
+@nb.njit(**NJIT_NORC)
 def _hermite_geometry(data, theta0, h, theta):
     """``(p_d, p_d′, p_d″)`` at ``theta`` (clamped): the position channels of :func:`eval_into` only."""
     i, h00, h10, h01, h11 = hermite_weights(data.shape[0], theta0, h, theta)
     a = data[i]
     b = data[i + 1]
+    return _vector3(a, b, h00, h10, h01, h11, P), _vector3(a, b, h00, h10, h01, h11, DP), _vector3(a, b, h00, h10, h01, h11, DDP)
 
-    def ch(c):
-        return h00 * a[c] + h10 * a[NCH + c] + h01 * b[c] + h11 * b[NCH + c]
 
-    return (ch(P), ch(P + 1), ch(P + 2)), (ch(DP), ch(DP + 1), ch(DP + 2)), (ch(DDP), ch(DDP + 1), ch(DDP + 2))
+@nb.njit(**NJIT_NORC)
+def _hermite_position(data, theta0, h, theta):
+    """``p_d`` at ``theta`` (clamped), the same arithmetic as :func:`_hermite_geometry`'s first part: the samples
+    of the search need no derivatives (a third of the work; the search's cost was most of a body-step's)."""
+    i, h00, h10, h01, h11 = hermite_weights(data.shape[0], theta0, h, theta)
+    return _vector3(data[i], data[i + 1], h00, h10, h01, h11, P)
 
 
 @nb.njit(**NJIT_NORC)
@@ -56,12 +70,12 @@ def closest_point(data, theta0, h, thetaf, p, theta_c, half_window, n_coarse):
         lo = min(max(theta_c, theta0), thetaf)
         hi = lo
     best_t = lo
-    pd, _, _ = _hermite_geometry(data, theta0, h, lo)
+    pd = _hermite_position(data, theta0, h, lo)
     best_d2 = _dist2(p, pd)
     step = (hi - lo) / n_coarse if n_coarse > 0 else 0.0
     for k in range(1, n_coarse + 1):
         tk = lo + k * step
-        pd, _, _ = _hermite_geometry(data, theta0, h, tk)
+        pd = _hermite_position(data, theta0, h, tk)
         d2 = _dist2(p, pd)
         if d2 < best_d2:
             best_d2 = d2
@@ -81,7 +95,7 @@ def closest_point(data, theta0, h, thetaf, p, theta_c, half_window, n_coarse):
             t = tn
             break
         t = tn
-    pd, _, _ = _hermite_geometry(data, theta0, h, t)
+    pd = _hermite_position(data, theta0, h, t)
     d2 = _dist2(p, pd)
     if d2 < best_d2:
         best_d2 = d2
@@ -89,7 +103,7 @@ def closest_point(data, theta0, h, thetaf, p, theta_c, half_window, n_coarse):
     return best_t, math.sqrt(best_d2)
 
 
-@nb.njit((*_ARGS, nb.types.boolean), **NJIT)
+@nb.njit((*_ARGS, nb.types.boolean), **NJIT_NORC)
 def closest_point_wrapped(data, theta0, h, thetaf, p, theta_c, half_window, n_coarse, closed):
     """:func:`closest_point` on a closed path, where θ and θ + k·span are the same point: θ is *unwrapped*.
 
