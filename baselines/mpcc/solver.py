@@ -5,8 +5,11 @@ an ``acados_template`` older than upstream (``ocp.dims.N``). ``acados_template``
 finds them through ``ACADOS_SOURCE_DIR`` (``lib/``, ``include/``, ``bin/``) and
 ``ACADOS_PYTHON_INTERFACE_PATH`` (the templates), which are set here from
 ``acados.DIR`` and ``acados.TEMPLATE_DIR`` unless the user set them. The shared
-libraries carry no run path, so they are loaded (``RTLD_GLOBAL``) before the
-generated solver, whose dependencies then resolve by name.
+libraries carry no run path, so they are loaded before the generated solver,
+whose dependencies then resolve by their sonames. They are loaded ``RTLD_LOCAL``:
+qpOASES defines ``sgemm_`` and ``dgemm_`` of its own, which in the global
+namespace took the place of another library's BLAS (torch's matrix products
+crashed in a process that had run an MPC first).
 
 Generated code is cached per user in
 ``$PF_GYM_CACHE_DIR/acados/<key>`` (default ``~/.cache/pf_gym``), the key made
@@ -57,7 +60,7 @@ def acados_template():
     lib_dir = Path(os.environ["ACADOS_SOURCE_DIR"]) / "lib"
     for name in _LIBS:
         if (lib_dir / name).exists():
-            ctypes.CDLL(str(lib_dir / name), mode=ctypes.RTLD_GLOBAL)
+            ctypes.CDLL(str(lib_dir / name), mode=ctypes.RTLD_LOCAL)
     _loaded["template"] = importlib.import_module("acados.acados_template")
     return _loaded["template"]
 

@@ -190,3 +190,29 @@ def test_env_without_tube_or_limits_that_bind_solves_without_failures():
     st = ctrl.episode_stats()
     assert st["solver_failures"] == 0 and st["decisions"] == 20
     assert obs[14] > 0 and info["position_error"] < 0.05
+
+
+_BLAS_AFTER_MPC = """
+import gymnasium as gym, numpy as np, baselines, pf_gym
+env = gym.make("pf_gym/PoseFollowing-v0")
+obs, _ = env.reset(seed=0)
+ctrl = baselines.make("mpcc", env, verbose=False)
+env.step(ctrl.predict(obs)[0])
+import torch  # its matrix products call sgemm_, which qpOASES (in the acados wheel) also defines
+a, b = np.random.default_rng(0).normal(size=(2, 16, 31)).astype(np.float32)
+print(np.abs(torch.nn.functional.linear(torch.from_numpy(a), torch.from_numpy(b)).numpy() - a @ b.T).max())
+"""
+
+
+def test_the_solver_libraries_do_not_replace_another_librarys_blas():
+    """acados's libraries are loaded before the generated solver; qpOASES among them exports ``sgemm_`` and
+    ``dgemm_`` of its own. Loaded into the global namespace they took the place of torch's BLAS in the same
+    process: a learned controller run after an MPC crashed with a segmentation fault. Now torch's products stay
+    torch's (checked against numpy) and the process ends normally."""
+    _need_extra()
+    pytest.importorskip("torch")
+    import subprocess
+
+    r = subprocess.run([sys.executable, "-c", _BLAS_AFTER_MPC], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, (r.returncode, r.stderr[-2000:])
+    assert float(r.stdout.split()[-1]) < 1e-4
