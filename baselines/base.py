@@ -36,7 +36,7 @@ import numpy as np
 from baselines.profiles import LAW_WIDTH, MODE_CLOCK, MODE_EXTERNAL, Profile, law_row, make_profile, task_pace
 from pf_gym._validate import finite_number, float_array, shown
 from pf_gym._validate import positive_number as positive
-from pf_gym.algebra.compiled import NJIT
+from pf_gym.algebra.compiled import NJIT, specialisation
 from pf_gym.envs import plant_of
 from pf_gym.model.dynamics import NU, NX, THETA, THETA_DOT, P
 from pf_gym.model.plant import Plant
@@ -127,6 +127,8 @@ class CompiledController(abc.ABC):
 
     #: whether the controller drives θ with the env's timing law instead of a profile
     uses_clock = False
+    #: ``(kernel, table, parameters, its specialisation)`` of the last :meth:`_compiled` call
+    _entry = None
 
     def __init__(self, env, profile=None, k_theta: float = 1.0, theta_law=None):
         self.plant: Plant = plant_of(env)
@@ -152,6 +154,24 @@ class CompiledController(abc.ABC):
         ``uext`` is the per-row ``U_θ`` of an external law (unused otherwise).
         Returns the index of the first row with a non-finite state, or −1.
         """
+
+    def _compiled(self, kernel, x, uext, out, data, prm) -> int:
+        """``kernel(x, uext, out, data, prm)`` through its compiled specialisation, without numba's dispatch
+        (:func:`pf_gym.algebra.compiled.specialisation`; about 0.4 µs of a single observation's ``predict``).
+
+        ``x``, ``uext`` and ``out`` are the C-contiguous float64 arrays :meth:`predict` makes, of 2, 1 and 2
+        dimensions; the specialisation is found again whenever the kernel, the table or the parameter record is
+        another object.
+        """
+        e = self._entry
+        if e is None or e[0] is not kernel or e[1] is not data or e[2] is not prm:
+            e = self._entry = (kernel, data, prm, specialisation(kernel, x, uext, out, data, prm))
+        return e[3](x, uext, out, data, prm)
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_entry"] = None  # compiled code does not pickle: found again at the first call
+        return state
 
     # -- θ law evaluated in Python (user profiles / laws) ------------------------
     def _external_u(self, obs: np.ndarray) -> np.ndarray:

@@ -113,7 +113,7 @@ class DecoupledPD(CompiledController):
         )
 
     def _kernel_call(self, x, uext, out):
-        return pd_law_batch(x, uext, out, self.plant.table.data, self._prm)
+        return self._compiled(pd_law_batch, x, uext, out, self.plant.table.data, self._prm)
 
     def __repr__(self):
         return f"DecoupledPD(profile={self.profile!r})"

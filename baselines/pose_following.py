@@ -263,7 +263,7 @@ class PoseFollowing(CompiledController):
         )
 
     def _kernel_call(self, x, uext, out):
-        return dq_law_batch(x, uext, out, self.plant.table.data, self._prm)
+        return self._compiled(dq_law_batch, x, uext, out, self.plant.table.data, self._prm)
 
     def __repr__(self):
         return f"PoseFollowing(profile={self.profile!r}, lambda_switch={self.lambda_switch}, lookahead={self.lookahead})"

@@ -173,7 +173,7 @@ class PoseFollowingLocal(PoseFollowing):
     """
 
     def _kernel_call(self, x, uext, out):
-        return local_law_batch(x, uext, out, self.plant.table.data, self._prm)
+        return self._compiled(local_law_batch, x, uext, out, self.plant.table.data, self._prm)
 
     def __repr__(self):
         return f"PoseFollowingLocal(profile={self.profile!r}, lambda_switch={self.lambda_switch}, lookahead={self.lookahead})"

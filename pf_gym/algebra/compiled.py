@@ -185,6 +185,20 @@ def perp_sq_rows(d, t, out):
         out[i] = perp_sq((d[i, 0], d[i, 1], d[i, 2]), (t[i, 0], t[i, 1], t[i, 2]))
 
 
+# --- calling a compiled function without numba's dispatch ------------------------------------------
+def specialisation(dispatcher, *args):
+    """The compiled code ``dispatcher`` runs for arguments of the numba types of ``args`` (compiled, or loaded from
+    the cache, if it is not yet), as a callable that skips numba's dispatch: the typing of every argument at every
+    call, about 1 µs from Python when a structure or a record is among them (most of a single body's step). It is
+    the same machine code, so the same numbers.
+
+    The caller passes arguments of exactly these types at every call (its own arrays, or arrays it has checked):
+    the compiled code checks only the item size of an array, and would read one with another number of dimensions
+    as garbage.
+    """
+    return dispatcher.compile(tuple(dispatcher.typeof_pyval(a) for a in args))
+
+
 # --- compiling with progress ------------------------------------------------------------------------
 _announced = False  # "compiling kernels (first run only)…" is printed once per process
 

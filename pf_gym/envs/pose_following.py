@@ -317,6 +317,7 @@ class PoseFollowingEnv(PlantShortcuts, gym.Env):
         """Row-0 views of the batch arrays (cached: they are used on every step)."""
         b = self._batch
         self._u0, self._obs0, self._aux0, self._x0 = self._u[0], b.obs[0], b.aux[0], b.x[0]
+        b.bind_actions(self._u)  # every step passes self._u: the compiled step is called without dispatch
 
     @property
     def spec(self) -> EnvSpec:

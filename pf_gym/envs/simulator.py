@@ -14,6 +14,7 @@ import copy as _copy
 import numpy as np
 
 from pf_gym._validate import available_memory
+from pf_gym.algebra.compiled import specialisation
 from pf_gym.envs import kernel as K
 from pf_gym.envs.config import TaskConfig
 from pf_gym.envs.starts import draw_episode
@@ -65,6 +66,7 @@ class Batch:
         self.any_wrench_noise = False
         self.any_obs_noise = False
         self._bodies = None
+        self._direct = None  # see bind_actions
         #: user-defined disturbances (Python callables), evaluated by :meth:`add_user_wrench`
         self.user_disturbances = tuple(s for s in cfg.disturbances if isinstance(s, dist.CallableDisturbance))
         #: with ``strict_disturbances`` off, ``{row: message}`` of the rows whose user disturbance failed last period
@@ -88,6 +90,7 @@ class Batch:
     def __getstate__(self):
         state = self.__dict__.copy()
         state["_bodies"] = None  # a compiled structure; rebuilt on demand
+        state["_direct"] = None  # compiled code; the owner binds its actions again (bind_actions)
         return state
 
     # -- reset ----------------------------------------------------------------------------------------
@@ -206,10 +209,32 @@ class Batch:
                 self.noise[i] = 0.0
         self.disturbance_errors = errors
 
+    def bind_actions(self, actions: np.ndarray) -> None:
+        """Declare ``actions`` (``(n, 7)`` float64, C order) the array its owner passes to every :meth:`step`.
+
+        Steps with that array call the compiled step through its specialisation
+        (:func:`pf_gym.algebra.compiled.specialisation`), without numba's dispatch: about 1 µs a step, a third of
+        a single env's ``step``. Any other array goes through the dispatcher. The same machine code either way.
+        """
+        if not (
+            type(actions) is np.ndarray
+            and actions.dtype == np.float64
+            and actions.shape == (self.n, NU)
+            and actions.flags.c_contiguous
+        ):
+            raise ValueError(f"bind_actions needs a C-contiguous float64 array of shape ({self.n}, {NU})")
+        self._direct = (actions, None, None)
+
     def advance(self, actions) -> None:
         """:meth:`step` without the noise draws (the noise arrays as they are): the compiled step and the flags."""
         bodies = self._bodies if self._bodies is not None else self.bodies
-        bad = K.step_batch(bodies, actions, self._table_data, self.step_cfg)
+        d = self._direct
+        if d is not None and actions is d[0]:
+            if d[1] is not bodies:  # the first step, or the arrays were replaced (compaction)
+                d = self._direct = (actions, bodies, specialisation(K.step_batch, bodies, actions, self._table_data, self.step_cfg))
+            bad = d[2](bodies, actions, self._table_data, self.step_cfg)
+        else:
+            bad = K.step_batch(bodies, actions, self._table_data, self.step_cfg)
         if bad >= 0:
             raise ValueError(f"action must be finite; got {np.asarray(actions)[bad].tolist()} (entry {bad} of the batch)")
 
@@ -233,6 +258,7 @@ class Batch:
         sub.rngs = self.rngs[lo:hi]
         sub.n = hi - lo
         sub._bodies = None
+        sub._direct = None
         return sub
 
     def compact(self, keep) -> None:

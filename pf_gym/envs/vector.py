@@ -211,6 +211,7 @@ class PoseFollowingVectorEnv(PlantShortcuts, VectorEnv):
             self.observation_space = batch_space(self.single_observation_space, n)
             self._batch = Batch(cfg, n)
             self._u = np.zeros((n, NU))
+            self._batch.bind_actions(self._u)  # every step passes self._u: the compiled step without dispatch
         except MemoryError:
             raise MemoryError(f"num_envs = {n}: not enough memory for the arrays of {n} bodies") from None
         self._extras = InfoExtras(cfg)
