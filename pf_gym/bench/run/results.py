@@ -157,14 +157,22 @@ def _save_run(result, out_dir, *, figures, writers, argv, extra, json_rows) -> d
         paths["trajectories.npz"] = io.write_trajectories(out / "trajectories.npz", result.trajectories)
     if figures and result.trajectories:
         writers = (*figure_writers(result.scenario), *writers)
-    for writer in writers:
-        try:
-            paths.update(writer(result, out))
-        except Exception as e:  # a figure must not cost the results (e.g. a user's reference the figures cannot draw)
-            warnings.warn(f"{getattr(writer, '__name__', 'a writer')}: files not written: {type(e).__name__}: {e}", stacklevel=2)
+    paths.update(run_writers(writers, result, out))
     jpath = getattr(result, "journal", None)  # episodes.parquet now holds the journal's rows (pf_gym.bench.run.journal)
     if jpath is not None and Path(jpath).parent.resolve() == out.resolve():
         journal.remove(jpath)
+    return paths
+
+
+def run_writers(writers, result, out_dir) -> dict:
+    """Call each ``writer(result, out_dir) -> {name: path}`` in turn; one that raises costs a warning naming it,
+    never the results (e.g. a user's reference the figures cannot draw). The files they wrote, merged."""
+    paths: dict = {}
+    for writer in writers:
+        try:
+            paths.update(writer(result, out_dir))
+        except Exception as e:  # noqa: BLE001 - see the docstring
+            warnings.warn(f"{getattr(writer, '__name__', 'a writer')}: files not written: {type(e).__name__}: {e}", stacklevel=3)
     return paths
 
 
