@@ -350,3 +350,11 @@ def test_speed_benchmark_reports_every_row(tmp_path, capsys):
         assert r["rate"] > 0 and r["ratio"] == pytest.approx(r["rate"] / rows[0]["rate"])
     printed = capsys.readouterr().out
     assert printed.startswith("machine: ") and "env-steps/s" in printed and printed.count("\n") >= len(rows) + 3
+
+
+def test_a_missed_speed_target_says_by_how_much():
+    from pf_gym.bench.speed.throughput import shortfall
+
+    assert shortfall(5_000_001.0, 5e6, "rate") == "ok" and shortfall(1.5, 1.5, "ratio") == "ok"
+    assert shortfall(4_382_345.0, 5e6, "rate") == "MISSED by 617,655/s (88% of it)"
+    assert shortfall(1.25, 1.5, "ratio") == "MISSED by 0.25× Pendulum (83% of it)"

@@ -58,6 +58,15 @@ TARGETS = {
 }
 
 
+def shortfall(got: float, target: float, kind: str) -> str:
+    """``ok``, or by how much ``got`` falls short of the lower bound ``target`` (``kind`` "ratio": × Pendulum-v1;
+    "rate": env-steps/s) and the fraction of it reached."""
+    if got >= target:
+        return "ok"
+    by = f"{target - got:.2g}× Pendulum" if kind == "ratio" else f"{target - got:,.0f}/s"
+    return f"MISSED by {by} ({got / target:.0%} of it)"
+
+
 @dataclass
 class Args:
     sizes: tuple = (1, 64, 1024, 8192)
@@ -325,8 +334,9 @@ def run(args: Args, out=None) -> tuple[dict, list[Row]]:
         key = next((k for k in TARGETS if k[0] == row.case and (k[1] is None or k[1] == row.n)), None)
         if key is not None:
             kind, value = TARGETS[key]
-            row.ok = (row.ratio if kind == "ratio" else row.rate) >= value
-            row.target = (f"≥ {value:g}× Pendulum" if kind == "ratio" else f"≥ {value:,.0f}") + ("  ok" if row.ok else "  MISSED")
+            got = row.ratio if kind == "ratio" else row.rate
+            row.ok = got >= value
+            row.target = (f"≥ {value:g}× Pendulum" if kind == "ratio" else f"≥ {value:,.0f}") + "  " + shortfall(got, value, kind)
         n = "" if row.n is None else str(row.n)
         reset = "" if row.reset_ms is None else f"{row.reset_ms:9.1f}"
         print(
@@ -485,7 +495,8 @@ def harness_rows(repeats: int = 3, seconds: float = 2.0, reference: str = "sine"
                 n,
                 us,
                 rec,
-                f"≤ {OVERHEAD_TARGET_US:g} µs beyond predict" + ("  ok" if us <= OVERHEAD_TARGET_US else "  MISSED"),
+                f"≤ {OVERHEAD_TARGET_US:g} µs beyond predict  "
+                + ("ok" if us <= OVERHEAD_TARGET_US else f"MISSED by {us - OVERHEAD_TARGET_US:.3g} µs ({us / OVERHEAD_TARGET_US:.2f}x)"),
                 us <= OVERHEAD_TARGET_US,
             )
         )
