@@ -17,6 +17,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from pf_gym.bench.run.backends import STALL_TIMEOUT
+
 #: ``(folder, args)`` claimed by :func:`out_dir` during this command (finished by ``main``)
 CLAIMED: list = []
 
@@ -83,6 +85,17 @@ def base_seed(s):
     return v
 
 
+def stall_seconds(s):
+    """``--stall-timeout``: positive seconds, or 0 for never."""
+    try:
+        v = float(s)
+    except ValueError:
+        v = -1.0
+    if not (v == 0 or 0 < v < float("inf")):
+        raise argparse.ArgumentTypeError(f"--stall-timeout must be a positive number of seconds, or 0 for never; got {s!r}")
+    return v
+
+
 def positive_float(name):
     def parse(s):
         try:
@@ -123,6 +136,14 @@ def add_common(p):
         default=2,
         help="times a chunk whose worker died (killed, out of memory, node lost) is run again before its episodes are "
         "recorded as errors (default 2)",
+    )
+    g.add_argument(
+        "--stall-timeout",
+        type=stall_seconds,
+        default=STALL_TIMEOUT,
+        help="seconds a worker process may run without finishing one period of its batch before its chunk is given "
+        "up as hung: killed, its episodes recorded as errors, not run again (default %(default)g; 0: never; with "
+        "--workers 2 or more; in one process, Ctrl-C stops a hung controller and saves the finished episodes)",
     )
     g.add_argument("--seed", type=base_seed, default=None, help="base seed (episodes use seed, seed+1, ...)")
     g.add_argument("--max-time", type=positive_float("--max-time"), default=None, help="override the episodes' time limit (s)")
@@ -238,7 +259,13 @@ def check_backend(args) -> None:
 
 def backend_options(args) -> dict:
     """The keywords of :func:`pf_gym.bench.run.runner.run_scenario` the common options give."""
-    return {"workers": args.workers, "backend": args.backend, "address": args.address, "retries": args.retries}
+    return {
+        "workers": args.workers,
+        "backend": args.backend,
+        "address": args.address,
+        "retries": args.retries,
+        "stall_timeout": args.stall_timeout or None,
+    }
 
 
 def run(sc, args, desc=None, success=None, save_to=None):

@@ -39,7 +39,6 @@ def add_parser(sub) -> None:
 
 
 def run_command(args) -> int:
-    from pf_gym.bench.paper.checks import CHECK_IDS, design_checks
 
     out = out_dir(args)
     studies = {"all": STUDIES, "checks": ()}.get(args.study, (args.study,))
@@ -114,8 +113,10 @@ def _run(args, out, studies, all_claims, stopped, beside) -> int:
                 checks += paper_claims.not_evaluated("design", [cid])
         all_claims += checks
         if not stopped or any(not c.get("interrupted") for c in checks):
-            where = f"{sum(c.get('seconds') or 0.0 for c in checks):.1f} s beside the studies" if beside["checks"] else (
-                f"{time.perf_counter() - t0:.1f} s"
+            where = (
+                f"{sum(c.get('seconds') or 0.0 for c in checks):.1f} s beside the studies"
+                if beside["checks"]
+                else (f"{time.perf_counter() - t0:.1f} s")
             )
             say(args, f"\n## Design checks  ({len(checks)} checks, {where})")
         with deferred():

@@ -231,7 +231,11 @@ class Batch:
         d = self._direct
         if d is not None and actions is d[0]:
             if d[1] is not bodies:  # the first step, or the arrays were replaced (compaction)
-                d = self._direct = (actions, bodies, specialisation(K.step_batch, bodies, actions, self._table_data, self.step_cfg))
+                d = self._direct = (
+                    actions,
+                    bodies,
+                    specialisation(K.step_batch, bodies, actions, self._table_data, self.step_cfg),
+                )
             bad = d[2](bodies, actions, self._table_data, self.step_cfg)
         else:
             bad = K.step_batch(bodies, actions, self._table_data, self.step_cfg)

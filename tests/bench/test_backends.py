@@ -249,3 +249,54 @@ def test_workers_forked_after_torch_ran_in_the_parent_do_not_hang(tmp_path):
     assert p.returncode == 0, err[-2000:]
     doc = json.loads((tmp_path / "out" / "results.json").read_text())
     assert doc["run"]["workers"] == 2 and {r["variant"] for r in doc["rows"]} == {"mine"} and not doc["errors"]
+
+
+# --------------------------------------------------------------------------- a worker that hangs
+SLOW = '''
+import time
+
+import baselines
+
+
+class Slow:
+    """Pose-following that takes ``pause`` seconds per period; from period ``hang_at`` on, an hour (a hung solver)."""
+
+    batched = True
+
+    def __init__(self, env, pause=0.0, hang_at=0, profile="fast"):
+        self.inner = baselines.make("pose-following", env, profile=profile)
+        self.profile = self.inner.profile
+        self.pause, self.hang_at, self.calls = pause, hang_at, 0
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        self.calls += 1
+        time.sleep(3600 if self.hang_at and self.calls >= self.hang_at else self.pause)
+        return self.inner.predict(obs)
+'''
+
+
+def test_a_hung_worker_is_given_up_after_the_stall_timeout_and_a_slow_one_is_not(reference, tmp_path, capfd):
+    (tmp_path / "slow.py").write_text(SLOW)
+    d = drawing()
+    d["variants"][0] = {"name": "pf", "controller": f"{tmp_path / 'slow.py'}:Slow", "params": {"hang_at": 10}}
+    t0 = time.monotonic()
+    res = run_scenario(from_dict_(d), workers=2, stall_timeout=1.5, progress=False)
+    assert time.monotonic() - t0 < 30  # not the hour
+    bad = res.errors()
+    assert {r["variant"] for r in bad} == {"pf"} and len(bad) == len([r for r in reference.rows if r["variant"] == "pf"])
+    assert all("finished no period of its batch for 1.5 s" in r["failure"] and "not run again" in r["failure"] for r in bad)
+    assert all(c["attempts"] == 1 for c in res.chunks if c["variant"] == "pf")
+    assert [r for r in res.rows if r["variant"] == "pd"] == [r for r in reference.rows if r["variant"] == "pd"]
+    assert "--stall-timeout" in capfd.readouterr().err
+    # 20 ms a period for 150 periods is 3 s of a chunk, twice the limit: alive (it reports once a second), not hung
+    d["variants"][0]["params"] = {"pause": 0.02}
+    res = run_scenario(from_dict_(d), workers=2, stall_timeout=1.5, progress=False)
+    assert not res.errors()
+    same_rows(reference, res)
+
+
+def test_the_stall_timeout_is_checked_before_any_work():
+    with pytest.raises(ValueError, match="stall_timeout"):
+        run_scenario(scenario(), workers=2, stall_timeout=-1.0, progress=False)
+    rc = main(["bench", "--scenario", "tracking-vs-following", "--workers", "2", "--stall-timeout", "-3"])
+    assert rc == 2

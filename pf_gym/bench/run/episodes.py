@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import copy
 import math
+import time
 import traceback
 
 import numba as nb
@@ -43,6 +44,10 @@ from pf_gym.envs import kernel as env_kernel
 from pf_gym.envs.simulator import Batch
 from pf_gym.model.dynamics import NU, NX, THETA, THETA_DOT
 from pf_gym.model.score import episode_score
+
+#: steps between looks at the clock: ``report`` is called every 1000 steps, or sooner once a second has passed
+#: (a slow controller's worker shows it is alive: :data:`pf_gym.bench.run.backends.STALL_TIMEOUT`)
+REPORT_EVERY = 8  # divides 1000
 
 STATUSES = ("completed", "converged", "failed", "timeout", "diverged", "error", "interrupted")
 FAILED = ("failed", "timeout", "diverged", "error", "interrupted")
@@ -156,6 +161,7 @@ def run_batch(
     n_active = n
     record(ALL)
     step = 0
+    reported = [0, time.monotonic()]  # the step and the time of the last report
 
     def finish(rows, status, failures, tracebacks=None):
         nonlocal n_active, idx
@@ -260,8 +266,11 @@ def run_batch(
                     active = np.ones(b.n, dtype=bool)
                     bad = np.zeros(b.n, dtype=bool)
                     idx = list(range(b.n))
-            if report is not None and step % 1000 == 0:
-                report(1000 * dt * n_active)
+            if report is not None and step % REPORT_EVERY == 0:  # progress, and a pool worker's sign of life
+                now = time.monotonic()
+                if step % 1000 == 0 or now - reported[1] >= 1.0:
+                    report((step - reported[0]) * dt * n_active)
+                    reported[:] = [step, now]
     except KeyboardInterrupt as e:
         rows = np.flatnonzero(active)
         why = "interrupted: the output pipe was closed" if getattr(e, "signum", None) == SIGPIPE else "interrupted by the user"

@@ -179,6 +179,7 @@ class RunOptions:
     address: str | None = None
     retries: int = backends.RETRIES
     progress: bool = True
+    stall_timeout: float | None = backends.STALL_TIMEOUT
 
     def keywords(self) -> dict:
         """The keywords of :func:`run_scenario`."""
@@ -198,6 +199,7 @@ def run_scenario(
     retries: int = backends.RETRIES,
     journal=None,
     chunks: int | None = None,
+    stall_timeout: float | None = backends.STALL_TIMEOUT,
 ) -> RunResult:
     """Run every episode of ``scenario`` (see the module docstring).
 
@@ -213,7 +215,9 @@ def run_scenario(
     cluster with ``"ray"``. ``retries``: how many times a chunk whose worker
     died is run again. ``journal``: a file to append every finished chunk to
     (:mod:`pf_gym.bench.run.journal`). ``chunks``: chunks per variant (default:
-    enough for every worker, at most :data:`MAX_BATCH` episodes each).
+    enough for every worker, at most :data:`MAX_BATCH` episodes each). ``stall_timeout``: seconds a pool
+    worker may go without finishing a period of its batch before its chunk is given up as hung
+    (:data:`pf_gym.bench.run.backends.STALL_TIMEOUT`; ``None``: never).
     ``success`` is passed to :func:`run_batch`. On Ctrl-C (or SIGTERM /
     SIGHUP under :func:`pf_gym.bench.run.signals.handle_stops`) the finished
     episodes are returned with ``interrupted=True``, and once such a signal
@@ -227,7 +231,7 @@ def run_scenario(
     integer(chunks, "chunks", lo=1, allow_none=True)
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
-    engine = backends.make(backend, workers or 1, address=address, retries=retries)
+    engine = backends.make(backend, workers or 1, address=address, retries=retries, stall_timeout=stall_timeout)
     if backend == "ray":
         engine.requested = workers
     if signals.received() is not None:  # a command already told to stop (e.g. between the runs of a loop) runs nothing

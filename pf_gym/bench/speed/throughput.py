@@ -496,7 +496,11 @@ def harness_rows(repeats: int = 3, seconds: float = 2.0, reference: str = "sine"
                 us,
                 rec,
                 f"≤ {OVERHEAD_TARGET_US:g} µs beyond predict  "
-                + ("ok" if us <= OVERHEAD_TARGET_US else f"MISSED by {us - OVERHEAD_TARGET_US:.3g} µs ({us / OVERHEAD_TARGET_US:.2f}x)"),
+                + (
+                    "ok"
+                    if us <= OVERHEAD_TARGET_US
+                    else f"MISSED by {us - OVERHEAD_TARGET_US:.3g} µs ({us / OVERHEAD_TARGET_US:.2f}x)"
+                ),
                 us <= OVERHEAD_TARGET_US,
             )
         )

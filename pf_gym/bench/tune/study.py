@@ -39,6 +39,7 @@ import time
 from dataclasses import dataclass, field
 
 from pf_gym.bench.run import controllers as ctrl_specs
+from pf_gym.bench.run.backends import STALL_TIMEOUT
 from pf_gym.bench.run.runner import run_scenario
 from pf_gym.bench.run.scenario import Scenario, from_dict, select_variants, with_scenario_env
 from pf_gym.bench.tune import space as search_space
@@ -63,6 +64,7 @@ def evaluate(
     backend: str = "process",
     address=None,
     retries: int = 2,
+    stall_timeout: float | None = STALL_TIMEOUT,
     effort_weight: float = 0.0,
 ) -> dict:
     """``{variant name: Evaluation}`` of ``variants`` (variant tables with their parameters) on ``seeds``.
@@ -75,7 +77,9 @@ def evaluate(
     """
     d = {**scenario, "variants": list(variants), "run": {**scenario["run"], "seed": seeds.start, "seeds": len(seeds)}}
     sc = from_dict(d, scenario.get("name", "<tune>"), deep=False)
-    res = run_scenario(sc, workers=workers, backend=backend, address=address, retries=retries, progress=False)
+    res = run_scenario(
+        sc, workers=workers, backend=backend, address=address, retries=retries, progress=False, stall_timeout=stall_timeout
+    )
     if res.interrupted:
         raise KeyboardInterrupt
     by = res.by_variant()
@@ -268,6 +272,7 @@ def tune(
     backend: str = "process",
     address=None,
     retries: int = 2,
+    stall_timeout: float | None = STALL_TIMEOUT,
     progress=True,
     effort_weight: float = 0.0,
     warm_up: bool = True,
@@ -290,7 +295,14 @@ def tune(
     verbosity = optuna.logging.get_verbosity()
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     sd = plan.scenario.to_dict()
-    kw = dict(workers=workers, backend=backend, address=address, retries=retries, effort_weight=float(effort_weight))
+    kw = dict(
+        workers=workers,
+        backend=backend,
+        address=address,
+        retries=retries,
+        stall_timeout=stall_timeout,
+        effort_weight=float(effort_weight),
+    )
     results = [ControllerResult(t) for t in plan.targets]
     studies = [optuna.create_study(direction="minimize", sampler=optuna.samplers.TPESampler(seed=seed)) for _ in plan.targets]
     dists = [search_space.distributions(t.space) for t in plan.targets]

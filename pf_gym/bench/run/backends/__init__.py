@@ -36,6 +36,11 @@ from pf_gym._validate import integer
 BACKENDS = ("process", "ray")
 #: how many times a chunk whose worker died is run again before its episodes are recorded as errors
 RETRIES = 2
+#: seconds a process-pool worker may run a chunk without finishing a single period of its batch (it reports at
+#: least once a second while it does) before the chunk is given up as hung: the worker is killed and the
+#: chunk's episodes are errors that say so. ``None``: wait forever. Generous: an MPC's first solver build
+#: takes tens of seconds.
+STALL_TIMEOUT = 600.0
 
 
 @dataclass
@@ -131,8 +136,18 @@ class Backend(abc.ABC):
         ``progress``, if given, is the runner's progress callback."""
 
 
-def make(backend: str = "process", workers: int = 1, *, address: str | None = None, retries: int = RETRIES) -> Backend:
-    """The backend called ``backend`` (``"process"``: in this process when ``workers == 1``, else a pool)."""
+def make(
+    backend: str = "process",
+    workers: int = 1,
+    *,
+    address: str | None = None,
+    retries: int = RETRIES,
+    stall_timeout: float | None = STALL_TIMEOUT,
+) -> Backend:
+    """The backend called ``backend`` (``"process"``: in this process when ``workers == 1``, else a pool).
+
+    ``stall_timeout`` applies to the process pool (:data:`STALL_TIMEOUT`); in this process a hung controller
+    is stopped with Ctrl-C (the finished episodes are saved), on Ray by Ray's own task cancellation."""
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
     if backend == "ray":
@@ -147,4 +162,4 @@ def make(backend: str = "process", workers: int = 1, *, address: str | None = No
         return InProcess(1, retries=retries)
     from pf_gym.bench.run.backends.pool import ProcessPool
 
-    return ProcessPool(workers, retries=retries)
+    return ProcessPool(workers, retries=retries, stall_timeout=stall_timeout)

@@ -28,8 +28,9 @@ import time
 from collections import deque
 from multiprocessing.connection import wait
 
+from pf_gym._validate import positive_number
 from pf_gym.bench.run import signals
-from pf_gym.bench.run.backends import Backend, Chunk, Work, execute, failed_chunk
+from pf_gym.bench.run.backends import RETRIES, STALL_TIMEOUT, Backend, Chunk, Work, execute, failed_chunk
 from pf_gym.bench.run.episodes import Interrupted, format_exception
 
 #: seconds the workers get to return their interrupted batches after a stop, before they are killed
@@ -87,9 +88,11 @@ class _Worker:
         child.close()
         self.task = None
         self.reported = 0.0
+        self.alive = time.monotonic()  # when the worker last showed progress on its task (or was given it)
 
     def give(self, task) -> bool:
         self.task = task
+        self.alive = time.monotonic()
         try:
             self.conn.send(task)
         except OSError:  # already dead: the sentinel tells
@@ -99,6 +102,8 @@ class _Worker:
     def progress(self) -> float:
         v = self.counter.value
         d, self.reported = v - self.reported, v
+        if d:
+            self.alive = time.monotonic()
         return d
 
     def message(self):
@@ -122,6 +127,12 @@ class ProcessPool(Backend):
 
     name = "process"
 
+    def __init__(self, workers: int = 1, retries: int = RETRIES, stall_timeout: float | None = STALL_TIMEOUT):
+        super().__init__(workers, retries)
+        if stall_timeout is not None:
+            stall_timeout = positive_number(stall_timeout, "stall_timeout")
+        self.stall_timeout = stall_timeout
+
     def run(self, work: Work, tasks: list, deliver, progress=None) -> None:
         ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
         queue = deque(tasks)
@@ -137,8 +148,9 @@ class ProcessPool(Backend):
                 busy = [w for w in pool if w.task is not None]
                 wait([w.conn for w in busy] + [w.proc.sentinel for w in busy], timeout=0.25)
                 for k, w in enumerate(pool):
+                    d = w.progress()
                     if progress is not None:
-                        progress(w.progress())
+                        progress(d)
                     if w.task is None:
                         continue
                     t = w.task
@@ -158,6 +170,18 @@ class ProcessPool(Backend):
                             queue.appendleft(t)
                         else:
                             deliver(failed_chunk(work.name, t, f"{why}, {attempts[id(t)]} times", attempts[id(t)]))
+                        pool[k] = _Worker(ctx, work)
+                    elif self.stall_timeout is not None and time.monotonic() - w.alive > self.stall_timeout:
+                        pid = w.proc.pid
+                        w.kill()
+                        w.proc.join(timeout=1.0)
+                        why = (
+                            f"worker process {pid} finished no period of its batch for {self.stall_timeout:g} s "
+                            "(a controller, disturbance or solver that does not return?): killed, and the chunk is "
+                            "not run again (--stall-timeout sets the limit)"
+                        )
+                        print(why, file=sys.stderr, flush=True)
+                        deliver(failed_chunk(work.name, t, why, attempts[id(t)]))
                         pool[k] = _Worker(ctx, work)
         except KeyboardInterrupt:
             self._stop(pool, work, deliver, attempts)
