@@ -86,7 +86,10 @@ def curves(runs) -> list:
     return out
 
 
-def plot_curves(runs, base_score: float, path: str, title: str) -> None:
+def plot_curves(
+    runs, base_score: float, path: str, title: str, base_label: str = "base law (zero correction)", log: bool = False
+) -> None:
+    """The runs' selection scores against steps, their mean and min-max band, and ``base_score`` as a line."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -101,12 +104,15 @@ def plot_curves(runs, base_score: float, path: str, title: str) -> None:
         ax.plot(tt, s, lw=0.8, alpha=0.5, label=os.path.basename(run.rstrip("/")))
     ax.plot(t, y.mean(axis=0), color="k", lw=2, label=f"mean of {len(runs)} seeds")
     ax.fill_between(t, y.min(axis=0), y.max(axis=0), color="k", alpha=0.12, label="min-max over seeds")
-    ax.axhline(base_score, color="C3", ls="--", label="base law (zero correction)")
+    ax.axhline(base_score, color="C3", ls="--", label=base_label)
     ax.set_xlabel("training steps (decisions)")
     ax.set_ylabel("selection score (training seeds), lower is better")
-    lo, hi = float(np.min(y)), float(np.max(y))
-    span = max(hi, base_score) - min(lo, base_score) or 1.0
-    ax.set_ylim(min(lo, base_score) - 0.1 * span, max(hi, base_score) + 0.1 * span)
+    if log:
+        ax.set_yscale("log")
+    else:
+        lo, hi = float(np.min(y)), float(np.max(y))
+        span = max(hi, base_score) - min(lo, base_score) or 1.0
+        ax.set_ylim(min(lo, base_score) - 0.1 * span, max(hi, base_score) + 0.1 * span)
     ax.set_title(title)
     ax.legend(fontsize=7)
     fig.tight_layout()

@@ -92,3 +92,27 @@ def test_learning_curves_read_the_periodic_evaluations_and_plot(tmp_path):
     png = tmp_path / "c.png"
     seeds.plot_curves(runs, 20.5, str(png), "test")
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.slow  # imports matplotlib and runs two short episodes
+def test_full_action_seeds_keep_each_runs_best_periodic_evaluation_and_draw_the_law(tmp_path):
+    import json
+
+    script = load_script("full_action_seeds")
+    runs = []
+    for k, scores in enumerate(([140.0, 120.0, 150.0], [160.0, 155.0, 130.0])):
+        d = tmp_path / f"sac{k}"
+        d.mkdir()
+        hist = [{"timesteps": 100 * (i + 1), "mean_score": s} for i, s in enumerate(scores)]
+        hist.append({"timesteps": 301, "final": True, "mean_score": 1.0})  # the final evaluation is never the kept one
+        (d / "evaluation.json").write_text(json.dumps({"eval_seeds": [500, 501], "history": hist}))
+        cfg = {"args": {"eval_seed": 500, "eval_episodes": 1}, "eval_env_kwargs": {"reference": "sine", "max_time": 0.6}}
+        (d / "config.json").write_text(json.dumps(cfg))
+        runs.append(str(d))
+    png, out = tmp_path / "curves.png", tmp_path / "seeds.json"
+    res = script.main(["--runs", *runs, "--png", str(png), "--json", str(out)])
+    assert [(r["best_timesteps"], r["best_selection_score"]) for r in res["per_seed"]] == [(200, 120.0), (300, 130.0)]
+    assert [r["final_score"] for r in res["per_seed"]] == [1.0, 1.0]
+    assert 120.0 <= res["over_seeds"]["ci95_low"] <= res["over_seeds"]["mean"] == 125.0 <= res["over_seeds"]["ci95_high"] <= 130.0
+    assert 0.6 <= res["law_selection_score"] < 1e3  # the law's score on the run's own selection episode (0.6 s long)
+    assert json.loads(out.read_text()) == res and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
