@@ -116,6 +116,7 @@ def run_batch(
     out: list = [None] * n
     share = (env, getattr(env, "unwrapped", env), cfg, plant, plant.reference, plant.table, plant.table.data)
     pred = Predictor(controller, n, factory=factory, share=share, copy_obs=not _ours(controller))
+    b.bind_actions(pred.out)  # per-observation controllers fill pred.out: its steps skip numba's dispatch
     acc = Accumulator(
         n,
         plant.table,
@@ -259,6 +260,7 @@ def run_batch(
                 if n_active and n_active <= 0.75 * b.n and pred.keep(active):
                     keep = active.copy()
                     b.compact(keep)
+                    b.bind_actions(pred.out)  # compacted with the batch
                     acc.keep(keep)
                     ids = ids[keep]
                     if law is not None:
