@@ -26,7 +26,8 @@ def add_parser(sub) -> None:
         "figures and the claims check. 'all' also runs the design checks (pf_gym.bench.paper.checks: closed-loop error "
         "dynamics on an anisotropic plant, the tracking baseline's designed convergence, the origin sensitivity of "
         "the paper's law); --max-time and --seed apply to the studies only. With 'all' on two CPUs or more, the design "
-        "checks and the figures run in forked processes beside the studies (the same files; --workers 1: one process). "
+        "checks and the figures run in forked processes beside the studies (the same files; --workers 1 or --backend "
+        "ray: one process). "
         "Exit status 1 if a claim or check fails.",
     )
     r.add_argument(
@@ -39,13 +40,14 @@ def add_parser(sub) -> None:
 
 
 def run_command(args) -> int:
-
     out = out_dir(args)
     studies = {"all": STUDIES, "checks": ()}.get(args.study, (args.study,))
     all_claims, stopped = [], False
     # With 'all' and no --workers 1: after the first study (its kernels compiled and inherited), a fork runs the
     # design checks and one fork per study draws its figures, on the second core while this process goes on.
-    beside = {"on": args.study == "all" and args.workers != 1, "checks": None, "figures": []}
+    # Not beside a Ray driver (its threads and connections are not for forking).
+    on = args.study == "all" and args.workers != 1 and args.backend != "ray"
+    beside = {"on": on, "checks": None, "figures": []}
     try:
         return _run(args, out, studies, all_claims, stopped, beside)
     finally:
