@@ -40,23 +40,20 @@ def add_parser(sub) -> None:
 
 
 def run_command(args) -> int:
-    out = out_dir(args)
-    studies = {"all": STUDIES, "checks": ()}.get(args.study, (args.study,))
-    all_claims, stopped = [], False
     # With 'all' and no --workers 1: after the first study (its kernels compiled and inherited), a fork runs the
     # design checks and one fork per study draws its figures, on the second core while this process goes on.
     # Not beside a Ray driver (its threads and connections are not for forking).
     on = args.study == "all" and args.workers != 1 and args.backend != "ray"
     beside = {"on": on, "checks": None, "figures": []}
     try:
-        return _run(args, out, studies, all_claims, stopped, beside)
+        return _run(args, beside)
     finally:
         for b in [beside["checks"]] + [f[2] for f in beside["figures"]]:
             if b is not None:
                 b.close()
 
 
-def _run(args, out, studies, all_claims, stopped, beside) -> int:
+def _run(args, beside) -> int:
     """The studies, then the checks, with the forks of ``beside`` (:func:`run_command`)."""
     from pf_gym.bench.paper import claims as paper_claims
     from pf_gym.bench.paper import files as paper_files
@@ -68,6 +65,9 @@ def _run(args, out, studies, all_claims, stopped, beside) -> int:
     from pf_gym.bench.run.scenario import load_scenario
     from pf_gym.bench.run.signals import deferred
 
+    out = out_dir(args)
+    studies = {"all": STUDIES, "checks": ()}.get(args.study, (args.study,))
+    all_claims, stopped = [], False
     for name in studies:
         sc = overrides(load_scenario(name), args)
         if stopped:  # not started: its claims are not evaluated

@@ -62,6 +62,24 @@ def test_normalisation_is_reward_only():
     wrapped.close()
 
 
+def _synthetic_runs(tmp_path, score_lists, final: float, config: dict | None = None) -> list:
+    """Run folders whose ``evaluation.json`` holds the periodic scores of ``score_lists`` (one run each, every
+    100 steps) and a final evaluation scoring ``final`` (never on the curve); with ``config`` a ``config.json``."""
+    import json
+
+    runs = []
+    for k, scores in enumerate(score_lists):
+        d = tmp_path / f"run{k}"
+        d.mkdir()
+        hist = [{"timesteps": 100 * (i + 1), "mean_score": s} for i, s in enumerate(scores)]
+        hist.append({"timesteps": 100 * len(scores) + 1, "final": True, "mean_score": final})
+        (d / "evaluation.json").write_text(json.dumps({"eval_seeds": [900, 915], "history": hist}))
+        if config is not None:
+            (d / "config.json").write_text(json.dumps(config))
+        runs.append(str(d))
+    return runs
+
+
 def test_seed_bootstrap_interval_brackets_the_mean_and_lies_within_the_seeds():
     seeds = load_script("residual_seeds")
     v = [1.0, 2.0, 4.0]
@@ -75,17 +93,9 @@ def test_seed_bootstrap_interval_brackets_the_mean_and_lies_within_the_seeds():
 
 @pytest.mark.slow  # imports matplotlib (seconds under load)
 def test_learning_curves_read_the_periodic_evaluations_and_plot(tmp_path):
-    import json
 
     seeds = load_script("residual_seeds")
-    runs = []
-    for k, scores in enumerate(([20.0, 18.0, 17.0], [21.0, 19.0, 16.0])):
-        d = tmp_path / f"run{k}"
-        d.mkdir()
-        hist = [{"timesteps": 100 * (i + 1), "mean_score": s} for i, s in enumerate(scores)]
-        hist.append({"timesteps": 301, "final": True, "mean_score": 99.0})  # the final evaluation is not on the curve
-        (d / "evaluation.json").write_text(json.dumps({"eval_seeds": [900, 915], "history": hist}))
-        runs.append(str(d))
+    runs = _synthetic_runs(tmp_path, ([20.0, 18.0, 17.0], [21.0, 19.0, 16.0]), final=99.0)
     cs = seeds.curves(runs)
     assert [t.tolist() for t, _ in cs] == [[100, 200, 300]] * 2
     assert cs[1][1].tolist() == [21.0, 19.0, 16.0]
@@ -99,16 +109,8 @@ def test_full_action_seeds_keep_each_runs_best_periodic_evaluation_and_draw_the_
     import json
 
     script = load_script("full_action_seeds")
-    runs = []
-    for k, scores in enumerate(([140.0, 120.0, 150.0], [160.0, 155.0, 130.0])):
-        d = tmp_path / f"sac{k}"
-        d.mkdir()
-        hist = [{"timesteps": 100 * (i + 1), "mean_score": s} for i, s in enumerate(scores)]
-        hist.append({"timesteps": 301, "final": True, "mean_score": 1.0})  # the final evaluation is never the kept one
-        (d / "evaluation.json").write_text(json.dumps({"eval_seeds": [500, 501], "history": hist}))
-        cfg = {"args": {"eval_seed": 500, "eval_episodes": 1}, "eval_env_kwargs": {"reference": "sine", "max_time": 0.6}}
-        (d / "config.json").write_text(json.dumps(cfg))
-        runs.append(str(d))
+    cfg = {"args": {"eval_seed": 500, "eval_episodes": 1}, "eval_env_kwargs": {"reference": "sine", "max_time": 0.6}}
+    runs = _synthetic_runs(tmp_path, ([140.0, 120.0, 150.0], [160.0, 155.0, 130.0]), final=1.0, config=cfg)
     png, out = tmp_path / "curves.png", tmp_path / "seeds.json"
     res = script.main(["--runs", *runs, "--png", str(png), "--json", str(out)])
     assert [(r["best_timesteps"], r["best_selection_score"]) for r in res["per_seed"]] == [(200, 120.0), (300, 130.0)]

@@ -162,7 +162,7 @@ def run_batch(
     n_active = n
     record(ALL)
     step = 0
-    reported = [0, time.monotonic()]  # the step and the time of the last report
+    reported_step, reported_at = 0, time.monotonic()  # the last report
 
     def finish(rows, status, failures, tracebacks=None):
         nonlocal n_active, idx
@@ -270,9 +270,9 @@ def run_batch(
                     idx = list(range(b.n))
             if report is not None and step % REPORT_EVERY == 0:  # progress, and a pool worker's sign of life
                 now = time.monotonic()
-                if step % 1000 == 0 or now - reported[1] >= 1.0:
-                    report((step - reported[0]) * dt * n_active)
-                    reported[:] = [step, now]
+                if step % 1000 == 0 or now - reported_at >= 1.0:
+                    report((step - reported_step) * dt * n_active)
+                    reported_step, reported_at = step, now
     except KeyboardInterrupt as e:
         rows = np.flatnonzero(active)
         why = "interrupted: the output pipe was closed" if getattr(e, "signum", None) == SIGPIPE else "interrupted by the user"

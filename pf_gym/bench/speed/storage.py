@@ -220,13 +220,17 @@ def storage_rows(n: int = 1_000_000, dict_rows: int = 20_000) -> list[StorageRow
     return out
 
 
+def excess(value: float, target: float, unit: str) -> str:
+    """``ok``, or by how much ``value`` exceeds the upper bound ``target`` (in ``unit``) and the ratio of the two."""
+    return "ok" if value <= target else f"MISSED by {value - target:.3g} {unit} ({value / target:.2f}x)"
+
+
 def print_storage(rows: list[StorageRow], out, n: int) -> None:
     print(f"\nepisodes table (montecarlo-shaped synthetic rows, random full-precision floats; {n} rows written):", file=out)
     for r in rows:
         target = ""
         if r.target is not None:
-            miss = f"MISSED by {r.value - r.target:.3g} {r.unit} ({r.value / r.target:.2f}x)"
-            target = f"≤ {r.target:g} {r.unit}  " + ("ok" if r.ok else miss)
+            target = f"≤ {r.target:g} {r.unit}  " + excess(r.value, r.target, r.unit)
         print(f"  {r.measure:<40} {r.value:>10.2f} {r.unit:<6} {target}{'  ' + r.note if r.note else ''}", file=out)
     print(
         "  basin map of 10^6 starts (target ≤ 10 s): measured by experiments/bench_rows.py (montecarlo's own study)",

@@ -44,6 +44,7 @@ import numba as nb
 import numpy as np
 
 from pf_gym.algebra.compiled import NJIT, NJIT_NORC
+from pf_gym.bench.speed.storage import excess
 from pf_gym.envs import kernel
 from pf_gym.model.dynamics import NX, THETA, input_parts, rk4_body
 from pf_gym.model.references.table import NCH, eval_into
@@ -495,12 +496,7 @@ def harness_rows(repeats: int = 3, seconds: float = 2.0, reference: str = "sine"
                 n,
                 us,
                 rec,
-                f"≤ {OVERHEAD_TARGET_US:g} µs beyond predict  "
-                + (
-                    "ok"
-                    if us <= OVERHEAD_TARGET_US
-                    else f"MISSED by {us - OVERHEAD_TARGET_US:.3g} µs ({us / OVERHEAD_TARGET_US:.2f}x)"
-                ),
+                f"≤ {OVERHEAD_TARGET_US:g} µs beyond predict  " + excess(us, OVERHEAD_TARGET_US, "µs"),
                 us <= OVERHEAD_TARGET_US,
             )
         )
